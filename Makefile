@@ -1,0 +1,46 @@
+# Two commands do all set-up on a fresh machine:
+#   make run   - the paper's experiment on the default design (writes out/run/)
+#   make test  - lint, type-check and the test suite (installs what it needs)
+VENV    ?= .venv
+PYTHON  ?= python3
+PY      := $(VENV)/bin/python
+STAMP   := $(VENV)/.installed-stamp
+OUT     ?= out/run
+
+.PHONY: run test check lint typecheck pytest slow bench system-deps firmware clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[dev]"
+	touch $(STAMP)
+
+system-deps:
+	@bash scripts/install-system-deps.sh
+
+run: $(STAMP)
+	$(VENV)/bin/stewart run --out $(OUT)
+
+test: $(STAMP) system-deps lint typecheck pytest
+
+lint: $(STAMP)
+	$(PY) -m ruff check src tests benchmarks examples
+
+typecheck: $(STAMP)
+	$(PY) -m mypy
+
+pytest: $(STAMP)
+	$(PY) -m pytest
+
+slow: $(STAMP) system-deps
+	$(PY) -m pytest -m slow
+
+bench: $(STAMP)
+	$(PY) benchmarks/run_all.py
+
+firmware:
+	$(MAKE) -C firmware/adxl335_stream
+
+clean:
+	rm -rf $(VENV) out build .pytest_cache .mypy_cache .ruff_cache
+	$(MAKE) -C firmware/adxl335_stream clean || true

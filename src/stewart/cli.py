@@ -1,0 +1,75 @@
+"""Command-line interface: ``stewart <command>`` (also ``python -m stewart``).
+
+A thin layer: it parses, converts units at the edge (mm, degrees, labelled)
+and calls the library.  Each command lives in ``stewart.commands.<name>`` and
+registers itself with :func:`register`; commands import their heavy
+dependencies (MuJoCo, pyserial, matplotlib) only when they run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from .errors import StewartError
+
+#: Command modules, in the order ``stewart --help`` lists them.
+COMMAND_MODULES = (
+    "run",
+    "compare",
+    "design",
+    "workspace",
+    "validate",
+    "export_mjcf",
+    "sensor",
+    "teleop",
+)
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    pass
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser with every available command registered."""
+    parser = argparse.ArgumentParser(
+        prog="stewart",
+        description="Design, control and validate a 6-DOF Stewart platform surgical robot.",
+        epilog="example:\n  stewart run --out out/run      # the paper's experiment\n"
+               "  stewart <command> --help        # help and an example for each command",
+        formatter_class=_Formatter,
+    )
+    parser.add_argument("--version", action="version", version="stewart 0.1.0")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(f"stewart.commands.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"stewart.commands.{name}":
+                continue  # command not built in this version
+            raise
+        module.register(sub, _Formatter)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the process exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except StewartError as exc:
+        print(f"stewart {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"stewart {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,595 @@
+"""Kinematics of the 6-UPS platform: IK, inverse Jacobian (paper eq. 7), FK.
+
+Conventions (docs/conventions.md):
+
+* pose ``[x, y, z, roll, pitch, yaw]`` of {P} in {B} [m, rad], shape (..., 6),
+  ``R = Rz(yaw) Ry(pitch) Rx(roll)``;
+* twist ``[v; ω]``: velocity of the platform frame origin and angular
+  velocity, both in the base frame [m/s, rad/s], shape (..., 6);
+* leg i joins base joint ``b_i`` to platform joint ``p_i``:
+  ``L_i = x + R p_i − b_i``, ``l_i = ‖L_i‖``, ``n_i = L_i / l_i``;
+* the inverse Jacobian has rows ``[n_iᵀ, (R p_i × n_i)ᵀ]`` and maps the twist
+  to the leg rates: ``l̇ = J⁻¹ [v; ω]``.  By virtual work the leg forces give
+  the platform wrench ``W = (J⁻¹)ᵀ F`` (the paper's eq. 6 drops the transpose).
+
+The per-pose kernels are compiled with numba (DESIGN §9): numpy's per-call
+overhead alone is ≈ 30 µs for one small IK, the single-pose targets are a few
+µs.  There is one implementation per kernel; the public functions validate
+their inputs (shape, finiteness) and call it for any batch size.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._jit import kernel
+from ._types import Array
+from .design import PlatformDesign
+from .errors import ConvergenceError, InputError
+
+__all__ = [
+    "inverse_kinematics",
+    "inverse_jacobian",
+    "leg_rates",
+    "leg_accelerations",
+    "leg_geometry",
+    "LegGeometry",
+    "forward_kinematics",
+    "FKResult",
+    "as_pose_array",
+]
+
+
+
+# ------------------------------------------------------------------ helpers
+
+def _as_batch(value: ArrayLike, name: str, unit: str) -> tuple[Array, tuple[int, ...]]:
+    """Coerce to contiguous float64 (N, 6) plus the batch shape (no copy if possible)."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0 or arr.shape[-1] != 6:
+        raise InputError(f"{name} must have shape (..., 6) {unit}, got shape {arr.shape}")
+    batch = arr.shape[:-1]
+    flat = np.ascontiguousarray(arr.reshape(-1, 6))
+    return flat, batch
+
+
+def _raise_non_finite(flat: Array, name: str, unit: str) -> None:
+    bad = np.argwhere(~np.isfinite(flat))
+    k, j = (int(v) for v in bad[0])
+    raise InputError(
+        f"{name} must be finite: sample {k}, component {j} is {flat[k, j]} {unit} "
+        f"({len(bad)} non-finite value(s) in all)"
+    )
+
+
+def as_pose_array(pose: ArrayLike, name: str = "pose") -> Array:
+    """Validate a pose (or batch): float64, shape (..., 6), finite. Returns the array."""
+    flat, batch = _as_batch(pose, name, "[m, m, m, rad, rad, rad]")
+    if not _all_finite(flat):
+        _raise_non_finite(flat, name, "")
+    return flat.reshape(batch + (6,))
+
+
+@kernel
+def _all_finite(a: Array) -> bool:
+    for v in a.flat:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@kernel
+def _rotation(roll: float, pitch: float, yaw: float, R: Array) -> None:
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    R[0, 0] = cy * cp
+    R[0, 1] = -sy * cr + cy * sp * sr
+    R[0, 2] = sy * sr + cy * sp * cr
+    R[1, 0] = sy * cp
+    R[1, 1] = cy * cr + sy * sp * sr
+    R[1, 2] = -cy * sr + sy * sp * cr
+    R[2, 0] = -sp
+    R[2, 1] = cp * sr
+    R[2, 2] = cp * cr
+
+
+@kernel
+def _legs(pose: Array, b: Array, p: Array, R: Array, r: Array, n: Array,
+          lengths: Array) -> None:
+    """For one pose: R, r_i = R p_i, n_i and l_i (outputs written in place)."""
+    _rotation(pose[3], pose[4], pose[5], R)
+    for i in range(6):
+        sq = 0.0
+        for a in range(3):
+            ra = R[a, 0] * p[i, 0] + R[a, 1] * p[i, 1] + R[a, 2] * p[i, 2]
+            r[i, a] = ra
+            la = pose[a] + ra - b[i, a]
+            n[i, a] = la
+            sq += la * la
+        length = math.sqrt(sq)
+        lengths[i] = length
+        for a in range(3):
+            n[i, a] /= length
+
+
+@kernel
+def _ik_kernel(poses: Array, b: Array, p: Array, out: Array) -> bool:
+    finite = True
+    R = np.empty((3, 3))
+    for k in range(poses.shape[0]):
+        pose = poses[k]
+        for j in range(6):
+            if not math.isfinite(pose[j]):
+                finite = False
+        _rotation(pose[3], pose[4], pose[5], R)
+        for i in range(6):
+            sq = 0.0
+            for a in range(3):
+                la = pose[a] + R[a, 0] * p[i, 0] + R[a, 1] * p[i, 1] + R[a, 2] * p[i, 2] \
+                    - b[i, a]
+                sq += la * la
+            out[k, i] = math.sqrt(sq)
+    return finite
+
+
+@kernel
+def _jacobian_rows(r: Array, n: Array, J: Array) -> None:
+    for i in range(6):
+        J[i, 0] = n[i, 0]
+        J[i, 1] = n[i, 1]
+        J[i, 2] = n[i, 2]
+        J[i, 3] = r[i, 1] * n[i, 2] - r[i, 2] * n[i, 1]
+        J[i, 4] = r[i, 2] * n[i, 0] - r[i, 0] * n[i, 2]
+        J[i, 5] = r[i, 0] * n[i, 1] - r[i, 1] * n[i, 0]
+
+
+@kernel
+def _jinv_kernel(poses: Array, b: Array, p: Array, out: Array) -> bool:
+    finite = True
+    R = np.empty((3, 3))
+    r = np.empty((6, 3))
+    n = np.empty((6, 3))
+    lengths = np.empty(6)
+    for k in range(poses.shape[0]):
+        for j in range(6):
+            if not math.isfinite(poses[k, j]):
+                finite = False
+        _legs(poses[k], b, p, R, r, n, lengths)
+        _jacobian_rows(r, n, out[k])
+    return finite
+
+
+@kernel
+def _rates_kernel(poses: Array, twists: Array, twist_dots: Array, b: Array, p: Array,
+                  want_acc: bool, rates: Array, accs: Array) -> bool:
+    finite = True
+    R = np.empty((3, 3))
+    r = np.empty((6, 3))
+    n = np.empty((6, 3))
+    lengths = np.empty(6)
+    for k in range(poses.shape[0]):
+        for j in range(6):
+            if not (math.isfinite(poses[k, j]) and math.isfinite(twists[k, j])
+                    and math.isfinite(twist_dots[k, j])):
+                finite = False
+        _legs(poses[k], b, p, R, r, n, lengths)
+        v = twists[k, :3]
+        w = twists[k, 3:]
+        for i in range(6):
+            # velocity of the platform joint: v + ω × r
+            ux = v[0] + w[1] * r[i, 2] - w[2] * r[i, 1]
+            uy = v[1] + w[2] * r[i, 0] - w[0] * r[i, 2]
+            uz = v[2] + w[0] * r[i, 1] - w[1] * r[i, 0]
+            ld = n[i, 0] * ux + n[i, 1] * uy + n[i, 2] * uz
+            rates[k, i] = ld
+            if want_acc:
+                a = twist_dots[k, :3]
+                al = twist_dots[k, 3:]
+                # ω × r
+                cx = w[1] * r[i, 2] - w[2] * r[i, 1]
+                cy = w[2] * r[i, 0] - w[0] * r[i, 2]
+                cz = w[0] * r[i, 1] - w[1] * r[i, 0]
+                # joint acceleration: a + α × r + ω × (ω × r)
+                ax = a[0] + al[1] * r[i, 2] - al[2] * r[i, 1] + w[1] * cz - w[2] * cy
+                ay = a[1] + al[2] * r[i, 0] - al[0] * r[i, 2] + w[2] * cx - w[0] * cz
+                az = a[2] + al[0] * r[i, 1] - al[1] * r[i, 0] + w[0] * cy - w[1] * cx
+                sq = ux * ux + uy * uy + uz * uz
+                accs[k, i] = (n[i, 0] * ax + n[i, 1] * ay + n[i, 2] * az
+                              + (sq - ld * ld) / lengths[i])
+    return finite
+
+
+# ------------------------------------------------------------------ public API
+
+def inverse_kinematics(design: PlatformDesign, pose: ArrayLike) -> Array:
+    """Leg lengths [m] for platform pose(s).
+
+    Parameters
+    ----------
+    design:
+        The platform.
+    pose:
+        ``[x, y, z, roll, pitch, yaw]`` [m, rad], shape (..., 6).
+
+    Returns
+    -------
+    lengths ``l_i = ‖x + R p_i − b_i‖`` [m], shape (..., 6).  No limit is
+    checked here: use :func:`stewart.workspace.check_pose` for that.
+    """
+    flat, batch = _as_batch(pose, "pose", "[m, rad]")
+    out = np.empty_like(flat)
+    if not _ik_kernel(flat, design.base_joints, design.platform_joints, out):
+        _raise_non_finite(flat, "pose", "")
+    return out.reshape(batch + (6,))
+
+
+def inverse_jacobian(design: PlatformDesign, pose: ArrayLike) -> Array:
+    """Inverse Jacobian ``J⁻¹`` of the paper's eq. (7), shape (..., 6, 6).
+
+    Row i is ``[n_iᵀ, (R p_i × n_i)ᵀ]``; ``l̇ = J⁻¹ @ [v; ω]`` with ``v`` the
+    platform origin's velocity [m/s] and ``ω`` [rad/s], both in the base frame.
+    """
+    flat, batch = _as_batch(pose, "pose", "[m, rad]")
+    out = np.empty((flat.shape[0], 6, 6))
+    if not _jinv_kernel(flat, design.base_joints, design.platform_joints, out):
+        _raise_non_finite(flat, "pose", "")
+    return out.reshape(batch + (6, 6))
+
+
+def _rates(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike,
+           twist_dot: ArrayLike | None) -> tuple[Array, Array, tuple[int, ...]]:
+    pose_a = np.asarray(pose, dtype=np.float64)
+    twist_a = np.asarray(twist, dtype=np.float64)
+    dot_a = np.zeros_like(twist_a) if twist_dot is None else np.asarray(twist_dot, np.float64)
+    try:
+        shape = np.broadcast_shapes(pose_a.shape, twist_a.shape, dot_a.shape)
+    except ValueError as exc:
+        raise InputError(
+            f"pose {pose_a.shape}, twist {twist_a.shape} and twist_dot {dot_a.shape} "
+            "do not broadcast"
+        ) from exc
+    P, batch = _as_batch(np.broadcast_to(pose_a, shape), "pose", "[m, rad]")
+    T, _ = _as_batch(np.broadcast_to(twist_a, shape), "twist", "[m/s, rad/s]")
+    D, _ = _as_batch(np.broadcast_to(dot_a, shape), "twist_dot", "[m/s^2, rad/s^2]")
+    rates = np.empty_like(P)
+    accs = np.empty_like(P)
+    if not _rates_kernel(P, T, D, design.base_joints, design.platform_joints,
+                         twist_dot is not None, rates, accs):
+        for arr, name in ((P, "pose"), (T, "twist"), (D, "twist_dot")):
+            if not np.all(np.isfinite(arr)):
+                _raise_non_finite(arr, name, "")
+    return rates, accs, batch
+
+
+def leg_rates(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike) -> Array:
+    """Leg rates ``l̇ = J⁻¹ [v; ω]`` [m/s], shape (..., 6) (inputs broadcast)."""
+    rates, _, batch = _rates(design, pose, twist, None)
+    return rates.reshape(batch + (6,))
+
+
+def leg_accelerations(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike,
+                      twist_dot: ArrayLike) -> Array:
+    """Leg accelerations ``l̈`` [m/s^2], shape (..., 6).
+
+    ``l̈_i = n_i · ä_i + (‖u_i‖² − l̇_i²) / l_i`` with ``u_i = v + ω × R p_i``
+    and ``ä_i = v̇ + ω̇ × R p_i + ω × (ω × R p_i)`` the platform joint's
+    velocity and acceleration; ``twist_dot = [v̇; ω̇]`` in the base frame.
+    """
+    _, accs, batch = _rates(design, pose, twist, twist_dot)
+    return accs.reshape(batch + (6,))
+
+
+@dataclass(frozen=True)
+class LegGeometry:
+    """Leg vectors at a pose (numpy, for models that need more than lengths).
+
+    Attributes
+    ----------
+    R: platform orientation, (..., 3, 3).
+    r: platform joints relative to the platform origin in the base frame,
+       ``R p_i`` [m], (..., 6, 3).
+    directions: unit leg vectors ``n_i`` (base → platform), (..., 6, 3).
+    lengths: ``l_i`` [m], (..., 6).
+    """
+
+    R: Array
+    r: Array
+    directions: Array
+    lengths: Array
+
+
+def leg_geometry(design: PlatformDesign, pose: ArrayLike) -> LegGeometry:
+    """Rotation, joint offsets, leg directions and lengths at pose(s) (..., 6)."""
+    from .rotations import matrix_from_euler
+
+    P = as_pose_array(pose)
+    R = matrix_from_euler(P[..., 3:])
+    r = np.einsum("...ab,ib->...ia", R, design.platform_joints)
+    L = P[..., None, :3] + r - design.base_joints
+    lengths = np.linalg.norm(L, axis=-1)
+    return LegGeometry(R=R, r=r, directions=L / lengths[..., None], lengths=lengths)
+
+
+# ------------------------------------------------------------------ forward kinematics
+
+#: FK status codes (``FKResult.status``).
+FK_CONVERGED = 0
+FK_MAX_ITERATIONS = 1
+FK_SINGULAR = 2
+FK_NON_FINITE = 3
+_FK_STATUS_TEXT = {
+    FK_CONVERGED: "converged",
+    FK_MAX_ITERATIONS: "did not converge within the iteration limit",
+    FK_SINGULAR: "hit a singular Jacobian",
+    FK_NON_FINITE: "produced a non-finite iterate",
+}
+
+
+@dataclass(frozen=True)
+class FKResult:
+    """Result of :func:`forward_kinematics` (arrays over the batch shape).
+
+    Attributes
+    ----------
+    pose: the pose found [m, rad], (..., 6).
+    converged: True where ``residual <= tol``, (...).
+    iterations: Newton iterations used, (...).
+    residual: max |l_i(pose) − l_i| [m], (...).
+    distance_from_guess: translation between guess and result [m], (...).
+    rotation_from_guess: rotation angle between guess and result [rad], (...).
+    status: 0 converged, 1 iteration limit, 2 singular Jacobian, 3 non-finite.
+    """
+
+    pose: Array
+    converged: NDArray[np.bool_]
+    iterations: NDArray[np.int64]
+    residual: Array
+    distance_from_guess: Array
+    rotation_from_guess: Array
+    status: NDArray[np.int64]
+
+    def message(self) -> str:
+        """One line describing the worst sample."""
+        flat = np.atleast_1d(self.residual).ravel()
+        k = int(np.argmax(flat))
+        st = int(np.atleast_1d(self.status).ravel()[k])
+        return (f"forward kinematics {_FK_STATUS_TEXT[st]} (sample {k}: residual "
+                f"{flat[k]:.3e} m after {int(np.atleast_1d(self.iterations).ravel()[k])} "
+                "iterations)")
+
+
+@kernel
+def _solve6(A: Array, rhs: Array, x: Array) -> bool:
+    """Gaussian elimination with partial pivoting on a 6×6 copy; False if singular."""
+    M = A.copy()
+    y = rhs.copy()
+    scale = 0.0
+    for i in range(6):
+        for j in range(6):
+            scale = max(scale, abs(M[i, j]))
+    if scale == 0.0:
+        return False
+    for c in range(6):
+        piv = c
+        best = abs(M[c, c])
+        for rr in range(c + 1, 6):
+            if abs(M[rr, c]) > best:
+                best = abs(M[rr, c])
+                piv = rr
+        if best <= 1e-13 * scale:
+            return False
+        if piv != c:
+            for j in range(6):
+                t = M[c, j]
+                M[c, j] = M[piv, j]
+                M[piv, j] = t
+            t = y[c]
+            y[c] = y[piv]
+            y[piv] = t
+        for rr in range(c + 1, 6):
+            f = M[rr, c] / M[c, c]
+            if f != 0.0:
+                for j in range(c, 6):
+                    M[rr, j] -= f * M[c, j]
+                y[rr] -= f * y[c]
+    for c in range(5, -1, -1):
+        s = y[c]
+        for j in range(c + 1, 6):
+            s -= M[c, j] * x[j]
+        x[c] = s / M[c, c]
+    return True
+
+
+@kernel
+def _fk_residual(pose: Array, b: Array, p: Array, target: Array, R: Array, r: Array,
+                 n: Array, lengths: Array, f: Array) -> float:
+    _legs(pose, b, p, R, r, n, lengths)
+    worst = 0.0
+    for i in range(6):
+        f[i] = lengths[i] - target[i]
+        worst = max(worst, abs(f[i]))
+    return worst
+
+
+@kernel
+def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
+               max_iter: int, max_step_m: float, max_step_rad: float,
+               poses: Array, iters: NDArray[np.int64], resid: Array,
+               status: NDArray[np.int64]) -> None:
+    R = np.empty((3, 3))
+    r = np.empty((6, 3))
+    n = np.empty((6, 3))
+    lengths = np.empty(6)
+    f = np.empty(6)
+    A = np.empty((6, 6))
+    step = np.empty(6)
+    trial = np.empty(6)
+    for k in range(targets.shape[0]):
+        x = poses[k]
+        x[:] = guesses[k]
+        st = 1
+        it = 0
+        ok = True
+        for j in range(6):
+            if not (math.isfinite(x[j]) and math.isfinite(targets[k, j])):
+                ok = False
+        if not ok:
+            status[k] = 3
+            iters[k] = 0
+            resid[k] = np.inf
+            continue
+        err = _fk_residual(x, b, p, targets[k], R, r, n, lengths, f)
+        while True:
+            if err <= tol:
+                st = 0
+                break
+            if it >= max_iter:
+                st = 1
+                break
+            it += 1
+            # Jacobian of l(pose) w.r.t. [x, y, z, roll, pitch, yaw]:
+            # d l / d euler = (R p_i × n_i)ᵀ E(euler), E the Euler-rate matrix.
+            _jacobian_rows(r, n, A)
+            cp, sp = math.cos(x[4]), math.sin(x[4])
+            cy, sy = math.cos(x[5]), math.sin(x[5])
+            for i in range(6):
+                w0, w1, w2 = A[i, 3], A[i, 4], A[i, 5]
+                A[i, 3] = w0 * cy * cp + w1 * sy * cp - w2 * sp
+                A[i, 4] = -w0 * sy + w1 * cy
+                A[i, 5] = w2
+            for i in range(6):
+                f[i] = -f[i]
+            if not _solve6(A, f, step):
+                st = 2
+                break
+            # Safeguard 1: cap the step so one iteration cannot jump to another
+            # assembly mode of the platform.
+            tn = math.sqrt(step[0] ** 2 + step[1] ** 2 + step[2] ** 2)
+            an = math.sqrt(step[3] ** 2 + step[4] ** 2 + step[5] ** 2)
+            scale = 1.0
+            if tn > max_step_m:
+                scale = min(scale, max_step_m / tn)
+            if an > max_step_rad:
+                scale = min(scale, max_step_rad / an)
+            # Safeguard 2: backtracking line search on the max residual.
+            accepted = False
+            for _ in range(30):
+                for j in range(6):
+                    trial[j] = x[j] + scale * step[j]
+                e_new = _fk_residual(trial, b, p, targets[k], R, r, n, lengths, f)
+                if math.isfinite(e_new) and e_new < err:
+                    accepted = True
+                    break
+                scale *= 0.5
+            if not accepted:
+                # No decrease possible in double precision: stop where we are.
+                err = _fk_residual(x, b, p, targets[k], R, r, n, lengths, f)
+                st = 0 if err <= tol else 1
+                break
+            x[:] = trial
+            err = e_new
+        iters[k] = it
+        resid[k] = err
+        status[k] = st
+
+
+def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
+                       guess: ArrayLike | None = None, *, tol: float = 1e-12,
+                       max_iter: int = 50, max_step_m: float = 0.05,
+                       max_step_rad: float = 0.25, strict: bool = False) -> FKResult:
+    """Platform pose(s) from leg lengths by safeguarded Newton–Raphson.
+
+    Parameters
+    ----------
+    design:
+        The platform (any geometry: non-symmetric, joints off a plane).
+    lengths:
+        Leg lengths [m], shape (..., 6).
+    guess:
+        Starting pose(s) [m, rad], broadcastable to (..., 6); default the
+        design's home pose.  FK converges to the assembly nearest the guess:
+        each Newton step is capped at ``max_step_m`` [m] and ``max_step_rad``
+        [rad] and backtracked until the residual decreases.
+    tol:
+        Convergence threshold on max |l_i(pose) − l_i| [m].
+    strict:
+        Raise :class:`ConvergenceError` instead of returning
+        ``converged=False``.
+
+    Returns
+    -------
+    FKResult: ``pose``, ``converged``, ``iterations``, ``residual`` [m],
+    ``distance_from_guess`` [m], ``rotation_from_guess`` [rad], ``status``.
+    A non-converged sample keeps its last iterate and says so.
+    """
+    targets, batch = _as_batch(lengths, "lengths", "[m]")
+    if not _all_finite(targets):
+        _raise_non_finite(targets, "lengths", "m")
+    if np.any(targets <= 0.0):
+        k, i = (int(v) for v in np.argwhere(targets <= 0.0)[0])
+        raise InputError(f"leg {i} length {targets[k, i]} m (sample {k}) must be > 0")
+    if not (tol > 0 and max_iter >= 1 and max_step_m > 0 and max_step_rad > 0):
+        raise InputError("tol, max_iter, max_step_m and max_step_rad must be positive")
+    g = design.home_pose if guess is None else np.asarray(guess, dtype=np.float64)
+    if g.shape[-1:] != (6,):
+        raise InputError(f"guess must have shape (..., 6), got {g.shape}")
+    guesses = np.ascontiguousarray(np.broadcast_to(g, batch + (6,)).reshape(-1, 6))
+    if not _all_finite(guesses):
+        _raise_non_finite(guesses, "guess", "")
+    n = targets.shape[0]
+    poses = np.empty((n, 6))
+    iters = np.empty(n, dtype=np.int64)
+    resid = np.empty(n)
+    status = np.empty(n, dtype=np.int64)
+    _fk_kernel(targets, guesses, design.base_joints, design.platform_joints, float(tol),
+               int(max_iter), float(max_step_m), float(max_step_rad), poses, iters, resid,
+               status)
+    converged = status == FK_CONVERGED
+    dist = np.linalg.norm(poses[:, :3] - guesses[:, :3], axis=1)
+    rot = _rotation_between(guesses[:, 3:], poses[:, 3:])
+    result = FKResult(
+        pose=poses.reshape(batch + (6,)),
+        converged=converged.reshape(batch),
+        iterations=iters.reshape(batch),
+        residual=resid.reshape(batch),
+        distance_from_guess=dist.reshape(batch),
+        rotation_from_guess=rot.reshape(batch),
+        status=status.reshape(batch),
+    )
+    if strict and not np.all(converged):
+        raise ConvergenceError(result.message() + "; give a guess closer to the true pose")
+    return result
+
+
+@kernel
+def _rotation_between_kernel(ea: Array, eb: Array, out: Array) -> None:
+    Ra = np.empty((3, 3))
+    Rb = np.empty((3, 3))
+    for k in range(ea.shape[0]):
+        _rotation(ea[k, 0], ea[k, 1], ea[k, 2], Ra)
+        _rotation(eb[k, 0], eb[k, 1], eb[k, 2], Rb)
+        # relative rotation Raᵀ Rb: angle = atan2(|skew part|, (trace - 1) / 2)
+        tr = 0.0
+        rel = np.zeros((3, 3))
+        for i in range(3):
+            for j in range(3):
+                s = 0.0
+                for m in range(3):
+                    s += Ra[m, i] * Rb[m, j]
+                rel[i, j] = s
+            tr += rel[i, i]
+        sx = rel[2, 1] - rel[1, 2]
+        sy = rel[0, 2] - rel[2, 0]
+        sz = rel[1, 0] - rel[0, 1]
+        out[k] = math.atan2(0.5 * math.sqrt(sx * sx + sy * sy + sz * sz), 0.5 * (tr - 1.0))
+
+
+def _rotation_between(ea: Array, eb: Array) -> Array:
+    out = np.empty(ea.shape[0])
+    _rotation_between_kernel(np.ascontiguousarray(ea), np.ascontiguousarray(eb), out)
+    return out

@@ -1,0 +1,8 @@
+"""Plants: the analytic model and the independent MuJoCo multibody plant.
+
+``stewart.plants.mujoco`` imports MuJoCo; import it explicitly when needed.
+"""
+
+from .base import Measurement, Plant, check_forces
+
+__all__ = ["Measurement", "Plant", "check_forces"]

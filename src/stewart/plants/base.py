@@ -1,0 +1,87 @@
+"""The plant interface: anything a controller can drive.
+
+Both the analytic model (:mod:`stewart.plants.model`) and the independent
+multibody plant (:mod:`stewart.plants.mujoco`) implement :class:`Plant`, so any
+controller runs against either unchanged.  A plant owns its actuators: it
+clips commanded forces to the design's actuator limit and reports the forces it
+actually applied.  Nothing non-finite is accepted.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .._types import Array
+from ..design import PlatformDesign
+from ..errors import InputError
+
+__all__ = ["Measurement", "Plant", "check_forces"]
+
+
+
+@dataclass(frozen=True, slots=True)
+class Measurement:
+    """What a plant reports after ``reset`` or ``step``.
+
+    Attributes
+    ----------
+    time: simulation time [s].
+    leg_lengths: leg lengths (joint-centre distances) [m], (6,).
+    leg_rates: leg length rates [m/s], (6,).
+    actuator_forces: forces the actuators applied during the last step (after
+        saturation) [N], (6,); positive extends the leg.  Zero after reset.
+    pose: platform pose ``[x, y, z, roll, pitch, yaw]`` [m, rad], (6,).
+    twist: platform twist ``[v; ω]`` in the base frame [m/s, rad/s], (6,).
+    """
+
+    time: float
+    leg_lengths: Array
+    leg_rates: Array
+    actuator_forces: Array
+    pose: Array
+    twist: Array
+
+
+def check_forces(forces: ArrayLike, limit: float, time: float) -> Array:
+    """Validate commanded forces (shape (6,), finite) and clip them to ±limit [N]."""
+    f = np.asarray(forces, dtype=np.float64)
+    if f.shape != (6,):
+        raise InputError(f"forces must have shape (6,) [N], got {f.shape}")
+    if not np.all(np.isfinite(f)):
+        leg = int(np.argmin(np.isfinite(f)))
+        raise InputError(
+            f"leg {leg} force command is {f[leg]} at t = {time:.4f} s; non-finite forces "
+            "never reach the plant (check the controller's state)"
+        )
+    return np.clip(f, -limit, limit)
+
+
+class Plant(abc.ABC):
+    """A simulated (or remote) Stewart platform.
+
+    Subclasses set :attr:`design` and :attr:`name` and implement
+    :meth:`reset` and :meth:`step`.
+    """
+
+    design: PlatformDesign
+    name: str = "plant"
+
+    @abc.abstractmethod
+    def reset(self, pose: ArrayLike | None = None,
+              twist: ArrayLike | None = None) -> Measurement:
+        """Put the platform at ``pose`` (default: the design's home pose) with
+        ``twist`` (default: at rest), time 0, and return the measurement."""
+
+    @abc.abstractmethod
+    def step(self, forces: ArrayLike, dt: float) -> Measurement:
+        """Apply leg ``forces`` [N] (clipped to the actuator limit) for ``dt`` [s],
+        zero-order hold, and return the measurement at the end of the step."""
+
+    @property
+    @abc.abstractmethod
+    def time(self) -> float:
+        """Current simulation time [s]."""

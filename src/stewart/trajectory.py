@@ -1,0 +1,288 @@
+"""Reference sources: where desired poses come from.
+
+A reference gives, at time ``t`` [s], the desired pose ``[x, y, z, roll,
+pitch, yaw]`` [m, rad], its twist ``[v; ω]`` [m/s, rad/s] and the twist's
+derivative ``[v̇; ω̇]`` [m/s^2, rad/s^2], all in the base frame (the
+conventions of :mod:`stewart.kinematics`).  Sources:
+
+* :class:`PaperTrajectory` — the paper's eqs. (33)–(34): ``roll = π/6 sin 2t``,
+  ``Z = 0.05 sin 2t + 0.3``, all else zero;
+* :class:`RampedReference` — blends from a rest pose into another reference
+  over ``ramp_time`` (DESIGN §5: a plant at rest must not be asked to jump onto
+  a moving reference);
+* :class:`TabulatedReference` — samples from a file (CSV written by
+  ``stewart record``), interpolated by a C² cubic spline.
+
+The live sensor stream is :mod:`stewart.sensors.reference`.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._types import Array
+from .errors import InputError
+from .rotations import omega_dot_from_euler, omega_from_euler_rates
+
+__all__ = [
+    "ReferenceSample",
+    "Reference",
+    "EulerReference",
+    "PaperTrajectory",
+    "RampedReference",
+    "TabulatedReference",
+    "paper_reference",
+    "smootherstep",
+    "twist_from_pose_derivatives",
+    "POSE_COLUMNS",
+]
+
+
+#: Column names of a pose in files (units in the names).
+POSE_COLUMNS = ("x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad")
+
+
+@dataclass(frozen=True, slots=True)
+class ReferenceSample:
+    """Desired state at one or many instants.
+
+    Attributes
+    ----------
+    pose: ``[x, y, z, roll, pitch, yaw]`` [m, rad], (..., 6).
+    twist: ``[v; ω]`` base frame [m/s, rad/s], (..., 6).
+    twist_dot: ``[v̇; ω̇]`` base frame [m/s^2, rad/s^2], (..., 6).
+    """
+
+    pose: Array
+    twist: Array
+    twist_dot: Array
+
+
+class Reference(Protocol):
+    """Anything that yields a :class:`ReferenceSample` for a time ``t`` [s]."""
+
+    def sample(self, t: ArrayLike) -> ReferenceSample:
+        """Desired pose, twist and twist derivative at time(s) ``t`` [s]."""
+        ...
+
+
+def twist_from_pose_derivatives(pose: Array, pose_dot: Array, pose_ddot: Array
+                                ) -> tuple[Array, Array]:
+    """Base-frame twist and its derivative from Euler-pose derivatives.
+
+    ``pose_dot = [ẋ, ẏ, ż, φ̇, θ̇, ψ̇]``; ``ω = E(euler) · euler_rates``.
+    """
+    twist = np.concatenate([pose_dot[..., :3],
+                            omega_from_euler_rates(pose[..., 3:], pose_dot[..., 3:])], axis=-1)
+    twist_dot = np.concatenate(
+        [pose_ddot[..., :3],
+         omega_dot_from_euler(pose[..., 3:], pose_dot[..., 3:], pose_ddot[..., 3:])], axis=-1)
+    return twist, twist_dot
+
+
+class EulerReference:
+    """Base class for references defined by a pose curve in Euler coordinates.
+
+    Subclasses implement :meth:`pose_derivatives` returning the pose and its
+    first two time derivatives (Euler rates, not ω); :meth:`sample` converts.
+    """
+
+    def pose_derivatives(self, t: Array) -> tuple[Array, Array, Array]:  # pragma: no cover
+        raise NotImplementedError
+
+    def sample(self, t: ArrayLike) -> ReferenceSample:
+        tt = np.asarray(t, dtype=np.float64)
+        if not np.all(np.isfinite(tt)):
+            raise InputError(f"reference time must be finite, got {tt}")
+        pose, d1, d2 = self.pose_derivatives(tt)
+        twist, twist_dot = twist_from_pose_derivatives(pose, d1, d2)
+        return ReferenceSample(pose=pose, twist=twist, twist_dot=twist_dot)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PaperTrajectory(EulerReference):
+    """The paper's eqs. (33)–(34).
+
+    ``roll(t) = roll_amplitude · sin(ω t)``, ``z(t) = z_mean + z_amplitude ·
+    sin(ω t)``, other coordinates zero.
+
+    Attributes
+    ----------
+    roll_amplitude: [rad], default π/6.
+    z_amplitude: [m], default 0.05.
+    z_mean: [m], default 0.3 (relative to the base datum; DESIGN §4).
+    angular_frequency: ω [rad/s], default 2.
+    """
+
+    roll_amplitude: float = math.pi / 6
+    z_amplitude: float = 0.05
+    z_mean: float = 0.3
+    angular_frequency: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("roll_amplitude", "z_amplitude", "z_mean", "angular_frequency"):
+            if not math.isfinite(getattr(self, name)):
+                raise InputError(f"PaperTrajectory.{name} must be finite")
+
+    def pose_derivatives(self, t: Array) -> tuple[Array, Array, Array]:
+        w = self.angular_frequency
+        s, c = np.sin(w * t), np.cos(w * t)
+        pose = np.zeros(t.shape + (6,))
+        d1 = np.zeros_like(pose)
+        d2 = np.zeros_like(pose)
+        pose[..., 2] = self.z_mean + self.z_amplitude * s
+        pose[..., 3] = self.roll_amplitude * s
+        d1[..., 2] = self.z_amplitude * w * c
+        d1[..., 3] = self.roll_amplitude * w * c
+        d2[..., 2] = -self.z_amplitude * w * w * s
+        d2[..., 3] = -self.roll_amplitude * w * w * s
+        return pose, d1, d2
+
+
+def smootherstep(x: ArrayLike) -> tuple[Array, Array, Array]:
+    """Quintic ramp ``6x⁵ − 15x⁴ + 10x³`` on [0, 1] and its two derivatives.
+
+    Quintic (not the cubic smoothstep) so the blended reference is C²: the
+    computed-torque baseline feeds forward the reference acceleration, which a
+    cubic ramp would make jump at both ends.
+    """
+    u = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
+    inside = (np.asarray(x) > 0.0) & (np.asarray(x) < 1.0)
+    s = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
+    ds = np.where(inside, 30.0 * u * u * (1.0 - u) ** 2, 0.0)
+    dds = np.where(inside, 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u), 0.0)
+    return s, ds, dds
+
+
+@dataclass(frozen=True, kw_only=True)
+class RampedReference(EulerReference):
+    """``start + s(t / T) · (inner(t) − start)`` with the quintic ramp ``s``.
+
+    After ``ramp_time`` [s] it equals ``inner`` exactly (DESIGN §5).
+
+    Attributes
+    ----------
+    inner: the reference to blend into (an :class:`EulerReference`).
+    start: the rest pose [m, rad], (6,).
+    ramp_time: T [s], > 0.
+    """
+
+    inner: EulerReference
+    start: Array = field(default_factory=lambda: np.array([0.0, 0.0, 0.3, 0.0, 0.0, 0.0]))
+    ramp_time: float = 0.5
+
+    def __post_init__(self) -> None:
+        start = np.asarray(self.start, dtype=np.float64)
+        if start.shape != (6,) or not np.all(np.isfinite(start)):
+            raise InputError(f"RampedReference.start must be a finite (6,) pose, got {start}")
+        if not (math.isfinite(self.ramp_time) and self.ramp_time > 0.0):
+            raise InputError(f"ramp_time must be > 0 s, got {self.ramp_time}")
+        object.__setattr__(self, "start", start)
+
+    def pose_derivatives(self, t: Array) -> tuple[Array, Array, Array]:
+        p, d1, d2 = self.inner.pose_derivatives(t)
+        T = self.ramp_time
+        s, ds, dds = smootherstep(t / T)
+        s, ds, dds = s[..., None], ds[..., None] / T, dds[..., None] / T ** 2
+        delta = p - self.start
+        pose = self.start + s * delta
+        vel = ds * delta + s * d1
+        acc = dds * delta + 2.0 * ds * d1 + s * d2
+        return pose, vel, acc
+
+
+def paper_reference(design_home: ArrayLike | None = None, ramp_time: float = 0.5
+                    ) -> RampedReference:
+    """The paper's experiment reference: eqs. (33)–(34) ramped in from home."""
+    home = np.array([0.0, 0.0, 0.3, 0.0, 0.0, 0.0]) if design_home is None \
+        else np.asarray(design_home, float)
+    return RampedReference(inner=PaperTrajectory(), start=home, ramp_time=ramp_time)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TabulatedReference(EulerReference):
+    """A pose table interpolated by a C² cubic spline (natural ends).
+
+    Attributes
+    ----------
+    times: strictly increasing sample times [s], (N,), N ≥ 4.
+    poses: poses [m, rad], (N, 6).
+    hold_after_end: beyond the last sample, hold the last pose at rest.
+    """
+
+    times: Array
+    poses: Array
+    hold_after_end: bool = True
+
+    def __post_init__(self) -> None:
+        from scipy.interpolate import CubicSpline
+
+        t = np.asarray(self.times, dtype=np.float64)
+        p = np.asarray(self.poses, dtype=np.float64)
+        if t.ndim != 1 or t.size < 4 or p.shape != (t.size, 6):
+            raise InputError(
+                f"a tabulated reference needs N >= 4 times (N,) and poses (N, 6), got "
+                f"{t.shape} and {p.shape}"
+            )
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(p))):
+            raise InputError("tabulated reference contains non-finite values")
+        if np.any(np.diff(t) <= 0):
+            k = int(np.argmin(np.diff(t)))
+            raise InputError(
+                f"reference times must increase strictly: row {k + 1} t = {t[k + 1]} s "
+                f"follows t = {t[k]} s"
+            )
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "poses", p)
+        object.__setattr__(self, "_spline", CubicSpline(t, p, axis=0, bc_type="natural"))
+
+    @property
+    def duration(self) -> float:
+        """Last sample time [s]."""
+        return float(self.times[-1])
+
+    def pose_derivatives(self, t: Array) -> tuple[Array, Array, Array]:
+        spline = self._spline  # type: ignore[attr-defined]
+        tc = np.clip(t, self.times[0], self.times[-1])
+        pose = spline(tc)
+        d1 = spline(tc, 1)
+        d2 = spline(tc, 2)
+        if self.hold_after_end:
+            outside = (t > self.times[-1]) | (t < self.times[0])
+            d1 = np.where(outside[..., None], 0.0, d1)
+            d2 = np.where(outside[..., None], 0.0, d2)
+        return pose, d1, d2
+
+    @classmethod
+    def from_csv(cls, path: str | Path) -> TabulatedReference:
+        """Read a CSV with a ``t_s`` column and the pose columns of
+        :data:`POSE_COLUMNS` (missing pose columns are zero, except ``z_m``).
+        Lines starting with ``#`` are comments."""
+        src = Path(path)
+        try:
+            with src.open(newline="", encoding="utf-8") as fh:
+                rows = [line for line in fh if not line.lstrip().startswith("#")]
+        except FileNotFoundError as exc:
+            raise InputError(f"reference file {src} does not exist") from exc
+        reader = csv.DictReader(rows)
+        if reader.fieldnames is None or "t_s" not in reader.fieldnames:
+            raise InputError(f"reference file {src} needs a header with a 't_s' column")
+        if "z_m" not in reader.fieldnames:
+            raise InputError(f"reference file {src} needs a 'z_m' column (height in m)")
+        times, poses = [], []
+        for lineno, row in enumerate(reader, start=2):
+            try:
+                times.append(float(row["t_s"]))
+                poses.append([float(row[c]) if c in row and row[c] not in (None, "") else 0.0
+                              for c in POSE_COLUMNS])
+            except ValueError as exc:
+                raise InputError(f"{src} row {lineno}: {exc}") from exc
+        return cls(times=np.asarray(times), poses=np.asarray(poses))
+
