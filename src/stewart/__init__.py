@@ -15,6 +15,7 @@ from .design import (
     paper_design,
     save_design,
 )
+from .dynamics import bias, forward_dynamics, inverse_dynamics, mass_matrix
 from .errors import StewartError
 from .kinematics import (
     FKResult,
@@ -35,6 +36,10 @@ __all__ = [
     "PlatformDesign",
     "RigidBody",
     "StewartError",
+    "bias",
+    "forward_dynamics",
+    "inverse_dynamics",
+    "mass_matrix",
     "forward_kinematics",
     "inverse_jacobian",
     "inverse_kinematics",

@@ -1,0 +1,913 @@
+"""Newton–Euler dynamics of the 6-UPS platform with two-part legs (paper §II).
+
+The model (derived term by term in docs/derivations.md, Part A):
+
+* six legs, each a **lower part** (body frame origin at the base joint ``b_i``)
+  and an **upper part** (origin at the platform joint, sliding along the leg);
+  both share the leg's orientation ``R_leg = F_i Rx(α) Ry(β)``, where ``F_i``
+  is ``design.leg_frames[i]`` and ``(α, β)`` are the universal joint's hinge
+  angles (first about the leg frame's x, then about the rotated y);
+* the leg's angular velocity is ``ω_leg = α̇ a₁ + β̇ a₂`` (``a₁ = F_i e_x``,
+  ``a₂ = F_i Rx(α) e_y``) — it includes the spin ``α̇ sin β`` about the leg
+  axis that the universal joint imposes (DESIGN §7);
+* the platform: mass, COM (possibly away from the platform origin) and
+  inertia; gravity ``design.gravity``; an external wrench ``W = [f; m]`` (base
+  frame, moment about the platform origin);
+* viscous friction: ``−Cp l̇`` on the slide, ``−Cu α̇`` and ``−Cu β̇`` as
+  generalised forces of the two base hinges (exactly MuJoCo's hinge damping),
+  ``∓Cs (ω_leg − ω_p)`` as equal and opposite torques on the upper part and
+  the platform.
+
+Conventions (DESIGN §2–3): pose ``[x, y, z, roll, pitch, yaw]`` [m, rad];
+twist ``[v; ω]`` of the platform origin in the base frame [m/s, rad/s];
+``twist_dot = [v̇; ω̇]`` [m/s², rad/s²]; forces [N], positive extends.
+
+Task-space form (the paper's eq. 6 with its transpose restored)::
+
+    M(pose) · twist_dot + η(pose, twist) = (J⁻¹)ᵀ F + W
+
+``M`` [kg, kg m, kg m²] is symmetric positive definite; ``η`` [N, N m] holds
+gravity, the velocity (Coriolis, centripetal, gyroscopic) terms and friction.
+
+All per-sample work runs in numba kernels (DESIGN §9), one implementation each;
+the public functions validate their inputs (shape, finiteness) and broadcast
+over leading batch dimensions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._jit import kernel
+from ._types import Array
+from .design import PlatformDesign
+from .errors import InputError, SingularityError
+from .kinematics import _as_batch, _raise_non_finite, _rotation, _solve6
+
+__all__ = [
+    "inverse_dynamics",
+    "trajectory_leg_forces",
+    "mass_matrix",
+    "bias",
+    "task_space_dynamics",
+    "forward_dynamics",
+    "kinetic_energy",
+    "potential_energy",
+    "friction_power",
+    "universal_joint_state",
+    "leg_motion",
+    "LegMotion",
+    "TaskSpaceDynamics",
+    "DynamicsParameters",
+    "dynamics_parameters",
+]
+
+#: |cos β| of a universal joint below this is its singularity (the leg lies
+#: along the first hinge axis, 90° from home): the hinge rates are undefined.
+UJOINT_SINGULAR_COS = 1e-9
+
+
+# ====================================================================== parameters
+
+@dataclass(frozen=True)
+class DynamicsParameters:
+    """Contiguous arrays the kernels take (built once per design, see
+    :func:`dynamics_parameters`).
+
+    Attributes
+    ----------
+    base_joints: ``b_i`` [m], (6, 3).
+    platform_joints: ``p_i`` in {P} [m], (6, 3).
+    leg_frames: ``F_i`` (home leg frames, columns = axes in {B}), (6, 3, 3).
+    masses: lower part, upper part, platform [kg], (3,).
+    coms: their COMs in their own frames [m], (3, 3).
+    inertias: their inertias about the COM in their own frames [kg m²], (3, 3, 3).
+    gravity: [m/s²], (3,).
+    friction: ``[Cp, Cu, Cs]`` [N s/m, N m s/rad, N m s/rad], (3,).
+    """
+
+    base_joints: Array
+    platform_joints: Array
+    leg_frames: Array
+    masses: Array
+    coms: Array
+    inertias: Array
+    gravity: Array
+    friction: Array
+
+
+def dynamics_parameters(design: PlatformDesign) -> DynamicsParameters:
+    """Pack a design's mass properties, geometry and friction for the kernels."""
+    cached = _PARAM_CACHE.get(id(design))
+    if cached is not None and cached[0] is design:
+        return cached[1]
+    bodies = (design.lower_leg, design.upper_leg, design.platform)
+    params = DynamicsParameters(
+        base_joints=np.ascontiguousarray(design.base_joints, dtype=np.float64),
+        platform_joints=np.ascontiguousarray(design.platform_joints, dtype=np.float64),
+        leg_frames=np.ascontiguousarray(design.leg_frames, dtype=np.float64),
+        masses=np.array([b.mass for b in bodies], dtype=np.float64),
+        coms=np.ascontiguousarray(np.stack([b.com for b in bodies]), dtype=np.float64),
+        inertias=np.ascontiguousarray(np.stack([b.inertia for b in bodies]), dtype=np.float64),
+        gravity=np.ascontiguousarray(design.gravity, dtype=np.float64),
+        friction=np.array([design.friction.prismatic, design.friction.base_joint,
+                           design.friction.platform_joint], dtype=np.float64),
+    )
+    # Designs are frozen, so the packed arrays stay valid; keep a few (keyed by
+    # identity, holding the design so the id cannot be reused while cached).
+    if len(_PARAM_CACHE) > 32:
+        _PARAM_CACHE.clear()
+    _PARAM_CACHE[id(design)] = (design, params)
+    return params
+
+
+_PARAM_CACHE: dict[int, tuple[PlatformDesign, DynamicsParameters]] = {}
+
+
+# ====================================================================== kernels
+
+@kernel
+def _leg_motion(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: Array, w: Array,
+                a: Array, wd: Array, r: Array, n: Array, u: Array, nd: Array, acc: Array,
+                wl: Array, wld: Array, a1: Array, a2: Array, Rl: Array, q: Array,
+                qd: Array, qdd: Array, sc: Array) -> bool:
+    """Exact kinematics of leg i for one platform state (outputs in place).
+
+    r = R p_i; n, ṅ; tip velocity u and acceleration acc; hinge angles q = (α, β),
+    rates qd, accelerations qdd; hinge axes a1, a2 (base frame); leg frame Rl;
+    leg angular velocity wl and acceleration wld; sc = [l, l̇, l̈, cos β].
+    Returns False at a universal-joint singularity (cos β ≈ 0) or l = 0.
+    """
+    for k in range(3):
+        r[k] = R[k, 0] * pi[0] + R[k, 1] * pi[1] + R[k, 2] * pi[2]
+    sq = 0.0
+    for k in range(3):
+        n[k] = x[k] + r[k] - bi[k]
+        sq += n[k] * n[k]
+    length = math.sqrt(sq)
+    if not length > 0.0:
+        return False
+    for k in range(3):
+        n[k] /= length
+    # tip (platform joint) velocity u = v + ω × r
+    u[0] = v[0] + w[1] * r[2] - w[2] * r[1]
+    u[1] = v[1] + w[2] * r[0] - w[0] * r[2]
+    u[2] = v[2] + w[0] * r[1] - w[1] * r[0]
+    ld = n[0] * u[0] + n[1] * u[1] + n[2] * u[2]
+    for k in range(3):
+        nd[k] = (u[k] - ld * n[k]) / length
+    # tip acceleration v̇ + ω̇ × r + ω × (ω × r)
+    c0 = w[1] * r[2] - w[2] * r[1]
+    c1 = w[2] * r[0] - w[0] * r[2]
+    c2 = w[0] * r[1] - w[1] * r[0]
+    acc[0] = a[0] + wd[1] * r[2] - wd[2] * r[1] + w[1] * c2 - w[2] * c1
+    acc[1] = a[1] + wd[2] * r[0] - wd[0] * r[2] + w[2] * c0 - w[0] * c2
+    acc[2] = a[2] + wd[0] * r[1] - wd[1] * r[0] + w[0] * c1 - w[1] * c0
+    uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    ldd = n[0] * acc[0] + n[1] * acc[1] + n[2] * acc[2] + (uu - ld * ld) / length
+    # n̈ from L̈ = l̈ n + 2 l̇ ṅ + l n̈
+    ndd0 = (acc[0] - ldd * n[0] - 2.0 * ld * nd[0]) / length
+    ndd1 = (acc[1] - ldd * n[1] - 2.0 * ld * nd[1]) / length
+    ndd2 = (acc[2] - ldd * n[2] - 2.0 * ld * nd[2]) / length
+    # direction in the home leg frame: d = Fᵀ n = (sβ, −sα cβ, cα cβ)
+    d0 = F[0, 0] * n[0] + F[1, 0] * n[1] + F[2, 0] * n[2]
+    d1 = F[0, 1] * n[0] + F[1, 1] * n[1] + F[2, 1] * n[2]
+    d2 = F[0, 2] * n[0] + F[1, 2] * n[1] + F[2, 2] * n[2]
+    e0 = F[0, 0] * nd[0] + F[1, 0] * nd[1] + F[2, 0] * nd[2]
+    e1 = F[0, 1] * nd[0] + F[1, 1] * nd[1] + F[2, 1] * nd[2]
+    e2 = F[0, 2] * nd[0] + F[1, 2] * nd[1] + F[2, 2] * nd[2]
+    f0 = F[0, 0] * ndd0 + F[1, 0] * ndd1 + F[2, 0] * ndd2
+    f1 = F[0, 1] * ndd0 + F[1, 1] * ndd1 + F[2, 1] * ndd2
+    f2 = F[0, 2] * ndd0 + F[1, 2] * ndd1 + F[2, 2] * ndd2
+    cb = math.sqrt(d1 * d1 + d2 * d2)
+    if cb < 1e-9:
+        return False
+    sb = d0
+    ca = d2 / cb
+    sa = -d1 / cb
+    q[0] = math.atan2(sa, ca)
+    q[1] = math.atan2(sb, cb)
+    # rates and accelerations by differentiating d(α, β) (docs/derivations.md A.2)
+    bd = e0 / cb
+    ad = (-e1 * ca - e2 * sa) / cb
+    qd[0] = ad
+    qd[1] = bd
+    qdd[1] = (f0 + sb * bd * bd) / cb
+    qdd[0] = (-f1 * ca - f2 * sa + 2.0 * sb * ad * bd) / cb
+    # hinge axes in {B}: a1 = F e_x (fixed), a2 = F (0, cα, sα), a1 × a2 = F (0, −sα, cα)
+    for k in range(3):
+        a1[k] = F[k, 0]
+        a2[k] = ca * F[k, 1] + sa * F[k, 2]
+        a12 = -sa * F[k, 1] + ca * F[k, 2]
+        wl[k] = ad * a1[k] + bd * a2[k]
+        wld[k] = qdd[0] * a1[k] + qdd[1] * a2[k] + ad * bd * a12
+    # leg frame Rl = F Rx(α) Ry(β)
+    A00, A01, A02 = cb, 0.0, sb
+    A10, A11, A12 = sa * sb, ca, -sa * cb
+    A20, A21, A22 = -ca * sb, sa, ca * cb
+    for k in range(3):
+        Rl[k, 0] = F[k, 0] * A00 + F[k, 1] * A10 + F[k, 2] * A20
+        Rl[k, 1] = F[k, 0] * A01 + F[k, 1] * A11 + F[k, 2] * A21
+        Rl[k, 2] = F[k, 0] * A02 + F[k, 1] * A12 + F[k, 2] * A22
+    sc[0] = length
+    sc[1] = ld
+    sc[2] = ldd
+    sc[3] = cb
+    return True
+
+
+@kernel
+def _rotate(Rl: Array, c: Array, out: Array) -> None:
+    for k in range(3):
+        out[k] = Rl[k, 0] * c[0] + Rl[k, 1] * c[1] + Rl[k, 2] * c[2]
+
+
+@kernel
+def _world_inertia(Rl: Array, inertia: Array, out: Array) -> None:
+    """out = Rl · inertia · Rlᵀ."""
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                for m in range(3):
+                    s += Rl[i, k] * inertia[k, m] * Rl[j, m]
+            out[i, j] = s
+
+
+@kernel
+def _cross_into(a: Array, b: Array, out: Array) -> None:
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@kernel
+def _body_accel(w: Array, wd: Array, rho: Array, base: Array, out: Array) -> None:
+    """out = base + ω̇ × ρ + ω × (ω × ρ)."""
+    c0 = w[1] * rho[2] - w[2] * rho[1]
+    c1 = w[2] * rho[0] - w[0] * rho[2]
+    c2 = w[0] * rho[1] - w[1] * rho[0]
+    out[0] = base[0] + wd[1] * rho[2] - wd[2] * rho[1] + w[1] * c2 - w[2] * c1
+    out[1] = base[1] + wd[2] * rho[0] - wd[0] * rho[2] + w[2] * c0 - w[0] * c2
+    out[2] = base[2] + wd[0] * rho[1] - wd[1] * rho[0] + w[0] * c1 - w[1] * c0
+
+
+@kernel
+def _euler_terms(Ic: Array, w: Array, wd: Array, out: Array) -> None:
+    """out += Ic ω̇ + ω × (Ic ω) (Ic in the base frame, about the COM)."""
+    h0 = Ic[0, 0] * w[0] + Ic[0, 1] * w[1] + Ic[0, 2] * w[2]
+    h1 = Ic[1, 0] * w[0] + Ic[1, 1] * w[1] + Ic[1, 2] * w[2]
+    h2 = Ic[2, 0] * w[0] + Ic[2, 1] * w[1] + Ic[2, 2] * w[2]
+    out[0] += Ic[0, 0] * wd[0] + Ic[0, 1] * wd[1] + Ic[0, 2] * wd[2] + w[1] * h2 - w[2] * h1
+    out[1] += Ic[1, 0] * wd[0] + Ic[1, 1] * wd[1] + Ic[1, 2] * wd[2] + w[2] * h0 - w[0] * h2
+    out[2] += Ic[2, 0] * wd[0] + Ic[2, 1] * wd[1] + Ic[2, 2] * wd[2] + w[0] * h1 - w[1] * h0
+
+
+@kernel
+def _task_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: Array,
+                 p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
+                 grav: Array, fric: Array, Jinv: Array, out: Array, ws: Array, ws4: Array,
+                 ws33: Array) -> bool:
+    """out = M(pose) twist_dot + η(pose, twist) for one platform state, and the
+    rows of J⁻¹ (eq. 7) into Jinv.  Gravity and friction are whatever ``grav``
+    and ``fric`` hold (zeros switch them off).  False at a singular leg.
+
+    Derivation (docs/derivations.md A.3–A.5): per leg, the whole leg's moment
+    about the base joint projected on the two hinge axes gives the tip force's
+    components normal to the leg; the upper part's force balance along the leg
+    gives the axial one; the platform's Newton–Euler equations then collect
+    ``(J⁻¹)ᵀ F + W``.
+    """
+    # views into one scratch block: no allocation per call (the kernel runs
+    # 7 times per forward-dynamics evaluation)
+    r = ws[0]
+    n = ws[1]
+    u = ws[2]
+    nd = ws[3]
+    acc = ws[4]
+    wl = ws[5]
+    wld = ws[6]
+    a1 = ws[7]
+    a2 = ws[8]
+    rho_d = ws[9]
+    rho_cu = ws[10]
+    acc_d = ws[11]
+    acc_u = ws[12]
+    Mb = ws[13]
+    tmp = ws[14]
+    zero3 = ws[15]
+    q = ws[16, :2]
+    qd = ws[17, :2]
+    qdd = ws[18, :2]
+    sc = ws4[0]
+    Rl = ws33[0]
+    Iw = ws33[1]
+    zero3[:] = 0.0
+    md, mu, mp = masses[0], masses[1], masses[2]
+    Cp, Cu, Cs = fric[0], fric[1], fric[2]
+    for k in range(6):
+        out[k] = 0.0
+    for i in range(6):
+        if not _leg_motion(b[i], F[i], p[i], x, R, v, w, a, wd, r, n, u, nd, acc, wl, wld,
+                           a1, a2, Rl, q, qd, qdd, sc):
+            return False
+        length = sc[0]
+        ld = sc[1]
+        cb = sc[3]
+        Jinv[i, 0] = n[0]
+        Jinv[i, 1] = n[1]
+        Jinv[i, 2] = n[2]
+        Jinv[i, 3] = r[1] * n[2] - r[2] * n[1]
+        Jinv[i, 4] = r[2] * n[0] - r[0] * n[2]
+        Jinv[i, 5] = r[0] * n[1] - r[1] * n[0]
+        # lower part: COM at ρ_d = Rl c_d from the (fixed) base joint
+        _rotate(Rl, coms[0], rho_d)
+        _body_accel(wl, wld, rho_d, zero3, acc_d)
+        # upper part: COM at l n + Rl c_u; its origin moves with the tip
+        _rotate(Rl, coms[1], rho_cu)
+        _body_accel(wl, wld, rho_cu, acc, acc_u)
+        # whole-leg moment about the base joint: Σ ρ × m (a − g) + I ω̇ + ω × I ω
+        for k in range(3):
+            tmp[k] = md * (acc_d[k] - grav[k])
+        _cross_into(rho_d, tmp, Mb)
+        for k in range(3):
+            tmp[k] = mu * (acc_u[k] - grav[k])
+        rx = length * n[0] + rho_cu[0]
+        ry = length * n[1] + rho_cu[1]
+        rz = length * n[2] + rho_cu[2]
+        Mb[0] += ry * tmp[2] - rz * tmp[1]
+        Mb[1] += rz * tmp[0] - rx * tmp[2]
+        Mb[2] += rx * tmp[1] - ry * tmp[0]
+        s_axial = n[0] * tmp[0] + n[1] * tmp[1] + n[2] * tmp[2] + Cp * ld
+        _world_inertia(Rl, inertias[0], Iw)
+        _euler_terms(Iw, wl, wld, Mb)
+        _world_inertia(Rl, inertias[1], Iw)
+        _euler_terms(Iw, wl, wld, Mb)
+        # torque of the platform joint's friction on the leg: τ_s = −Cs (ω_leg − ω_p)
+        ts0 = -Cs * (wl[0] - w[0])
+        ts1 = -Cs * (wl[1] - w[1])
+        ts2 = -Cs * (wl[2] - w[2])
+        # hinge equations: a_k · (l n × f) = a_k · (M_b − τ_s) + Cu q̇_k
+        rhs1 = (a1[0] * (Mb[0] - ts0) + a1[1] * (Mb[1] - ts1) + a1[2] * (Mb[2] - ts2)
+                + Cu * qd[0])
+        rhs2 = (a2[0] * (Mb[0] - ts0) + a2[1] * (Mb[1] - ts1) + a2[2] * (Mb[2] - ts2)
+                + Cu * qd[1])
+        # normal part of the tip force, g = y1 (a1 × n) + y2 (a2 × n): the basis
+        # is orthogonal with |a1 × n| = cos β, |a2 × n| = 1
+        y1 = rhs1 / (length * cb * cb)
+        y2 = rhs2 / length
+        _cross_into(a1, n, tmp)
+        g0 = y1 * tmp[0]
+        g1 = y1 * tmp[1]
+        g2 = y1 * tmp[2]
+        _cross_into(a2, n, tmp)
+        g0 += y2 * tmp[0]
+        g1 += y2 * tmp[1]
+        g2 += y2 * tmp[2]
+        # φ = s n + g: the force the platform must supply at joint i when F = 0
+        ph0 = s_axial * n[0] + g0
+        ph1 = s_axial * n[1] + g1
+        ph2 = s_axial * n[2] + g2
+        out[0] += ph0
+        out[1] += ph1
+        out[2] += ph2
+        out[3] += r[1] * ph2 - r[2] * ph1 + ts0
+        out[4] += r[2] * ph0 - r[0] * ph2 + ts1
+        out[5] += r[0] * ph1 - r[1] * ph0 + ts2
+    # platform: m_p (a_c − g) and ρ_p × m_p (a_c − g) + I_p ω̇ + ω × I_p ω about the origin
+    _rotate(R, coms[2], rho_d)
+    _body_accel(w, wd, rho_d, a, acc_d)
+    for k in range(3):
+        tmp[k] = mp * (acc_d[k] - grav[k])
+        out[k] += tmp[k]
+    _cross_into(rho_d, tmp, Mb)
+    _world_inertia(R, inertias[2], Iw)
+    _euler_terms(Iw, w, wd, Mb)
+    for k in range(3):
+        out[3 + k] += Mb[k]
+    return True
+
+
+@kernel
+def _scratch() -> tuple[Array, Array, Array, Array]:
+    """Work arrays for :func:`_task_wrench` and :func:`_task_space_one`."""
+    return np.zeros((20, 3)), np.zeros((1, 4)), np.zeros((2, 3, 3)), np.zeros((4, 6))
+
+
+@kernel
+def _task_space_one(x: Array, R: Array, twist: Array, b: Array, p: Array, F: Array,
+                    masses: Array, coms: Array, inertias: Array, grav: Array, fric: Array,
+                    M: Array, eta: Array, Jinv: Array, ws: Array, ws4: Array, ws33: Array,
+                    ws6: Array) -> bool:
+    """M (6×6), η (6) and J⁻¹ at one state (M from unit accelerations at rest,
+    without gravity or friction: the acceleration terms are exactly linear)."""
+    e = ws6[0]
+    col = ws6[1]
+    zero3 = ws6[2, :3]
+    zero3[:] = 0.0
+    for j in range(6):
+        e[:] = 0.0
+        e[j] = 1.0
+        if not _task_wrench(x, R, zero3, zero3, e[:3], e[3:], b, p, F, masses, coms,
+                            inertias, zero3, zero3, Jinv, col, ws, ws4, ws33):
+            return False
+        for i in range(6):
+            M[i, j] = col[i]
+    return _task_wrench(x, R, twist[:3], twist[3:], zero3, zero3, b, p, F, masses, coms,
+                        inertias, grav, fric, Jinv, eta, ws, ws4, ws33)
+
+
+@kernel
+def _forward_one(x: Array, R: Array, twist: Array, forces: Array, wrench: Array, b: Array,
+                 p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
+                 grav: Array, fric: Array, out: Array, M: Array, Jinv: Array, ws: Array,
+                 ws4: Array, ws33: Array, ws6: Array) -> bool:
+    """twist_dot = M⁻¹ ((J⁻¹)ᵀ F + W − η) at one state (M, Jinv: 6×6 work arrays)."""
+    eta = ws6[3]
+    rhs = ws6[1]  # free again once M is built
+    if not _task_space_one(x, R, twist, b, p, F, masses, coms, inertias, grav, fric, M, eta,
+                           Jinv, ws, ws4, ws33, ws6):
+        return False
+    for j in range(6):
+        s = wrench[j] - eta[j]
+        for i in range(6):
+            s += Jinv[i, j] * forces[i]
+        rhs[j] = s
+    return _solve6(M, rhs, out)
+
+
+#: Modes of :func:`_batch_kernel`.
+_INVERSE, _TASK_SPACE, _FORWARD = 0, 1, 2
+
+
+@kernel
+def _batch_kernel(mode: int, pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Array,
+                  p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
+                  grav: Array, fric: Array, out: Array, Ms: Array, Jinvs: Array) -> int:
+    """The three batch entry points in one kernel (one compilation of the
+    Newton–Euler core instead of three):
+
+    * ``_INVERSE``: X = twist_dot, out = F solving (J⁻¹)ᵀ F = M ẍ + η − W;
+    * ``_TASK_SPACE``: out = η, Ms = M, Jinvs = J⁻¹ (X, wr unused);
+    * ``_FORWARD``: X = forces, out = M⁻¹ ((J⁻¹)ᵀ F + W − η).
+
+    Returns −1 on success or the first sample that is singular.
+    """
+    Jinv = np.empty((6, 6))
+    JT = np.empty((6, 6))
+    M = np.empty((6, 6))
+    rhs = np.empty(6)
+    sol = np.empty(6)
+    ws, ws4, ws33, ws6 = _scratch()
+    for k in range(pos.shape[0]):
+        if mode == _INVERSE:
+            if not _task_wrench(pos[k], Rs[k], tw[k, :3], tw[k, 3:], X[k, :3], X[k, 3:], b,
+                                p, F, masses, coms, inertias, grav, fric, Jinv, rhs, ws, ws4,
+                                ws33):
+                return k
+            for i in range(6):
+                rhs[i] -= wr[k, i]
+                for j in range(6):
+                    JT[i, j] = Jinv[j, i]
+            if not _solve6(JT, rhs, sol):
+                return k
+            for i in range(6):
+                out[k, i] = sol[i]
+        elif mode == _TASK_SPACE:
+            if not _task_space_one(pos[k], Rs[k], tw[k], b, p, F, masses, coms, inertias, grav,
+                                   fric, Ms[k], out[k], Jinvs[k], ws, ws4, ws33, ws6):
+                return k
+        else:
+            if not _forward_one(pos[k], Rs[k], tw[k], X[k], wr[k], b, p, F, masses, coms,
+                                inertias, grav, fric, out[k], M, Jinv, ws, ws4, ws33, ws6):
+                return k
+    return -1
+
+
+@kernel
+def _energy_kernel(pos: Array, Rs: Array, tw: Array, b: Array, p: Array, F: Array,
+                   masses: Array, coms: Array, inertias: Array, grav: Array, fric: Array,
+                   out: Array) -> int:
+    """Per sample: out[k] = [T, V, P_friction] [J, J, W]."""
+    r = np.empty(3)
+    n = np.empty(3)
+    u = np.empty(3)
+    nd = np.empty(3)
+    acc = np.empty(3)
+    wl = np.empty(3)
+    wld = np.empty(3)
+    a1 = np.empty(3)
+    a2 = np.empty(3)
+    Rl = np.empty((3, 3))
+    q = np.empty(2)
+    qd = np.empty(2)
+    qdd = np.empty(2)
+    sc = np.empty(4)
+    rho = np.empty(3)
+    vel = np.empty(3)
+    Iw = np.empty((3, 3))
+    zero3 = np.zeros(3)
+    md, mu, mp = masses[0], masses[1], masses[2]
+    Cp, Cu, Cs = fric[0], fric[1], fric[2]
+    for k in range(pos.shape[0]):
+        x = pos[k]
+        R = Rs[k]
+        v = tw[k, :3]
+        w = tw[k, 3:]
+        T = 0.0
+        V = 0.0
+        P = 0.0
+        for i in range(6):
+            if not _leg_motion(b[i], F[i], p[i], x, R, v, w, zero3, zero3, r, n, u, nd, acc,
+                               wl, wld, a1, a2, Rl, q, qd, qdd, sc):
+                return k
+            length = sc[0]
+            # lower part
+            _rotate(Rl, coms[0], rho)
+            _cross_into(wl, rho, vel)
+            T += 0.5 * md * (vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2)
+            for j in range(3):
+                V -= md * grav[j] * (b[i, j] + rho[j])
+            _world_inertia(Rl, inertias[0], Iw)
+            for j in range(3):
+                for m in range(3):
+                    T += 0.5 * wl[j] * Iw[j, m] * wl[m]
+            # upper part
+            _rotate(Rl, coms[1], rho)
+            _cross_into(wl, rho, vel)
+            for j in range(3):
+                vel[j] += u[j]
+            T += 0.5 * mu * (vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2)
+            for j in range(3):
+                V -= mu * grav[j] * (b[i, j] + length * n[j] + rho[j])
+            _world_inertia(Rl, inertias[1], Iw)
+            for j in range(3):
+                for m in range(3):
+                    T += 0.5 * wl[j] * Iw[j, m] * wl[m]
+            # friction (power delivered by it, never positive)
+            dw = (wl[0] - w[0]) ** 2 + (wl[1] - w[1]) ** 2 + (wl[2] - w[2]) ** 2
+            P -= Cp * sc[1] ** 2 + Cu * (qd[0] ** 2 + qd[1] ** 2) + Cs * dw
+        _rotate(R, coms[2], rho)
+        _cross_into(w, rho, vel)
+        for j in range(3):
+            vel[j] += v[j]
+        T += 0.5 * mp * (vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2)
+        for j in range(3):
+            V -= mp * grav[j] * (x[j] + rho[j])
+        _world_inertia(R, inertias[2], Iw)
+        for j in range(3):
+            for m in range(3):
+                T += 0.5 * w[j] * Iw[j, m] * w[m]
+        out[k, 0] = T
+        out[k, 1] = V
+        out[k, 2] = P
+    return -1
+
+
+@kernel
+def _leg_motion_kernel(pos: Array, Rs: Array, tw: Array, twd: Array, b: Array, p: Array,
+                       F: Array, q_out: Array, qd_out: Array, qdd_out: Array, w_out: Array,
+                       wd_out: Array, frames: Array, lengths: Array) -> int:
+    r = np.empty(3)
+    n = np.empty(3)
+    u = np.empty(3)
+    nd = np.empty(3)
+    acc = np.empty(3)
+    a1 = np.empty(3)
+    a2 = np.empty(3)
+    sc = np.empty(4)
+    for k in range(pos.shape[0]):
+        for i in range(6):
+            if not _leg_motion(b[i], F[i], p[i], pos[k], Rs[k], tw[k, :3], tw[k, 3:],
+                               twd[k, :3], twd[k, 3:], r, n, u, nd, acc, w_out[k, i],
+                               wd_out[k, i], a1, a2, frames[k, i], q_out[k, i], qd_out[k, i],
+                               qdd_out[k, i], sc):
+                return k
+            lengths[k, i] = sc[:3]
+    return -1
+
+
+@kernel
+def _rotations_kernel(poses: Array, out: Array) -> None:
+    for k in range(poses.shape[0]):
+        _rotation(poses[k, 3], poses[k, 4], poses[k, 5], out[k])
+
+
+# ====================================================================== validation
+
+def _broadcast_states(design: PlatformDesign, named: list[tuple[str, ArrayLike | None, str]]
+                      ) -> tuple[list[Array], tuple[int, ...]]:
+    """Validate (..., 6) arrays (None → zeros), broadcast them together and
+    return flat contiguous (N, 6) copies plus the batch shape."""
+    arrays = [None if val is None else np.asarray(val, dtype=np.float64)
+              for _, val, _ in named]
+    for (name, _, unit), arr in zip(named, arrays, strict=True):
+        if arr is not None and (arr.ndim == 0 or arr.shape[-1] != 6):
+            raise InputError(f"{name} must have shape (..., 6) {unit}, got shape {arr.shape}")
+    shapes = [arr.shape for arr in arrays if arr is not None]
+    try:
+        shape = np.broadcast_shapes(*shapes)
+    except ValueError as exc:
+        listing = ", ".join(f"{name} {arr.shape}" for (name, _, _), arr
+                            in zip(named, arrays, strict=True) if arr is not None)
+        raise InputError(f"shapes do not broadcast: {listing}") from exc
+    flats: list[Array] = []
+    batch: tuple[int, ...] = shape[:-1]
+    for (name, _, unit), arr in zip(named, arrays, strict=True):
+        if arr is None:
+            flats.append(np.zeros((int(np.prod(batch, dtype=np.int64)), 6)))
+            continue
+        flat, batch = _as_batch(np.broadcast_to(arr, shape), name, unit)
+        if not np.all(np.isfinite(flat)):
+            _raise_non_finite(flat, name, unit)
+        # numba types read-only arrays separately: always hand the kernels
+        # writable ones so each kernel compiles once
+        flats.append(flat if flat.flags.writeable else flat.copy())
+    return flats, batch
+
+
+def _rotations(poses: Array) -> Array:
+    out = np.empty((poses.shape[0], 3, 3))
+    _rotations_kernel(poses, out)
+    return out
+
+
+def _raise_singular(design: PlatformDesign, poses: Array, k: int, what: str) -> None:
+    from .kinematics import inverse_jacobian
+
+    pose = poses[k]
+    detail = ""
+    try:
+        cond = float(np.linalg.cond(inverse_jacobian(design, pose)))
+        detail = f"; cond(J⁻¹) = {cond:.3g}"
+    except (np.linalg.LinAlgError, ValueError):
+        pass
+    raise SingularityError(
+        f"{what} is singular at sample {k}, pose {np.round(pose, 6).tolist()} [m, rad]"
+        f"{detail}: the platform is at a kinematic singularity or a universal joint is at "
+        "90 deg from home; keep poses inside the workspace"
+    )
+
+
+#: Placeholder for the matrix outputs of :func:`_batch_kernel` when unused.
+_NO_MATRICES = np.zeros((1, 6, 6))
+
+_KernelArgs = tuple[Array, Array, Array, Array, Array, Array, Array, Array]
+
+
+def _args(params: DynamicsParameters) -> _KernelArgs:
+    return (params.base_joints, params.platform_joints, params.leg_frames, params.masses,
+            params.coms, params.inertias, params.gravity, params.friction)
+
+
+# ====================================================================== public API
+
+def inverse_dynamics(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike,
+                     twist_dot: ArrayLike, wrench: ArrayLike | None = None) -> Array:
+    """Leg forces [N] that produce a platform motion (paper eqs. 1–7, corrected).
+
+    Solves ``(J⁻¹)ᵀ F = M(pose) twist_dot + η(pose, twist) − W`` with the
+    Newton–Euler model of the module docstring (two-part legs with their spin,
+    gravity, viscous friction).
+
+    Parameters
+    ----------
+    design:
+        The platform.
+    pose:
+        ``[x, y, z, roll, pitch, yaw]`` [m, rad], shape (..., 6).
+    twist:
+        ``[v; ω]`` of the platform origin, base frame [m/s, rad/s], (..., 6).
+    twist_dot:
+        ``[v̇; ω̇]``, base frame [m/s², rad/s²], (..., 6).
+    wrench:
+        External wrench on the platform ``[f; m]`` [N, N m], base frame, moment
+        about the platform origin, (..., 6); default none.
+
+    Returns
+    -------
+    forces ``F`` [N], shape (..., 6) (inputs broadcast); positive extends the leg.
+
+    Raises
+    ------
+    InputError: wrong shape or non-finite input.
+    SingularityError: at a kinematic or universal-joint singularity.
+    """
+    (P, T, D, W), batch = _broadcast_states(design, [
+        ("pose", pose, "[m, rad]"), ("twist", twist, "[m/s, rad/s]"),
+        ("twist_dot", twist_dot, "[m/s^2, rad/s^2]"), ("wrench", wrench, "[N, N m]")])
+    params = dynamics_parameters(design)
+    out = np.empty_like(P)
+    bad = _batch_kernel(_INVERSE, np.ascontiguousarray(P[:, :3]), _rotations(P), T, D, W,
+                        *_args(params), out, _NO_MATRICES, _NO_MATRICES)
+    if bad >= 0 or not np.all(np.isfinite(out)):
+        k = bad if bad >= 0 else int(np.argmax(~np.all(np.isfinite(out), axis=1)))
+        _raise_singular(design, P, k, "the inverse dynamics")
+    return out.reshape(batch + (6,))
+
+
+def trajectory_leg_forces(design: PlatformDesign, poses: ArrayLike, twists: ArrayLike,
+                          twist_dots: ArrayLike) -> Array:
+    """Leg forces [N] along a trajectory with the full dynamics, no external wrench.
+
+    The ``forces_fn(design, poses, twists, twist_dots)`` callable that the
+    force workspace's trajectory envelope takes (``stewart.workspace``): poses
+    [m, rad], twists [m/s, rad/s], twist derivatives [m/s², rad/s²], each
+    (..., 6); returns (..., 6) [N].
+    """
+    return inverse_dynamics(design, poses, twists, twist_dots)
+
+
+@dataclass(frozen=True)
+class TaskSpaceDynamics:
+    """Task-space dynamics ``M twist_dot + η = (J⁻¹)ᵀ F + W`` at pose(s).
+
+    Attributes
+    ----------
+    mass_matrix: ``M`` [kg | kg m | kg m²], (..., 6, 6), symmetric positive definite.
+    bias: ``η`` (gravity, velocity terms, friction) [N, N m], (..., 6).
+    inverse_jacobian: ``J⁻¹`` (eq. 7), (..., 6, 6).
+    """
+
+    mass_matrix: Array
+    bias: Array
+    inverse_jacobian: Array
+
+
+def task_space_dynamics(design: PlatformDesign, pose: ArrayLike,
+                        twist: ArrayLike | None = None) -> TaskSpaceDynamics:
+    """``M(pose)``, ``η(pose, twist)`` and ``J⁻¹(pose)`` in one pass (paper eq. 6).
+
+    Convention: ``M twist_dot + η = (J⁻¹)ᵀ F + W`` with twist, twist_dot and the
+    external wrench ``W`` of :func:`inverse_dynamics`.  ``twist`` defaults to rest.
+    """
+    (P, T), batch = _broadcast_states(design, [("pose", pose, "[m, rad]"),
+                                              ("twist", twist, "[m/s, rad/s]")])
+    params = dynamics_parameters(design)
+    n = P.shape[0]
+    Ms = np.empty((n, 6, 6))
+    etas = np.empty((n, 6))
+    Jinvs = np.empty((n, 6, 6))
+    bad = _batch_kernel(_TASK_SPACE, np.ascontiguousarray(P[:, :3]), _rotations(P), T, T, T,
+                        *_args(params), etas, Ms, Jinvs)
+    if bad >= 0:
+        _raise_singular(design, P, bad, "the leg kinematics")
+    return TaskSpaceDynamics(mass_matrix=Ms.reshape(batch + (6, 6)),
+                             bias=etas.reshape(batch + (6,)),
+                             inverse_jacobian=Jinvs.reshape(batch + (6, 6)))
+
+
+def mass_matrix(design: PlatformDesign, pose: ArrayLike) -> Array:
+    """Task-space mass matrix ``M(pose)`` of eq. (6), (..., 6, 6).
+
+    Rows/columns follow the twist ``[v; ω]`` (base frame): units [kg] in the
+    translational block, [kg m] off-diagonal, [kg m²] rotational.  Symmetric
+    positive definite (legs included, the two parts with their spin inertia).
+    """
+    return task_space_dynamics(design, pose).mass_matrix
+
+
+def bias(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike,
+         wrench: ArrayLike | None = None) -> Array:
+    """Bias ``η(pose, twist)`` [N, N m], (..., 6): gravity, Coriolis, centripetal,
+    gyroscopic and friction terms, so that ``M twist_dot + η = (J⁻¹)ᵀ F + W``.
+
+    If ``wrench`` is given it is moved to the left side: the result is ``η − W``
+    (then ``M twist_dot + (η − W) = (J⁻¹)ᵀ F``).
+    """
+    eta = task_space_dynamics(design, pose, twist).bias
+    if wrench is None:
+        return eta
+    (W,), _ = _broadcast_states(design, [("wrench", wrench, "[N, N m]")])
+    return eta - W.reshape(np.broadcast_shapes(eta.shape, np.shape(wrench)))
+
+
+def forward_dynamics(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike,
+                     forces: ArrayLike, wrench: ArrayLike | None = None) -> Array:
+    """Platform acceleration ``twist_dot = M⁻¹ ((J⁻¹)ᵀ F + W − η)`` [m/s², rad/s²].
+
+    Parameters as in :func:`inverse_dynamics`; ``forces`` [N], (..., 6).
+    Returns (..., 6), base frame.  The inverse of :func:`inverse_dynamics`.
+    """
+    (P, T, Fo, W), batch = _broadcast_states(design, [
+        ("pose", pose, "[m, rad]"), ("twist", twist, "[m/s, rad/s]"),
+        ("forces", forces, "[N]"), ("wrench", wrench, "[N, N m]")])
+    params = dynamics_parameters(design)
+    out = np.empty_like(P)
+    bad = _batch_kernel(_FORWARD, np.ascontiguousarray(P[:, :3]), _rotations(P), T, Fo, W,
+                        *_args(params), out, _NO_MATRICES, _NO_MATRICES)
+    if bad >= 0 or not np.all(np.isfinite(out)):
+        k = bad if bad >= 0 else int(np.argmax(~np.all(np.isfinite(out), axis=1)))
+        _raise_singular(design, P, k, "the forward dynamics")
+    return out.reshape(batch + (6,))
+
+
+def _energies(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike | None
+              ) -> tuple[Array, tuple[int, ...]]:
+    (P, T), batch = _broadcast_states(design, [("pose", pose, "[m, rad]"),
+                                              ("twist", twist, "[m/s, rad/s]")])
+    params = dynamics_parameters(design)
+    out = np.empty((P.shape[0], 3))
+    bad = _energy_kernel(np.ascontiguousarray(P[:, :3]), _rotations(P), T, *_args(params), out)
+    if bad >= 0:
+        _raise_singular(design, P, bad, "the leg kinematics")
+    return out, batch
+
+
+def kinetic_energy(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike) -> Array:
+    """Kinetic energy ``T`` [J] of platform and legs (spin included), shape (...)."""
+    out, batch = _energies(design, pose, twist)
+    return out[:, 0].reshape(batch)
+
+
+def potential_energy(design: PlatformDesign, pose: ArrayLike) -> Array:
+    """Gravitational potential energy ``V = −Σ m gᵀ c`` [J] (COMs ``c`` in {B}), (...)."""
+    out, batch = _energies(design, pose, None)
+    return out[:, 1].reshape(batch)
+
+
+def friction_power(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike) -> Array:
+    """Power the friction forces deliver to the system [W], ≤ 0, shape (...).
+
+    ``−Σ_i [Cp l̇_i² + Cu (α̇_i² + β̇_i²) + Cs ‖ω_leg,i − ω_p‖²]``.  Power
+    balance: ``Σ F_i l̇_i + fᵀ v + mᵀ ω + friction_power = d/dt (T + V)``.
+    """
+    out, batch = _energies(design, pose, twist)
+    return out[:, 2].reshape(batch)
+
+
+@dataclass(frozen=True)
+class LegMotion:
+    """Exact leg kinematics at platform state(s).
+
+    Attributes
+    ----------
+    angles: universal-joint hinge angles ``(α, β)`` [rad], (..., 6, 2): the leg
+        frame is ``design.leg_frames[i] @ Rx(α) @ Ry(β)``.
+    rates: ``(α̇, β̇)`` [rad/s], (..., 6, 2).
+    accels: ``(α̈, β̈)`` [rad/s²], (..., 6, 2).
+    omega: leg angular velocity in {B} [rad/s], (..., 6, 3) (spin ``α̇ sin β`` included).
+    omega_dot: leg angular acceleration in {B} [rad/s²], (..., 6, 3).
+    frames: leg frames (columns = axes in {B}), (..., 6, 3, 3).
+    lengths: ``l``, ``l̇``, ``l̈`` stacked [m, m/s, m/s²], (..., 6, 3).
+    """
+
+    angles: Array
+    rates: Array
+    accels: Array
+    omega: Array
+    omega_dot: Array
+    frames: Array
+    lengths: Array
+
+
+def leg_motion(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike | None = None,
+               twist_dot: ArrayLike | None = None) -> LegMotion:
+    """Universal-joint angles, rates, accelerations and leg angular motion.
+
+    From the platform state (pose [m, rad], twist [m/s, rad/s], twist_dot
+    [m/s², rad/s²], each (..., 6); twist and twist_dot default to zero).
+    """
+    (P, T, D), batch = _broadcast_states(design, [
+        ("pose", pose, "[m, rad]"), ("twist", twist, "[m/s, rad/s]"),
+        ("twist_dot", twist_dot, "[m/s^2, rad/s^2]")])
+    params = dynamics_parameters(design)
+    n = P.shape[0]
+    q = np.empty((n, 6, 2))
+    qd = np.empty((n, 6, 2))
+    qdd = np.empty((n, 6, 2))
+    w = np.empty((n, 6, 3))
+    wd = np.empty((n, 6, 3))
+    frames = np.empty((n, 6, 3, 3))
+    lengths = np.empty((n, 6, 3))
+    bad = _leg_motion_kernel(np.ascontiguousarray(P[:, :3]), _rotations(P), T, D,
+                             params.base_joints, params.platform_joints, params.leg_frames,
+                             q, qd, qdd, w, wd, frames, lengths)
+    if bad >= 0:
+        _raise_singular(design, P, bad, "the leg kinematics")
+    return LegMotion(angles=q.reshape(batch + (6, 2)), rates=qd.reshape(batch + (6, 2)),
+                     accels=qdd.reshape(batch + (6, 2)), omega=w.reshape(batch + (6, 3)),
+                     omega_dot=wd.reshape(batch + (6, 3)),
+                     frames=frames.reshape(batch + (6, 3, 3)),
+                     lengths=lengths.reshape(batch + (6, 3)))
+
+
+def universal_joint_state(design: PlatformDesign, pose: ArrayLike,
+                          twist: ArrayLike | None = None, twist_dot: ArrayLike | None = None
+                          ) -> tuple[Array, Array, Array]:
+    """Hinge angles, rates and accelerations of the six universal joints.
+
+    Returns ``(angles, rates, accels)``, each (..., 6, 2): ``[..., i, 0]`` is
+    hinge 1 (about the x axis of ``design.leg_frames[i]``, angle α [rad]),
+    ``[..., i, 1]`` hinge 2 (about the once-rotated y axis, β [rad]); rates
+    [rad/s], accelerations [rad/s²].  The leg frame is ``leg_frames[i] @ Rx(α)
+    @ Ry(β)``.  With the slide offsets ``l − design.home_lengths`` [m] (and
+    their rates ``l̇``, ``l̈`` from :func:`stewart.kinematics.leg_rates` /
+    ``leg_accelerations``) this poses a MuJoCo model at a platform state.
+    """
+    m = leg_motion(design, pose, twist, twist_dot)
+    return m.angles, m.rates, m.accels
