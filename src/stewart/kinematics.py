@@ -420,8 +420,15 @@ def _fk_residual(pose: Array, b: Array, p: Array, target: Array, R: Array, r: Ar
 def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
                max_iter: int, max_step_m: float, max_step_rad: float,
                poses: Array, iters: NDArray[np.int64], resid: Array,
-               status: NDArray[np.int64]) -> None:
+               status: NDArray[np.int64], dist: Array, rot: Array) -> None:
+    """Newton–Raphson per sample; ``guesses`` has one row (shared) or one per sample.
+
+    Also writes the translation ``dist`` [m] and rotation angle ``rot`` [rad]
+    between each guess and its result (here, not in numpy: for one pose the
+    numpy calls cost more than the solve).
+    """
     R = np.empty((3, 3))
+    Rg = np.empty((3, 3))
     r = np.empty((6, 3))
     n = np.empty((6, 3))
     lengths = np.empty(6)
@@ -429,9 +436,11 @@ def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
     A = np.empty((6, 6))
     step = np.empty(6)
     trial = np.empty(6)
+    shared = guesses.shape[0] == 1
     for k in range(targets.shape[0]):
+        g = guesses[0] if shared else guesses[k]
         x = poses[k]
-        x[:] = guesses[k]
+        x[:] = g
         st = 1
         it = 0
         ok = True
@@ -442,6 +451,8 @@ def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
             status[k] = 3
             iters[k] = 0
             resid[k] = np.inf
+            dist[k] = np.nan
+            rot[k] = np.nan
             continue
         err = _fk_residual(x, b, p, targets[k], R, r, n, lengths, f)
         while True:
@@ -496,6 +507,20 @@ def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
         iters[k] = it
         resid[k] = err
         status[k] = st
+        dist[k] = math.sqrt((x[0] - g[0]) ** 2 + (x[1] - g[1]) ** 2 + (x[2] - g[2]) ** 2)
+        # rotation angle of Rgᵀ R: atan2(|skew part|, (trace − 1) / 2), accurate near 0
+        _rotation(g[3], g[4], g[5], Rg)
+        _rotation(x[3], x[4], x[5], R)
+        tr = 0.0
+        for i in range(3):
+            for m in range(3):
+                tr += Rg[m, i] * R[m, i]
+        sx, sy, sz = 0.0, 0.0, 0.0
+        for m in range(3):
+            sx += Rg[m, 2] * R[m, 1] - Rg[m, 1] * R[m, 2]
+            sy += Rg[m, 0] * R[m, 2] - Rg[m, 2] * R[m, 0]
+            sz += Rg[m, 1] * R[m, 0] - Rg[m, 0] * R[m, 1]
+        rot[k] = math.atan2(0.5 * math.sqrt(sx * sx + sy * sy + sz * sz), 0.5 * (tr - 1.0))
 
 
 def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
@@ -528,9 +553,10 @@ def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
     A non-converged sample keeps its last iterate and says so.
     """
     targets, batch = _as_batch(lengths, "lengths", "[m]")
-    if not _all_finite(targets):
+    bad = _lengths_status(targets)
+    if bad == 1:
         _raise_non_finite(targets, "lengths", "m")
-    if np.any(targets <= 0.0):
+    if bad == 2:
         k, i = (int(v) for v in np.argwhere(targets <= 0.0)[0])
         raise InputError(f"leg {i} length {targets[k, i]} m (sample {k}) must be > 0")
     if not (tol > 0 and max_iter >= 1 and max_step_m > 0 and max_step_rad > 0):
@@ -538,7 +564,16 @@ def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
     g = design.home_pose if guess is None else np.asarray(guess, dtype=np.float64)
     if g.shape[-1:] != (6,):
         raise InputError(f"guess must have shape (..., 6), got {g.shape}")
-    guesses = np.ascontiguousarray(np.broadcast_to(g, batch + (6,)).reshape(-1, 6))
+    if g.ndim == 1:
+        # one guess for every sample: the kernel shares the row (no broadcast copy)
+        guesses = np.ascontiguousarray(g).reshape(1, 6)
+    else:
+        try:
+            g_full = np.broadcast_to(g, batch + (6,))
+        except ValueError as exc:
+            raise InputError(f"guess of shape {g.shape} does not broadcast to the lengths' "
+                             f"batch {batch + (6,)}") from exc
+        guesses = np.ascontiguousarray(g_full.reshape(-1, 6))
     if not _all_finite(guesses):
         _raise_non_finite(guesses, "guess", "")
     n = targets.shape[0]
@@ -546,12 +581,12 @@ def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
     iters = np.empty(n, dtype=np.int64)
     resid = np.empty(n)
     status = np.empty(n, dtype=np.int64)
+    dist = np.empty(n)
+    rot = np.empty(n)
     _fk_kernel(targets, guesses, design.base_joints, design.platform_joints, float(tol),
                int(max_iter), float(max_step_m), float(max_step_rad), poses, iters, resid,
-               status)
+               status, dist, rot)
     converged = status == FK_CONVERGED
-    dist = np.linalg.norm(poses[:, :3] - guesses[:, :3], axis=1)
-    rot = _rotation_between(guesses[:, 3:], poses[:, 3:])
     result = FKResult(
         pose=poses.reshape(batch + (6,)),
         converged=converged.reshape(batch),
@@ -567,29 +602,12 @@ def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
 
 
 @kernel
-def _rotation_between_kernel(ea: Array, eb: Array, out: Array) -> None:
-    Ra = np.empty((3, 3))
-    Rb = np.empty((3, 3))
-    for k in range(ea.shape[0]):
-        _rotation(ea[k, 0], ea[k, 1], ea[k, 2], Ra)
-        _rotation(eb[k, 0], eb[k, 1], eb[k, 2], Rb)
-        # relative rotation Raᵀ Rb: angle = atan2(|skew part|, (trace - 1) / 2)
-        tr = 0.0
-        rel = np.zeros((3, 3))
-        for i in range(3):
-            for j in range(3):
-                s = 0.0
-                for m in range(3):
-                    s += Ra[m, i] * Rb[m, j]
-                rel[i, j] = s
-            tr += rel[i, i]
-        sx = rel[2, 1] - rel[1, 2]
-        sy = rel[0, 2] - rel[2, 0]
-        sz = rel[1, 0] - rel[0, 1]
-        out[k] = math.atan2(0.5 * math.sqrt(sx * sx + sy * sy + sz * sz), 0.5 * (tr - 1.0))
-
-
-def _rotation_between(ea: Array, eb: Array) -> Array:
-    out = np.empty(ea.shape[0])
-    _rotation_between_kernel(np.ascontiguousarray(ea), np.ascontiguousarray(eb), out)
-    return out
+def _lengths_status(a: Array) -> int:
+    """0 if every length is finite and > 0, 1 if one is non-finite, 2 if one is <= 0."""
+    worst = 0
+    for v in a.flat:
+        if not math.isfinite(v):
+            return 1
+        if v <= 0.0:
+            worst = 2
+    return worst

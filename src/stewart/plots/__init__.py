@@ -1,0 +1,45 @@
+"""Figures from workspace maps and results (matplotlib, imported only here).
+
+Figures are built on matplotlib's object API with the Agg canvas
+(:func:`new_figure`), never through ``pyplot``: no global figure state, no
+interactive backend, safe in tests, servers and threads.  Units on the axes
+are millimetres and degrees, always labelled; the data stay SI.
+
+Modules: :mod:`stewart.plots.workspace` (position, orientation and force
+workspaces, leg-force envelopes).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from ..errors import DependencyError
+
+__all__ = ["new_figure", "save_figure"]
+
+
+def new_figure(width: float = 8.0, height: float = 6.0, **kwargs: Any) -> Any:
+    """A matplotlib ``Figure`` [inches] attached to an Agg canvas.
+
+    Raises :class:`DependencyError` if matplotlib is not installed
+    (``pip install 'stewart[plots]'``).
+    """
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError as exc:  # pragma: no cover - matplotlib is a dev dependency
+        raise DependencyError(
+            "figures need matplotlib: pip install 'stewart[plots]'"
+        ) from exc
+    fig = Figure(figsize=(width, height), **kwargs)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save_figure(fig: Any, path: str | Path, dpi: int = 120) -> Path:
+    """Write ``fig`` to ``path`` (PNG unless the suffix says otherwise); returns the path."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    return out

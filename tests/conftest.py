@@ -1,0 +1,67 @@
+"""Shared fixtures: the paper design, a general (asymmetric) design, pose comparison."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from numpy.typing import ArrayLike
+
+from stewart import PlatformDesign, RigidBody, paper_design
+from stewart.rotations import geodesic_angle, matrix_from_euler
+
+
+def make_general_design() -> PlatformDesign:
+    """A non-symmetric design with joints off their planes, off-axis COMs and a
+    full (non-diagonal) platform inertia, built around the paper layout so
+    that its (tilted, offset) home pose is valid under the default limits."""
+    ref = paper_design()
+    db = np.array([[0.012, -0.008, 0.010], [-0.006, 0.011, -0.014], [0.009, 0.004, 0.021],
+                   [-0.013, -0.007, -0.004], [0.005, 0.013, 0.008], [-0.010, -0.012, -0.018]])
+    dp = np.array([[-0.007, 0.009, 0.012], [0.011, -0.004, -0.009], [-0.005, -0.010, 0.004],
+                   [0.008, 0.006, -0.015], [-0.012, 0.003, 0.010], [0.006, -0.008, -0.006]])
+    inertia = np.array([[0.05, 0.004, -0.002], [0.004, 0.06, 0.003], [-0.002, 0.003, 0.015]])
+    return PlatformDesign.from_points(
+        ref.base_joints + db, ref.platform_joints + dp,
+        lower_leg=RigidBody(mass=0.9, com=[0.006, -0.004, 0.11],
+                            inertia=[[0.003, 1e-4, 0.0], [1e-4, 0.003, 0.0], [0.0, 0.0, 0.0003]]),
+        upper_leg=RigidBody(mass=0.6, com=[-0.005, 0.007, -0.14],
+                            inertia=[0.0021, 0.0020, 0.0002]),
+        platform=RigidBody(mass=2.5, com=[0.012, -0.009, 0.018], inertia=inertia),
+        home_pose=np.array([0.006, -0.004, 0.31, 0.03, -0.02, 0.05]),
+        name="general (asymmetric test design)",
+    )
+
+
+@pytest.fixture(scope="session")
+def paper() -> PlatformDesign:
+    """The default design (paper Table I with the DESIGN §4 layout)."""
+    return paper_design()
+
+
+@pytest.fixture(scope="session")
+def general_design() -> PlatformDesign:
+    """A non-symmetric, non-planar design with offset COMs and a valid home pose."""
+    return make_general_design()
+
+
+def _assert_poses_close(actual: ArrayLike, expected: ArrayLike, *, atol_m: float = 1e-9,
+                        atol_rad: float = 1e-9) -> None:
+    """Positions within ``atol_m`` [m] and orientations within ``atol_rad`` [rad]
+    (geodesic angle, so Euler-angle wrap-around does not matter)."""
+    a = np.asarray(actual, dtype=float)
+    b = np.asarray(expected, dtype=float)
+    assert a.shape == b.shape, f"pose shapes differ: {a.shape} vs {b.shape}"
+    dpos = np.linalg.norm(a[..., :3] - b[..., :3], axis=-1)
+    drot = geodesic_angle(matrix_from_euler(a[..., 3:]), matrix_from_euler(b[..., 3:]))
+    worst_p, worst_r = float(np.max(dpos)), float(np.max(drot))
+    assert worst_p <= atol_m, f"positions differ by up to {worst_p:.3e} m (atol {atol_m:g} m)"
+    assert worst_r <= atol_rad, f"orientations differ by up to {worst_r:.3e} rad " \
+                                f"(atol {atol_rad:g} rad)"
+
+
+@pytest.fixture(scope="session")
+def assert_poses_close() -> Callable[..., None]:
+    """``assert_poses_close(actual, expected, atol_m=1e-9, atol_rad=1e-9)``."""
+    return _assert_poses_close

@@ -1,0 +1,52 @@
+"""The public surface: every exported name resolves, errors keep their built-ins."""
+
+from __future__ import annotations
+
+import importlib
+
+import pytest
+
+import stewart
+from stewart import errors
+
+MODULES = ["stewart", "stewart.design", "stewart.rotations", "stewart.kinematics",
+           "stewart.workspace", "stewart.trajectory", "stewart.errors", "stewart.plots",
+           "stewart.plots.workspace"]
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_every_listed_name_resolves(module: str) -> None:
+    mod = importlib.import_module(module)
+    names = getattr(mod, "__all__", None)
+    assert names, f"{module} has no __all__"
+    assert len(set(names)) == len(names), f"{module}.__all__ lists a name twice"
+    missing = [n for n in names if not hasattr(mod, n)]
+    assert not missing, f"{module}.__all__ lists missing names {missing}"
+
+
+def test_design_contract_names_exist() -> None:
+    # DESIGN §2: the stable kinematics/design surface
+    for name in ("paper_design", "PlatformDesign", "RigidBody", "inverse_kinematics",
+                 "inverse_jacobian", "forward_kinematics", "FKResult"):
+        assert name in stewart.__all__ and hasattr(stewart, name)
+    assert callable(stewart.PlatformDesign.from_points)
+
+
+@pytest.mark.parametrize(("cls", "builtin"), [
+    (errors.DesignError, ValueError), (errors.InputError, ValueError),
+    (errors.UnreachablePoseError, ValueError), (errors.ConvergenceError, RuntimeError),
+    (errors.SingularityError, RuntimeError), (errors.DependencyError, RuntimeError),
+])
+def test_errors_inherit_the_root_and_a_builtin(cls: type, builtin: type) -> None:
+    assert issubclass(cls, errors.StewartError) and issubclass(cls, builtin)
+
+
+def test_core_import_does_not_pull_matplotlib() -> None:
+    import subprocess
+    import sys
+
+    code = ("import sys, stewart, stewart.workspace, stewart.kinematics; "
+            "print('matplotlib' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout.strip()
+    assert out == "False"
