@@ -1,0 +1,202 @@
+"""``stewart run``: the main job — the paper's experiment by default.
+
+Paper design, eqs. 33–34 ramped in from home, MuJoCo plant, the
+paper-faithful adaptive PID (DESIGN §6), 10 s at 1 kHz.  Writes
+``figure7.png``, ``timeseries.csv`` and ``summary.json`` to ``--out`` and
+prints a summary table; the exit code is 1 if the run diverged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError
+
+__all__ = ["register", "build_config", "format_summary"]
+
+CONTROLLERS = ("paper-adaptive", "paper-as-printed", "robust-adaptive", "pid",
+               "computed-torque")
+
+EPILOG = """\
+examples:
+  stewart run                                  # the paper's experiment -> out/run/
+  stewart run --lam 5 --out out/lam5           # λ = 5 1/s
+  stewart run --plant model --controller pid   # fixed PID on the analytic model
+  stewart run --units si --gamma 1e8 --k0 -300 # the same law in SI units
+  stewart run --reference recorded.csv         # a pose file (t_s, x_m, ..., yaw_rad)
+"""
+
+
+def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> None:
+    p = subparsers.add_parser(
+        "run", help="run the paper's experiment (or a variant) and write figure7.png",
+        description=__doc__, epilog=EPILOG, formatter_class=formatter_class)
+    p.add_argument("--out", type=Path, default=Path("out/run"), help="output directory")
+    p.add_argument("--plant", choices=("mujoco", "model"), default="mujoco",
+                   help="independent MuJoCo multibody plant or the analytic model")
+    p.add_argument("--controller", choices=CONTROLLERS, default="paper-adaptive")
+    p.add_argument("--gamma", type=float, default=None,
+                   help="adaptation gain γ (in --units; default 0.1 in mm, 1e8 in SI)")
+    p.add_argument("--lam", type=float, default=None, help="λ of s = e + ė/λ [1/s] (10)")
+    p.add_argument("--k0", type=float, default=None,
+                   help="initial gains (in --units; default -0.3 in mm, -300 in SI)")
+    p.add_argument("--units", choices=("mm", "si"), default="mm",
+                   help="unit system of the adaptive law's γ and k")
+    p.add_argument("--model-error", action="store_true",
+                   help="computed torque / feedforward with a wrong model "
+                        "(+20 %% platform mass, no friction)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time [s] (10; a reference file's length by default)")
+    p.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
+    p.add_argument("--reference", default="paper",
+                   help="'paper' (eqs. 33-34) or a CSV file with t_s and pose columns")
+    p.add_argument("--design", type=Path, default=None, help="platform design TOML")
+    p.add_argument("--seed", type=int, default=0, help="seed of the measurement noise")
+    p.add_argument("--noise-length-mm", type=float, default=0.0,
+                   help="σ of the leg-length measurement noise [mm]")
+    p.add_argument("--noise-rate-mm-s", type=float, default=0.0,
+                   help="σ of the leg-rate measurement noise [mm/s]")
+    p.add_argument("--disturbance-n", type=float, default=0.0,
+                   help="amplitude of a 0.5 Hz force disturbance on every leg [N]")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)
+
+
+def _controller(args: argparse.Namespace, design: Any) -> Any:
+    from ..control import (
+        ComputedTorqueParams,
+        PaperAdaptivePIDParams,
+        PaperAsPrintedParams,
+        PIDParams,
+        RobustAdaptivePIDParams,
+        wrong_model,
+    )
+
+    name = args.controller
+    model = wrong_model(design) if args.model_error else None
+    adaptive = name in ("paper-adaptive", "robust-adaptive", "paper-as-printed")
+    if not adaptive:
+        given = [f"--{n}" for n in ("gamma", "lam", "k0") if getattr(args, n) is not None]
+        if given:
+            raise InputError(f"{', '.join(given)} apply to the adaptive controllers, not "
+                             f"to {name}")
+    if name == "pid":
+        return PIDParams(gravity_feedforward=args.model_error, model_design=model)
+    if name == "computed-torque":
+        return ComputedTorqueParams(model_design=model)
+    if name == "paper-as-printed":
+        if args.lam is not None:
+            raise InputError("--lam does not exist in the law as printed (eqs. 8-9)")
+        base = PaperAsPrintedParams(units=args.units)
+        scale = 1e3 if args.units == "si" else 1.0
+        return PaperAsPrintedParams(
+            units=args.units,
+            gamma=args.gamma if args.gamma is not None else base.gamma * scale ** 3,
+            p0=args.k0 if args.k0 is not None else base.p0 * scale,
+            gain_bound=base.gain_bound * scale)
+    cls = PaperAdaptivePIDParams if name == "paper-adaptive" else RobustAdaptivePIDParams
+    extra: dict[str, Any] = {}
+    if name == "robust-adaptive" and model is not None:
+        extra = {"feedforward": "gravity", "model_design": model}
+    defaults = cls(**extra).in_units(args.units)
+    changes: dict[str, Any] = {}
+    if args.gamma is not None:
+        changes["gamma"] = args.gamma
+    if args.lam is not None:
+        changes["lam"] = args.lam
+    if args.k0 is not None:
+        changes["k0"] = args.k0
+    from dataclasses import replace
+    return replace(defaults, **changes)
+
+
+def build_config(args: argparse.Namespace) -> Any:
+    """The :class:`~stewart.loop.LoopConfig` the command line describes."""
+    from ..design import load_design, paper_design
+    from ..loop import Disturbance, LoopConfig, MeasurementNoise
+    from ..trajectory import RampedReference, TabulatedReference
+
+    design = load_design(args.design) if args.design is not None else paper_design()
+    duration = args.duration
+    reference = None
+    if args.reference != "paper":
+        table = TabulatedReference.from_csv(args.reference)
+        reference = RampedReference(inner=table, start=design.home_pose, ramp_time=0.5)
+        if duration is None:
+            duration = table.duration
+    if duration is None:
+        duration = 10.0
+    for flag, value in (("--noise-length-mm", args.noise_length_mm),
+                        ("--noise-rate-mm-s", args.noise_rate_mm_s),
+                        ("--disturbance-n", args.disturbance_n)):
+        if not (math.isfinite(value) and value >= 0.0):
+            raise InputError(f"{flag} must be finite and >= 0, got {value}")
+    return LoopConfig(
+        design=design, controller=_controller(args, design), reference=reference,
+        plant=args.plant, duration=duration, rate_hz=args.rate, seed=args.seed,
+        noise=MeasurementNoise(length_std_m=args.noise_length_mm * 1e-3,
+                               rate_std_m_s=args.noise_rate_mm_s * 1e-3),
+        disturbance=Disturbance(amplitude_n=args.disturbance_n, frequency_hz=0.5))
+
+
+def _fmt(value: Any, scale: float = 1.0, unit: str = "", digits: int = 3) -> str:
+    if value is None:
+        return "never" if unit == "s" else "—"
+    if isinstance(value, bool):
+        return "YES" if value else "no"
+    return f"{float(value) * scale:.{digits}f} {unit}".rstrip()
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """The summary as an aligned two-column table (mm, degrees, N, s)."""
+    rows = [
+        ("plant", str(summary["plant"])),
+        ("controller", str(summary["controller"])),
+        ("simulated / rate", f"{summary['simulated_s']:.3f} s at {summary['rate_hz']:g} Hz"),
+        ("leg RMS error (whole run)", _fmt(summary["leg_rms_error_m"], 1e3, "mm")),
+        ("leg RMS error, first 2 s", _fmt(summary["leg_rms_error_first_2s_m"], 1e3, "mm")),
+        ("leg RMS error, last 5 s", _fmt(summary["leg_rms_error_last_5s_m"], 1e3, "mm")),
+        ("max |leg error|", _fmt(summary["leg_max_abs_error_m"], 1e3, "mm")),
+        ("pose RMS position error", _fmt(summary["pose_rms_position_error_m"], 1e3, "mm")),
+        ("pose RMS orientation error",
+         _fmt(summary["pose_rms_orientation_error_rad"], 180.0 / math.pi, "deg")),
+        ("peak applied leg force", _fmt(summary["peak_leg_force_n"], 1.0, "N", 2)),
+        ("saturated ticks", _fmt(summary["saturated_fraction"], 100.0, "%", 2)),
+        ("tracking settles (≤ 2 mm)", _fmt(summary["tracking_settling_time_s"], 1.0, "s")),
+        ("gains settle (5 %)", _fmt(summary["parameter_settling_time_s"], 1.0, "s")
+         if summary["parameter_settling_time_s"] is not None else "not adaptive"
+         if "gain_norm_final" not in summary else "never"),
+        ("diverged", _fmt(summary["diverged"])),
+        ("wall time", f"{summary['wall_time_s']:.2f} s "
+                      f"({summary['realtime_factor'] or 0:.0f}x real time)"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    lines = [f"  {name:<{width}}  {value}" for name, value in rows]
+    for reason in summary.get("diverged_reasons", []):
+        lines.append(f"  {'':<{width}}  - {reason}")
+    return "\n".join(lines)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..loop import run_closed_loop
+    from ..plots.figure7 import plot_figure7
+
+    config = build_config(args)
+    result = run_closed_loop(config, progress=not args.no_progress)
+    out: Path = args.out
+    paths = result.save(out)
+    figure = plot_figure7(result, out / "figure7.png")
+    del figure
+    summary = result.summary()
+    print(f"stewart run: {config.controller.name} on the {config.plant} plant, "
+          f"design '{config.design.name}'")
+    print(format_summary(summary))
+    print(f"  wrote {out / 'figure7.png'}, {paths['timeseries']}, {paths['summary']}")
+    if summary["diverged"]:
+        print("stewart run: the run DIVERGED (see the reasons above)", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,200 @@
+"""Named experiments, each a pure function of a frozen configuration.
+
+* :func:`paper_experiment` — the paper's Fig. 7: paper design, eqs. 33–34
+  ramped in from home (DESIGN §5), the paper-faithful adaptive PID (DESIGN §6),
+  10 s on the MuJoCo plant at 1 kHz;
+* :func:`compare_controllers` — every controller on both plants;
+* :func:`sensitivity_study` — the paper-faithful law over a grid of ``γ`` and
+  ``λ`` (the sensitivity analysis the paper names as its future work).
+
+The runs are independent: pass ``executor`` (e.g. a
+``concurrent.futures.ProcessPoolExecutor``) to map them over processes; every
+job is a picklable :class:`~stewart.loop.LoopConfig`.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import Executor
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from .control import (
+    ComputedTorqueParams,
+    ControllerParams,
+    PaperAdaptivePIDParams,
+    PaperAsPrintedParams,
+    PIDParams,
+    RobustAdaptivePIDParams,
+    wrong_model,
+)
+from .design import PlatformDesign
+from .loop import LoopConfig, SimulationResult, run_closed_loop
+
+__all__ = [
+    "paper_config",
+    "paper_experiment",
+    "default_controllers",
+    "compare_controllers",
+    "sensitivity_study",
+    "SENSITIVITY_GAMMAS",
+    "SENSITIVITY_LAMS",
+    "rows_to_csv",
+    "rows_to_markdown",
+    "TABLE_COLUMNS",
+    "SENSITIVITY_COLUMNS",
+]
+
+#: γ values of the sensitivity study (mm–N–s units; the paper's 0.1 in the middle).
+SENSITIVITY_GAMMAS = (0.03, 0.1, 0.3)
+#: λ values [1/s] of the sensitivity study (DESIGN §6's 10 in the middle).
+SENSITIVITY_LAMS = (5.0, 10.0, 20.0)
+
+
+def paper_config(**overrides: Any) -> LoopConfig:
+    """The paper's experiment as a :class:`LoopConfig` (any field overridable).
+
+    Defaults: :func:`stewart.paper_design`, the ramped eqs. 33–34 reference,
+    MuJoCo plant, :class:`PaperAdaptivePIDParams` (γ = 0.1, λ = 10 s⁻¹,
+    k₀ = −0.3, mm–N–s), 10 s at 1 kHz, seed 0, no noise, no disturbance.
+    """
+    return LoopConfig(**overrides)
+
+
+def paper_experiment(config: LoopConfig | None = None, *, progress: bool = False
+                     ) -> SimulationResult:
+    """Run the paper's experiment (or the given variant of it)."""
+    return run_closed_loop(config if config is not None else paper_config(), progress=progress)
+
+
+def default_controllers(design: PlatformDesign) -> dict[str, ControllerParams]:
+    """Every controller with its default settings, by label.
+
+    ``computed-torque (wrong model)`` uses a model with +20 % platform mass and
+    no friction (:func:`stewart.control.wrong_model`).
+    """
+    return {
+        "paper-adaptive": PaperAdaptivePIDParams(),
+        "paper-as-printed": PaperAsPrintedParams(),
+        "robust-adaptive": RobustAdaptivePIDParams(),
+        "pid": PIDParams(),
+        "computed-torque": ComputedTorqueParams(),
+        "computed-torque (wrong model)": ComputedTorqueParams(model_design=wrong_model(design)),
+    }
+
+
+def _summary_job(config: LoopConfig) -> dict[str, Any]:
+    """One run → its summary (module level, so process pools can pickle it)."""
+    return run_closed_loop(config, progress=False).summary()
+
+
+def _map(configs: Sequence[LoopConfig], executor: Executor | None) -> list[dict[str, Any]]:
+    if executor is None:
+        return [_summary_job(c) for c in configs]
+    return list(executor.map(_summary_job, configs))
+
+
+def compare_controllers(base: LoopConfig | None = None, *,
+                        controllers: Mapping[str, ControllerParams] | None = None,
+                        plants: Iterable[str] = ("mujoco", "model"),
+                        executor: Executor | None = None) -> list[dict[str, Any]]:
+    """Every controller on every plant, all else as in ``base``.
+
+    Returns one row per (controller, plant): ``{"label", "plant_kind", ...summary}``.
+    """
+    cfg = base if base is not None else paper_config()
+    ctrls = dict(controllers) if controllers is not None else default_controllers(cfg.design)
+    jobs: list[tuple[str, str, LoopConfig]] = []
+    for plant in plants:
+        for label, params in ctrls.items():
+            jobs.append((label, plant, replace(cfg, controller=params, plant=plant)))  # type: ignore[arg-type]
+    summaries = _map([j[2] for j in jobs], executor)
+    return [{"label": label, "plant_kind": plant, **s}
+            for (label, plant, _), s in zip(jobs, summaries, strict=True)]
+
+
+def sensitivity_study(base: LoopConfig | None = None, *,
+                      gammas: Sequence[float] = SENSITIVITY_GAMMAS,
+                      lams: Sequence[float] = SENSITIVITY_LAMS,
+                      executor: Executor | None = None) -> list[dict[str, Any]]:
+    """The paper-faithful law over ``γ × λ`` (mm–N–s; k₀ as in ``base`` or −0.3).
+
+    Returns one row per pair: ``{"gamma", "lam", ...summary}``.
+    """
+    cfg = base if base is not None else paper_config()
+    template = cfg.controller if isinstance(cfg.controller, PaperAdaptivePIDParams) \
+        and not isinstance(cfg.controller, RobustAdaptivePIDParams) else PaperAdaptivePIDParams()
+    template = template.in_units("mm")
+    pairs = [(float(g), float(lam)) for g in gammas for lam in lams]
+    configs = [replace(cfg, controller=replace(template, gamma=g, lam=lam)) for g, lam in pairs]
+    summaries = _map(configs, executor)
+    return [{"gamma": g, "lam": lam, **s} for (g, lam), s in zip(pairs, summaries, strict=True)]
+
+
+# ------------------------------------------------------------------ tables
+
+
+def _cell(value: Any, scale: float = 1.0, digits: int = 3) -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, int | float):
+        v = float(value) * scale
+        if not math.isfinite(v):
+            return str(v)
+        return f"{v:.{digits}g}" if abs(v) >= 1e4 or (v != 0 and abs(v) < 1e-3) \
+            else f"{v:.{digits}f}"
+    return str(value)
+
+
+#: (column title, summary key, scale) of the printed comparison tables.
+TABLE_COLUMNS: tuple[tuple[str, str, float], ...] = (
+    ("leg RMS [mm]", "leg_rms_error_m", 1e3),
+    ("RMS first 2 s [mm]", "leg_rms_error_first_2s_m", 1e3),
+    ("RMS last 5 s [mm]", "leg_rms_error_last_5s_m", 1e3),
+    ("pos. RMS [mm]", "pose_rms_position_error_m", 1e3),
+    ("orient. RMS [deg]", "pose_rms_orientation_error_rad", 180.0 / math.pi),
+    ("peak force [N]", "peak_leg_force_n", 1.0),
+    ("saturated [%]", "saturated_fraction", 100.0),
+    ("tracking settles [s]", "tracking_settling_time_s", 1.0),
+    ("gains settle [s]", "parameter_settling_time_s", 1.0),
+    ("diverged", "diverged", 1.0),
+)
+
+#: The sensitivity table's columns: errors, peak |kD|, forces, saturation, settling.
+SENSITIVITY_COLUMNS: tuple[tuple[str, str, float], ...] = (
+    TABLE_COLUMNS[:3] + (("peak abs kD [N·s/mm]", "kd_abs_max", 1.0),) + TABLE_COLUMNS[5:])
+
+
+def rows_to_markdown(rows: Sequence[Mapping[str, Any]], keys: Sequence[str],
+                     columns: Sequence[tuple[str, str, float]] = TABLE_COLUMNS) -> str:
+    """A Markdown table: the ``keys`` columns as they are, then ``columns``."""
+    head = list(keys) + [c[0] for c in columns]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in rows:
+        cells = [_cell(row.get(k)) for k in keys]
+        cells += [_cell(row.get(key), scale) for _, key, scale in columns]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def rows_to_csv(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
+    """Write rows (summaries) to CSV, SI units as in summary.json; lists as text."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    keys: list[str] = []
+    for row in rows:
+        for k in row:
+            if k not in keys:
+                keys.append(k)
+    with out.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=keys)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: ("; ".join(map(str, v)) if isinstance(v, list) else v)
+                             for k, v in row.items()})
+    return out

@@ -1,0 +1,790 @@
+"""The closed-loop runner: reference → (supervisor) → controller → plant.
+
+:func:`run_closed_loop` runs one experiment described by a frozen, picklable
+:class:`LoopConfig` and returns a :class:`SimulationResult`:
+
+* fixed control rate (default 1 kHz), zero-order hold: the force computed at
+  ``t_k`` acts on the plant during ``[t_k, t_k + Δt)`` (``substeps`` plant
+  steps of ``Δt / substeps``);
+* the reference (default the paper's eqs. 33–34 ramped in from home, DESIGN §5)
+  is sampled for the whole run **in one batch before motion**, mapped to leg
+  lengths, rates and accelerations by :mod:`stewart.kinematics`, and checked
+  against the stroke; each tick only takes a view of row k;
+* actuator saturation happens in the plant: the log keeps the commanded forces
+  and the forces the plant reports as applied;
+* measurement noise (leg lengths and rates, seeded) reaches only the
+  controller; every error in the result is of the true plant state;
+* an optional force disturbance is added at the plant input (a matched
+  disturbance, e.g. 2 N at 0.5 Hz on every leg);
+* logging goes to preallocated arrays (every ``log_every``-th tick);
+* a plant divergence (:class:`~stewart.errors.PlantDivergenceError`) or a
+  non-finite command ends the run early and marks it diverged with the reason.
+
+Supervisor hook (:class:`Supervisor`, implemented by :mod:`stewart.safety`):
+``start(t0, measurement, reference_batch)`` once before the loop (may raise to
+refuse), then per tick ``filter_reference`` before and ``filter_forces`` after
+the controller; its ``events`` are copied into the result.
+
+A :class:`LiveReference` (anything with ``sample(t) -> ReferenceSample``) can
+replace the precomputed trajectory for teleoperation; ``realtime=True`` paces
+the loop to the wall clock.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time as _time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal, Protocol
+
+import numpy as np
+
+from ._types import Array
+from .control.adaptive import PaperAdaptivePIDParams
+from .control.base import Controller, ControllerParams, LegReference
+from .design import PlatformDesign, paper_design
+from .errors import (
+    ConvergenceError,
+    InputError,
+    PlantDivergenceError,
+    SingularityError,
+    UnreachablePoseError,
+)
+from .kinematics import inverse_kinematics, leg_accelerations, leg_rates
+from .plants.base import Measurement, Plant
+from .trajectory import POSE_COLUMNS, Reference, ReferenceSample, paper_reference
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+__all__ = [
+    "MeasurementNoise",
+    "Disturbance",
+    "LoopConfig",
+    "LiveReference",
+    "Supervisor",
+    "SimulationResult",
+    "run_closed_loop",
+    "make_plant",
+    "TRACKING_TOLERANCE_M",
+    "SATURATION_LIMIT_FRACTION",
+    "PARAMETER_TOLERANCE",
+]
+
+#: |leg error| that counts as tracking for ``tracking_settling_time_s`` [m].
+TRACKING_TOLERANCE_M = 2e-3
+#: Fraction of saturated ticks above which a run counts as diverged.
+SATURATION_LIMIT_FRACTION = 0.01
+#: Band of ``parameter_settling_time_s``, as a fraction of each gain's largest magnitude.
+PARAMETER_TOLERANCE = 0.05
+
+PlantKind = Literal["mujoco", "model"]
+
+
+# ------------------------------------------------------------------ configuration
+
+
+@dataclass(frozen=True, kw_only=True)
+class MeasurementNoise:
+    """Gaussian white noise on what the controller measures (seeded by the run).
+
+    Attributes
+    ----------
+    length_std_m: σ on each leg length [m] ≥ 0 (issue 4's robustness test: 5e-5).
+    rate_std_m_s: σ on each leg rate [m/s] ≥ 0 (issue 4: 1e-3).
+    """
+
+    length_std_m: float = 0.0
+    rate_std_m_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name, unit in (("length_std_m", "m"), ("rate_std_m_s", "m/s")):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InputError(f"noise.{name} must be finite and >= 0 [{unit}], got {v}")
+            object.__setattr__(self, name, v)
+
+    @property
+    def active(self) -> bool:
+        return self.length_std_m > 0.0 or self.rate_std_m_s > 0.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class Disturbance:
+    """A bounded sinusoidal force added to every leg's command at the plant input.
+
+    ``d_i(t) = amplitude_n · sin(2π f t + phase_i)`` [N].
+
+    Attributes
+    ----------
+    amplitude_n: amplitude [N] ≥ 0 (0: none).
+    frequency_hz: frequency [Hz] ≥ 0.
+    phases_rad: phase per leg [rad], six values (default all 0: in phase).
+    """
+
+    amplitude_n: float = 0.0
+    frequency_hz: float = 0.5
+    phases_rad: tuple[float, ...] = (0.0,) * 6
+
+    def __post_init__(self) -> None:
+        a, f = float(self.amplitude_n), float(self.frequency_hz)
+        if not (math.isfinite(a) and a >= 0.0):
+            raise InputError(f"disturbance.amplitude_n must be finite and >= 0 N, got {a}")
+        if not (math.isfinite(f) and f >= 0.0):
+            raise InputError(f"disturbance.frequency_hz must be finite and >= 0 Hz, got {f}")
+        ph = tuple(float(v) for v in self.phases_rad)
+        if len(ph) != 6 or not all(math.isfinite(v) for v in ph):
+            raise InputError(f"disturbance.phases_rad must be six finite angles [rad], got {ph}")
+        object.__setattr__(self, "amplitude_n", a)
+        object.__setattr__(self, "frequency_hz", f)
+        object.__setattr__(self, "phases_rad", ph)
+
+    @property
+    def active(self) -> bool:
+        return self.amplitude_n > 0.0
+
+    def forces(self, t: Array) -> Array:
+        """Disturbance forces [N] at times ``t`` [s], shape ``t.shape + (6,)``."""
+        tt = np.asarray(t, dtype=np.float64)[..., None]
+        return self.amplitude_n * np.sin(2.0 * math.pi * self.frequency_hz * tt
+                                         + np.asarray(self.phases_rad))
+
+
+@dataclass(frozen=True, kw_only=True)
+class LoopConfig:
+    """Everything that defines one closed-loop experiment (frozen, picklable).
+
+    Attributes
+    ----------
+    design: the platform (default :func:`stewart.paper_design`).
+    controller: the controller's parameter object; its ``name`` names the
+        controller (default the paper-faithful adaptive PID, DESIGN §6).
+    reference: where desired poses come from; ``None`` = the paper's eqs. 33–34
+        ramped in from the design's home pose over ``ramp_time``
+        (:func:`stewart.trajectory.paper_reference`).
+    ramp_time: ramp of the default reference [s] > 0.
+    plant: ``"mujoco"`` (independent multibody plant) or ``"model"`` (the
+        analytic Newton–Euler model).
+    plant_options: keyword arguments for the plant's constructor.
+    duration: simulated time [s] > 0.
+    rate_hz: control rate [Hz] > 0.
+    substeps: plant steps per control tick (zero-order hold over all of them).
+    seed: seed of the measurement noise.
+    noise: measurement noise seen by the controller.
+    disturbance: force disturbance at the plant input.
+    log_every: keep every n-th tick in the result (1: all).
+    """
+
+    design: PlatformDesign = field(default_factory=paper_design)
+    controller: ControllerParams = field(default_factory=PaperAdaptivePIDParams)
+    reference: Reference | None = None
+    ramp_time: float = 0.5
+    plant: PlantKind = "mujoco"
+    plant_options: Mapping[str, Any] = field(default_factory=dict)
+    duration: float = 10.0
+    rate_hz: float = 1000.0
+    substeps: int = 1
+    seed: int = 0
+    noise: MeasurementNoise = field(default_factory=MeasurementNoise)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+    log_every: int = 1
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.design, PlatformDesign):
+            raise InputError(f"design must be a PlatformDesign, got {type(self.design).__name__}")
+        if not isinstance(self.controller, ControllerParams):
+            raise InputError("controller must be a controller parameter object "
+                             "(e.g. stewart.control.PaperAdaptivePIDParams()), got "
+                             f"{type(self.controller).__name__}")
+        if self.plant not in ("mujoco", "model"):
+            raise InputError(f"plant must be 'mujoco' or 'model', got {self.plant!r}")
+        for name, unit in (("duration", "s"), ("rate_hz", "Hz"), ("ramp_time", "s")):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v > 0.0):
+                raise InputError(f"{name} must be a positive finite number [{unit}], got {v}")
+            object.__setattr__(self, name, v)
+        for name in ("substeps", "log_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+                raise InputError(f"{name} must be an integer >= 1, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        if self.ticks < 1:
+            raise InputError(f"duration {self.duration} s at {self.rate_hz} Hz is less than "
+                             "one control tick")
+        object.__setattr__(self, "plant_options", dict(self.plant_options))
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.rate_hz
+
+    @property
+    def ticks(self) -> int:
+        """Number of control ticks."""
+        return int(round(self.duration * self.rate_hz))
+
+    def resolved_reference(self) -> Reference:
+        """The reference actually used (the default one built if ``reference`` is None)."""
+        if self.reference is not None:
+            return self.reference
+        return paper_reference(self.design.home_pose, ramp_time=self.ramp_time)
+
+
+# ------------------------------------------------------------------ protocols
+
+
+class LiveReference(Protocol):
+    """A reference sampled tick by tick (e.g. the accelerometer stream).
+
+    ``sample(t)`` is called once per control tick with the simulation time
+    [s] and returns single-instant arrays (6,).  It must be smooth (C¹) at the
+    control rate: filter and interpolate a slower stream first (DESIGN §6).
+    """
+
+    def sample(self, t: float) -> ReferenceSample: ...
+
+
+class Supervisor(Protocol):
+    """What :func:`run_closed_loop` calls on a safety supervisor."""
+
+    events: Sequence[Any]
+
+    def start(self, t0: float, measurement: Measurement,
+              reference_batch: ReferenceSample) -> None:
+        """Check the whole precomputed trajectory (arrays (N, 6), one row per
+        tick) before motion; raise to refuse.  With a live reference it gets
+        the single sample at ``t0`` (arrays (6,))."""
+        ...
+
+    def filter_reference(self, t: float, measurement: Measurement,
+                         reference: LegReference) -> LegReference:
+        """The reference actually to track this tick (HOLD/clamp happen here)."""
+        ...
+
+    def filter_forces(self, t: float, measurement: Measurement, forces: Array,
+                      controller_state: dict[str, Array]) -> Array:
+        """The forces actually to send [N], (6,)."""
+        ...
+
+
+# ------------------------------------------------------------------ result
+
+
+def _as_list(x: Array) -> list[float]:
+    return [float(v) for v in np.asarray(x).ravel()]
+
+
+def _settling_time(time: Array, bad: Array) -> float | None:
+    """First time after which ``bad`` is False for good (None if the last sample is bad)."""
+    if bad.size == 0:
+        return None
+    if bad[-1]:
+        return None
+    idx = np.flatnonzero(bad)
+    if idx.size == 0:
+        return float(time[0])
+    return float(time[idx[-1] + 1])
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class SimulationResult:
+    """The logged closed-loop run (SI units; every array has ``len(time)`` rows).
+
+    Attributes
+    ----------
+    time: tick times [s], (n,).
+    pose, pose_desired: platform pose and reference [m, rad], (n, 6).
+    twist, twist_desired: base-frame twists [m/s, rad/s], (n, 6).
+    leg_lengths, leg_lengths_desired: [m], (n, 6).
+    leg_rates, leg_rates_desired: [m/s], (n, 6).
+    leg_errors: ``leg_lengths − leg_lengths_desired`` [m], (n, 6).
+    forces_commanded: forces sent to the plant at each tick, before the
+        plant's saturation [N], (n, 6).
+    forces_applied: forces the plant applied during the tick (after
+        saturation, including any disturbance) [N], (n, 6).
+    controller_state: each key of ``Controller.state()`` flattened, (n, size).
+    controller_state_labels: column labels (with units) per key.
+    events: supervisor events (``event.to_dict()``).
+    metadata: configuration and run facts (plant, controller, limits, ...).
+    diverged_reason: why the run ended early (plant divergence, non-finite
+        command), or None.
+    wall_time_s: wall-clock duration of the loop [s].
+    """
+
+    time: Array
+    pose: Array
+    pose_desired: Array
+    twist: Array
+    twist_desired: Array
+    leg_lengths: Array
+    leg_lengths_desired: Array
+    leg_rates: Array
+    leg_rates_desired: Array
+    leg_errors: Array
+    forces_commanded: Array
+    forces_applied: Array
+    controller_state: dict[str, Array]
+    controller_state_labels: dict[str, list[str]]
+    events: list[dict[str, Any]]
+    metadata: dict[str, Any]
+    diverged_reason: str | None
+    wall_time_s: float
+
+    @property
+    def gains(self) -> Array | None:
+        """The controller's gains history (n, ...) if it has any, else None."""
+        return self.controller_state.get("gains")
+
+    def _diverged_reasons(self, saturated_fraction: float) -> list[str]:
+        reasons: list[str] = []
+        if self.diverged_reason:
+            reasons.append(self.diverged_reason)
+        arrays = (self.pose, self.leg_lengths, self.leg_rates, self.forces_applied,
+                  self.forces_commanded, *self.controller_state.values())
+        if not all(bool(np.all(np.isfinite(a))) for a in arrays):
+            reasons.append("non-finite state in the log")
+        bound = float(self.metadata.get("gain_bound", math.inf))
+        gains = self.gains
+        if gains is not None and gains.size and math.isfinite(bound):
+            peak = float(np.nanmax(np.abs(gains)))
+            if peak > bound:
+                reasons.append(f"gain magnitude {peak:.4g} exceeds the bound {bound:.4g}")
+        if saturated_fraction > SATURATION_LIMIT_FRACTION:
+            reasons.append(f"saturated on {100 * saturated_fraction:.2f} % of ticks "
+                           f"(> {100 * SATURATION_LIMIT_FRACTION:g} %)")
+        return reasons
+
+    def summary(self) -> dict[str, Any]:
+        """The run's figures (SI; the keys of summary.json, issue 4).
+
+        * ``leg_rms_error_m``: RMS over ticks and legs of ``l − l_d``; also over
+          ``t < 2 s`` and over the last 5 s of the run;
+        * ``pose_rms_position_error_m``: RMS of ``‖p − p_d‖``;
+          ``pose_rms_orientation_error_rad``: RMS geodesic angle of ``R_dᵀ R``;
+        * ``peak_leg_force_n``: max |applied force|;
+        * ``saturated_fraction``: ticks with any applied force at the limit;
+        * ``tracking_settling_time_s``: time after which every |leg error|
+          stays ≤ 2 mm (None if never);
+        * ``parameter_settling_time_s``: time after which every gain stays
+          within 5 % (of its largest magnitude) of its final value (None if
+          the controller does not adapt);
+        * ``diverged``: plant divergence, non-finite state, a gain beyond the
+          controller's ``gain_bound`` or ``saturated_fraction`` > 1 %.
+        """
+        from .rotations import geodesic_angle, matrix_from_euler
+
+        md = self.metadata
+        t = self.time
+        n = t.size
+        dt_log = float(md.get("dt_s", 0.0)) * int(md.get("log_every", 1))
+        t_end = float(t[-1] + dt_log) if n else 0.0
+        e = self.leg_errors
+
+        def rms(x: Array) -> float | None:
+            return float(np.sqrt(np.mean(np.square(x)))) if x.size else None
+
+        first = t < 2.0
+        last = t >= t_end - 5.0
+        pos_err = np.linalg.norm(self.pose[:, :3] - self.pose_desired[:, :3], axis=1)
+        ang_err = geodesic_angle(matrix_from_euler(self.pose_desired[:, 3:]),
+                                 matrix_from_euler(self.pose[:, 3:])) if n else np.zeros(0)
+        limit = float(md.get("force_limit_n", math.inf))
+        applied = np.abs(self.forces_applied)
+        saturated = np.any(applied >= limit * (1.0 - 1e-9), axis=1) if n else np.zeros(0, bool)
+        sat_frac = float(np.mean(saturated)) if n else 0.0
+        tracking = _settling_time(t, np.any(np.abs(e) > TRACKING_TOLERANCE_M, axis=1)) \
+            if n else None
+        gains = self.gains
+        param_settle: float | None = None
+        gain_info: dict[str, Any] = {}
+        if md.get("adaptive", False) and gains is not None and n:
+            final = gains[-1]
+            tol = PARAMETER_TOLERANCE * np.max(np.abs(gains), axis=0)
+            param_settle = _settling_time(t, np.any(np.abs(gains - final) > tol, axis=1))
+            norms = np.linalg.norm(gains, axis=1)
+            gain_info = {"gain_norm_initial": float(norms[0]),
+                         "gain_norm_final": float(norms[-1]),
+                         "gain_norm_max": float(np.max(norms)),
+                         "gain_abs_max": float(np.max(np.abs(gains)))}
+            # The D gains matter on their own: the sampled loop's stability limit
+            # is on kD (docs/derivations_control.md §6).
+            labels = self.controller_state_labels.get("gains", [])
+            kd = [j for j, name in enumerate(labels) if "_kD_" in name]
+            if kd:
+                gain_info["kd_abs_max"] = float(np.max(np.abs(gains[:, kd])))
+        reasons = self._diverged_reasons(sat_frac)
+        out: dict[str, Any] = {
+            "plant": md.get("plant"),
+            "controller": md.get("controller"),
+            "duration_s": float(md.get("duration_s", t_end)),
+            "simulated_s": t_end,
+            "rate_hz": float(md.get("rate_hz", 0.0)),
+            "leg_rms_error_m": rms(e),
+            "leg_rms_error_first_2s_m": rms(e[first]),
+            "leg_rms_error_last_5s_m": rms(e[last]),
+            "leg_max_abs_error_m": float(np.max(np.abs(e))) if n else None,
+            "pose_rms_position_error_m": rms(pos_err),
+            "pose_rms_orientation_error_rad": rms(ang_err),
+            "peak_leg_force_n": float(np.max(applied)) if n else None,
+            "saturated_fraction": sat_frac,
+            "tracking_settling_time_s": tracking,
+            "parameter_settling_time_s": param_settle,
+            "diverged": bool(reasons),
+            "diverged_reasons": reasons,
+            "wall_time_s": float(self.wall_time_s),
+            "realtime_factor": (t_end / self.wall_time_s) if self.wall_time_s > 0 else None,
+        }
+        out.update(gain_info)
+        return out
+
+    def columns(self) -> tuple[list[str], Array]:
+        """The time series as (column names with units, (n, c) array)."""
+        names: list[str] = ["t_s"]
+        blocks: list[Array] = [self.time[:, None]]
+
+        def pose_names(suffix: str) -> list[str]:
+            return [f"{c.rsplit('_', 1)[0]}{suffix}_{c.rsplit('_', 1)[1]}" for c in POSE_COLUMNS]
+
+        names += pose_names("_desired") + pose_names("")
+        blocks += [self.pose_desired, self.pose]
+        for label, arr, unit in (("length_desired", self.leg_lengths_desired, "m"),
+                                 ("length", self.leg_lengths, "m"),
+                                 ("error", self.leg_errors, "m"),
+                                 ("rate_desired", self.leg_rates_desired, "m_s"),
+                                 ("rate", self.leg_rates, "m_s"),
+                                 ("force_commanded", self.forces_commanded, "N"),
+                                 ("force_applied", self.forces_applied, "N")):
+            names += [f"leg{i}_{label}_{unit}" for i in range(6)]
+            blocks.append(arr)
+        for key, arr in self.controller_state.items():
+            labels = self.controller_state_labels.get(key) or [f"{key}_{j}"
+                                                                for j in range(arr.shape[1])]
+            names += list(labels)
+            blocks.append(arr)
+        return names, np.hstack(blocks) if blocks else np.zeros((0, 0))
+
+    def save(self, out_dir: str | Path) -> dict[str, Path]:
+        """Write ``timeseries.csv`` (units in the column names) and ``summary.json``
+        (the summary, the configuration metadata and the events) into ``out_dir``."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        names, data = self.columns()
+        csv_path = out / "timeseries.csv"
+        np.savetxt(csv_path, data, delimiter=",", header=",".join(names), comments="",
+                   fmt="%.10g")
+        summary_path = out / "summary.json"
+        doc = dict(self.summary())
+        doc["metadata"] = self.metadata
+        doc["events"] = self.events
+        summary_path.write_text(json.dumps(doc, indent=2, default=_json_default) + "\n",
+                                encoding="utf-8")
+        return {"timeseries": csv_path, "summary": summary_path}
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return str(obj)
+
+
+# ------------------------------------------------------------------ plant factory
+
+
+def make_plant(config: LoopConfig) -> Plant:
+    """Build the plant named by ``config.plant`` for ``config.design``."""
+    options = dict(config.plant_options)
+    if config.plant == "mujoco":
+        from .plants.mujoco import MujocoPlant
+        return MujocoPlant(config.design, **options)
+    from .plants.model import ModelPlant
+    return ModelPlant(config.design, **options)
+
+
+# ------------------------------------------------------------------ the loop
+
+
+@dataclass
+class _ReferenceBatch:
+    """The precomputed trajectory (read-only arrays, one row per tick)."""
+
+    sample: ReferenceSample
+    lengths: Array
+    rates: Array
+    accelerations: Array
+
+
+def _precompute_reference(config: LoopConfig, times: Array) -> _ReferenceBatch:
+    ref = config.resolved_reference()
+    sample = ref.sample(times)
+    pose = np.ascontiguousarray(sample.pose, dtype=np.float64)
+    twist = np.ascontiguousarray(sample.twist, dtype=np.float64)
+    twist_dot = np.ascontiguousarray(sample.twist_dot, dtype=np.float64)
+    if pose.shape != times.shape + (6,):
+        raise InputError(f"the reference returned poses of shape {pose.shape} for "
+                         f"{times.size} times; expected {times.shape + (6,)}")
+    lengths = inverse_kinematics(config.design, pose)
+    rates = leg_rates(config.design, pose, twist)
+    accs = leg_accelerations(config.design, pose, twist, twist_dot)
+    arrays = [pose, twist, twist_dot, lengths, rates, accs]
+    for a in arrays:
+        a.setflags(write=False)
+    return _ReferenceBatch(ReferenceSample(pose=pose, twist=twist, twist_dot=twist_dot),
+                           lengths, rates, accs)
+
+
+def _check_stroke(design: PlatformDesign, times: Array, lengths: Array) -> None:
+    lo, hi = design.stroke
+    bad = (lengths < lo) | (lengths > hi)
+    if np.any(bad):
+        k, i = (int(v) for v in np.argwhere(bad)[0])
+        value = lengths[k, i]
+        limit, word = (hi, "maximum") if value > hi else (lo, "minimum")
+        raise UnreachablePoseError(
+            f"leg {i} desired length {value:.4f} m at t = {times[k]:.3f} s is beyond the "
+            f"stroke {word} {limit:.4f} m; the trajectory is refused before motion "
+            "(scale the reference down or change the design's stroke)")
+
+
+def _leg_reference_from_sample(design: PlatformDesign, s: ReferenceSample) -> LegReference:
+    pose = np.asarray(s.pose, dtype=np.float64)
+    twist = np.asarray(s.twist, dtype=np.float64)
+    twist_dot = np.asarray(s.twist_dot, dtype=np.float64)
+    return LegReference(lengths=inverse_kinematics(design, pose),
+                        rates=leg_rates(design, pose, twist),
+                        accelerations=leg_accelerations(design, pose, twist, twist_dot),
+                        pose=pose, twist=twist, twist_dot=twist_dot)
+
+
+_DIVERGENCE_ERRORS = (PlantDivergenceError, InputError, SingularityError, ConvergenceError)
+
+
+def run_closed_loop(config: LoopConfig, *, progress: bool = True,
+                    supervisor: Supervisor | None = None,
+                    live_reference: LiveReference | None = None,
+                    realtime: bool = False, plant: Plant | None = None,
+                    controller: Controller | None = None) -> SimulationResult:
+    """Run one closed-loop experiment.
+
+    Parameters
+    ----------
+    config: the experiment (see :class:`LoopConfig`).
+    progress: show a tqdm bar on stderr for runs longer than 2 s simulated.
+    supervisor: optional safety supervisor (:class:`Supervisor`).
+    live_reference: sampled every tick instead of the precomputed reference
+        (teleoperation); ``config.reference`` is then ignored.
+    realtime: sleep so that simulated time follows the wall clock.
+    plant: use this plant instead of building ``config.plant`` (e.g. a test
+        double or a remote plant); it is reset to the design's home pose.
+    controller: use this controller instead of building ``config.controller``.
+
+    Returns
+    -------
+    SimulationResult; ``result.summary()["diverged"]`` tells whether the run failed.
+    A plant divergence ends the run early (the result holds the ticks before it).
+
+    Raises
+    ------
+    UnreachablePoseError: without a supervisor, if the precomputed trajectory
+        leaves the stroke anywhere (checked before motion; with a supervisor,
+        its ``start`` decides).
+    Whatever ``supervisor.start`` raises to refuse the run.
+    """
+    dt = config.dt
+    n_ticks = config.ticks
+    times = np.arange(n_ticks, dtype=np.float64) * dt
+    design = config.design
+    batch: _ReferenceBatch | None = None
+    if live_reference is None:
+        batch = _precompute_reference(config, times)
+        if supervisor is None:
+            _check_stroke(design, times, batch.lengths)
+
+    the_plant = plant if plant is not None else make_plant(config)
+    ctrl = controller if controller is not None else config.controller.build(design, dt=dt)
+    ctrl.reset()
+    meas = the_plant.reset()
+    t0 = float(meas.time)
+    if supervisor is not None:
+        ref_batch = batch.sample if batch is not None else \
+            live_reference.sample(t0)  # type: ignore[union-attr]
+        supervisor.start(t0, meas, ref_batch)
+
+    # Preallocated logs.
+    log_every = config.log_every
+    n_rows = (n_ticks + log_every - 1) // log_every
+    log_t = np.empty(n_rows)
+    log_pose = np.empty((n_rows, 6))
+    log_twist = np.empty((n_rows, 6))
+    log_len = np.empty((n_rows, 6))
+    log_rate = np.empty((n_rows, 6))
+    log_cmd = np.empty((n_rows, 6))
+    log_app = np.empty((n_rows, 6))
+    per_tick_ref = supervisor is not None or batch is None
+    if per_tick_ref:
+        log_ref = {name: np.empty((n_rows, 6)) for name in
+                   ("pose", "twist", "lengths", "rates")}
+    state0 = ctrl.state()
+    state_keys = list(state0)
+    state_sizes = [int(np.asarray(state0[k]).size) for k in state_keys]
+    log_state = {k: np.empty((n_rows, s)) for k, s in zip(state_keys, state_sizes, strict=True)}
+    labels = ctrl.state_labels()
+
+    # Noise and disturbance drawn in one batch (deterministic for a seed).
+    rng = np.random.default_rng(config.seed)
+    noise_len = noise_rate = None
+    if config.noise.active:
+        noise_len = rng.normal(0.0, config.noise.length_std_m, (n_ticks, 6))
+        noise_rate = rng.normal(0.0, config.noise.rate_std_m_s, (n_ticks, 6))
+    dist = config.disturbance.forces(t0 + times) if config.disturbance.active else None
+
+    substeps = config.substeps
+    h = dt / substeps
+    bar = None
+    if progress and config.duration > 2.0:
+        from tqdm import tqdm
+        bar = tqdm(total=n_ticks, unit="tick", file=sys.stderr, leave=False,
+                   desc=f"{ctrl.name} on {getattr(the_plant, 'name', config.plant)}",
+                   disable=None, mininterval=0.5)
+    chunk = max(1000, n_ticks // 200)
+
+    diverged_reason: str | None = None
+    interrupted = False
+    row = 0
+    k = 0
+    wall0 = _time.perf_counter()
+    try:
+        while k < n_ticks:
+            stop = min(n_ticks, k + chunk)
+            while k < stop:
+                t = t0 + k * dt
+                if noise_len is not None:
+                    m_ctrl = Measurement(time=meas.time,
+                                         leg_lengths=meas.leg_lengths + noise_len[k],
+                                         leg_rates=meas.leg_rates + noise_rate[k],  # type: ignore[index]
+                                         actuator_forces=meas.actuator_forces,
+                                         pose=meas.pose, twist=meas.twist)
+                else:
+                    m_ctrl = meas
+                if batch is not None:
+                    s = batch.sample
+                    ref = LegReference(lengths=batch.lengths[k], rates=batch.rates[k],
+                                       accelerations=batch.accelerations[k], pose=s.pose[k],
+                                       twist=s.twist[k], twist_dot=s.twist_dot[k])
+                else:
+                    ref = _leg_reference_from_sample(
+                        design, live_reference.sample(t))  # type: ignore[union-attr]
+                if supervisor is not None:
+                    ref = supervisor.filter_reference(t, m_ctrl, ref)
+                forces = ctrl.update(t, m_ctrl, ref)
+                logged = k % log_every == 0
+                if supervisor is not None:
+                    st = ctrl.state()
+                    forces = supervisor.filter_forces(t, m_ctrl, forces, st)
+                elif logged:
+                    st = ctrl.state()
+                if logged:
+                    log_t[row] = t
+                    log_pose[row] = meas.pose
+                    log_twist[row] = meas.twist
+                    log_len[row] = meas.leg_lengths
+                    log_rate[row] = meas.leg_rates
+                    log_cmd[row] = forces
+                    for key in state_keys:
+                        log_state[key][row] = st[key].ravel()
+                    if per_tick_ref:
+                        log_ref["pose"][row] = ref.pose
+                        log_ref["twist"][row] = ref.twist
+                        log_ref["lengths"][row] = ref.lengths
+                        log_ref["rates"][row] = ref.rates
+                u = forces if dist is None else forces + dist[k]
+                for _ in range(substeps):
+                    meas = the_plant.step(u, h)
+                if logged:
+                    log_app[row] = meas.actuator_forces
+                    row += 1
+                k += 1
+                if realtime:
+                    ahead = (k * dt) - (_time.perf_counter() - wall0)
+                    if ahead > 5e-4:
+                        _time.sleep(ahead)
+            if bar is not None:
+                bar.update(stop - bar.n)
+    except _DIVERGENCE_ERRORS as exc:
+        # A tick that failed half-way was never counted (row advances after the
+        # plant step), so the log holds only complete ticks.
+        diverged_reason = f"{type(exc).__name__} at t = {t0 + k * dt:.4f} s: {exc}"
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = _time.perf_counter() - wall0
+
+    rows = row
+    pose_d: Array
+    twist_d: Array
+    len_d: Array
+    rate_d: Array
+    if per_tick_ref or batch is None:
+        pose_d, twist_d = log_ref["pose"][:rows], log_ref["twist"][:rows]
+        len_d, rate_d = log_ref["lengths"][:rows], log_ref["rates"][:rows]
+    else:
+        sl = slice(0, rows * log_every, log_every)
+        pose_d, twist_d = batch.sample.pose[sl].copy(), batch.sample.twist[sl].copy()
+        len_d, rate_d = batch.lengths[sl].copy(), batch.rates[sl].copy()
+    lengths = log_len[:rows]
+    metadata = _metadata(config, ctrl, the_plant, batch is None, supervisor is not None,
+                         interrupted)
+    events: list[dict[str, Any]] = []
+    if supervisor is not None:
+        for ev in getattr(supervisor, "events", []):
+            events.append(ev.to_dict() if hasattr(ev, "to_dict") else {"event": str(ev)})
+    return SimulationResult(
+        time=log_t[:rows], pose=log_pose[:rows], pose_desired=pose_d,
+        twist=log_twist[:rows], twist_desired=twist_d,
+        leg_lengths=lengths, leg_lengths_desired=len_d,
+        leg_rates=log_rate[:rows], leg_rates_desired=rate_d,
+        leg_errors=lengths - len_d,
+        forces_commanded=log_cmd[:rows], forces_applied=log_app[:rows],
+        controller_state={key: arr[:rows] for key, arr in log_state.items()},
+        controller_state_labels=labels, events=events, metadata=metadata,
+        diverged_reason=diverged_reason, wall_time_s=wall)
+
+
+def _metadata(config: LoopConfig, ctrl: Controller, plant: Plant, live: bool,
+              supervised: bool, interrupted: bool) -> dict[str, Any]:
+    from . import __version__
+
+    ref = None if live else config.resolved_reference()
+    return {
+        "plant": getattr(plant, "name", config.plant),
+        "plant_kind": config.plant,
+        "plant_options": {k: repr(v) for k, v in config.plant_options.items()},
+        "controller": ctrl.name,
+        "controller_params": ctrl.describe(),
+        "adaptive": bool(ctrl.adaptive),
+        "gain_bound": float(ctrl.gain_bound),
+        "design": config.design.name,
+        "force_limit_n": float(config.design.actuator.force),
+        "duration_s": config.duration,
+        "rate_hz": config.rate_hz,
+        "dt_s": config.dt,
+        "substeps": config.substeps,
+        "log_every": config.log_every,
+        "seed": config.seed,
+        "noise": {"length_std_m": config.noise.length_std_m,
+                  "rate_std_m_s": config.noise.rate_std_m_s},
+        "disturbance": {"amplitude_n": config.disturbance.amplitude_n,
+                        "frequency_hz": config.disturbance.frequency_hz,
+                        "phases_rad": list(config.disturbance.phases_rad)},
+        "reference": "live" if ref is None else repr(ref)[:300],
+        "supervised": supervised,
+        "interrupted": interrupted,
+        "stewart_version": __version__,
+    }

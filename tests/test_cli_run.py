@@ -1,0 +1,96 @@
+"""``stewart run`` and ``stewart compare`` end to end (real MuJoCo plant)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from stewart.cli import main
+
+SUMMARY_KEYS = ("plant", "controller", "duration_s", "rate_hz", "leg_rms_error_m",
+                "leg_rms_error_first_2s_m", "leg_rms_error_last_5s_m",
+                "pose_rms_position_error_m", "pose_rms_orientation_error_rad",
+                "peak_leg_force_n", "saturated_fraction", "tracking_settling_time_s",
+                "parameter_settling_time_s", "diverged", "wall_time_s")
+
+
+def test_run_writes_figure_timeseries_and_summary(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "--duration", "2", "--out", str(out), "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "leg RMS error, last 5 s" in printed and "paper-adaptive" in printed
+    png = (out / "figure7.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
+    doc = json.loads((out / "summary.json").read_text())
+    for key in SUMMARY_KEYS:
+        assert key in doc, key
+    assert doc["plant"] == "mujoco" and doc["controller"] == "paper-adaptive"
+    assert doc["duration_s"] == 2.0 and doc["rate_hz"] == 1000.0 and doc["diverged"] is False
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "t_s" and "leg0_force_applied_N" in header
+    data = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
+    assert data.shape[0] == 2000
+
+
+def test_run_options_reach_the_configuration(tmp_path):
+    out = tmp_path / "si"
+    code = main(["run", "--duration", "0.5", "--out", str(out), "--no-progress", "--units",
+                 "si", "--gamma", "1e8", "--k0", "-300", "--lam", "5", "--plant", "model"])
+    assert code == 0
+    doc = json.loads((out / "summary.json").read_text())
+    params = doc["metadata"]["controller_params"]
+    assert params["units"] == "si" and params["gamma"] == 1e8 and params["lam"] == 5.0
+    assert params["k0"] == [-300.0, -300.0, -300.0]
+    assert doc["plant"] == "model"
+
+
+def test_run_with_a_reference_file(tmp_path):
+    t = np.arange(0.0, 1.0001, 0.01)
+    ref = tmp_path / "ref.csv"
+    rows = ["# recorded", "t_s,z_m,roll_rad"] + [
+        f"{tk:.3f},{0.3 + 0.01 * np.sin(2 * tk):.6f},{0.1 * np.sin(2 * tk):.6f}" for tk in t]
+    ref.write_text("\n".join(rows) + "\n")
+    out = tmp_path / "file"
+    assert main(["run", "--reference", str(ref), "--out", str(out), "--no-progress"]) == 0
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["duration_s"] == pytest.approx(1.0)  # the file's length by default
+
+
+def test_diverged_run_exits_non_zero(tmp_path, capsys):
+    code = main(["run", "--controller", "paper-as-printed", "--duration", "1", "--out",
+                 str(tmp_path / "bad"), "--no-progress"])
+    assert code == 1
+    assert "DIVERGED" in capsys.readouterr().err
+
+
+def test_bad_option_combination_is_an_error(tmp_path, capsys):
+    code = main(["run", "--controller", "pid", "--gamma", "0.2", "--out", str(tmp_path)])
+    assert code == 1
+    assert "--gamma apply to the adaptive controllers" in capsys.readouterr().err
+
+
+def test_help_has_an_example(capsys):
+    for command in ("run", "compare"):
+        with pytest.raises(SystemExit) as info:
+            main([command, "--help"])
+        assert info.value.code == 0
+        text = capsys.readouterr().out
+        assert "example" in text and f"stewart {command}" in text
+
+
+def test_compare_writes_the_table_figure_and_sensitivity(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    sens = tmp_path / "docs" / "sensitivity.md"
+    assert main(["compare", "--duration", "0.6", "--plants", "mujoco", "--out", str(out),
+                 "--sensitivity", str(sens)]) == 0
+    rows = json.loads((out / "comparison.json").read_text())
+    assert {r["label"] for r in rows} == {"paper-adaptive", "paper-as-printed",
+                                          "robust-adaptive", "pid", "computed-torque",
+                                          "computed-torque (wrong model)"}
+    assert (out / "comparison.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "comparison.csv").read_text().startswith("label,plant_kind,")
+    md = sens.read_text()
+    assert md.count("\n| 0.") == 9  # one row per (γ, λ)
+    assert "| 0.030 | 5.000 |" in md and "| 0.300 | 20.000 |" in md
