@@ -7,7 +7,7 @@ PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed-stamp
 OUT     ?= out/run
 
-.PHONY: run test check lint typecheck pytest slow bench system-deps firmware clean
+.PHONY: run test lint typecheck pytest slow bench validate compare system-deps firmware clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,12 @@ pytest: $(STAMP)
 
 slow: $(STAMP) system-deps
 	$(PY) -m pytest -m slow
+
+validate: $(STAMP)
+	$(VENV)/bin/stewart validate --out out/validate
+
+compare: $(STAMP)
+	$(VENV)/bin/stewart compare --out out/compare
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
