@@ -1,0 +1,290 @@
+"""A pure-Python stand-in for the Arduino firmware, on a pseudo-terminal.
+
+For users without the AVR toolchain (``--port emulated``, the CLI default):
+:class:`SensorEmulator` opens a pty pair (``os.openpty``), and a thread writes
+the firmware's frames to it at the firmware's rate, with counts from the
+ADXL335 model (:mod:`stewart.sensors.adxl335`) for a tilt function of time.
+It answers the same ``R<hz>`` and ``Q`` commands with the same status frames,
+picks the same timer rate and oversampling (:func:`firmware_timing`) and
+averages the same way.  The host opens :attr:`SensorEmulator.port` with
+pyserial like a real board.
+
+It is a model of the firmware, not the firmware: the hardware-in-the-loop
+tests run the real ELF on simavr (:mod:`stewart.sensors.hil`) instead.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+import tty
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from .adxl335 import Adxl335Model, gravity_from_tilt
+from .frames import (
+    COUNT_SCALE,
+    RATE_MAX_HZ,
+    RATE_MIN_HZ,
+    StatusReason,
+    encode_sample,
+    encode_status,
+)
+
+__all__ = [
+    "TiltFunction",
+    "paper_tilt",
+    "still_tilt",
+    "firmware_timing",
+    "EmulatorConfig",
+    "SensorEmulator",
+    "F_CPU_HZ",
+]
+
+#: tilt(t [s]) -> (roll [rad], pitch [rad]) of the sensor.
+TiltFunction = Callable[[float], tuple[float, float]]
+
+#: ATmega2560 clock on the Arduino Mega [Hz].
+F_CPU_HZ = 16_000_000
+_PRESCALERS = (1, 8, 64, 256, 1024)
+_CYCLES_PER_CONVERSION = 13 * 128
+
+
+def paper_tilt(t_s: float) -> tuple[float, float]:
+    """The paper's eq. (33) as a sensor motion: roll = π/6 sin 2t, pitch 0."""
+    return (math.pi / 6.0) * math.sin(2.0 * t_s), 0.0
+
+
+def still_tilt(t_s: float) -> tuple[float, float]:
+    """A level sensor at rest."""
+    return 0.0, 0.0
+
+
+def firmware_timing(rate_hz: int) -> tuple[float, int]:
+    """(actual rate [Hz], oversamples per axis) the firmware uses for ``rate_hz``.
+
+    The same arithmetic as ``configure_rate`` in adxl335_stream.c: Timer1 CTC
+    with the smallest prescaler whose TOP fits 16 bits; N = the largest power
+    of two ≤ 16 whose 3·N conversions (1664 cycles each) fit in 3/4 of a period.
+    """
+    if not RATE_MIN_HZ <= rate_hz <= RATE_MAX_HZ:
+        raise InputError(f"rate {rate_hz} Hz outside {RATE_MIN_HZ}-{RATE_MAX_HZ} Hz")
+    ticks = presc = 0
+    for presc in _PRESCALERS:
+        tick_hz = F_CPU_HZ // presc
+        ticks = (tick_hz + rate_hz // 2) // rate_hz
+        if ticks <= 65536:
+            break
+    period_cycles = ticks * presc
+    n = 16
+    while n > 1 and 3 * n * _CYCLES_PER_CONVERSION > period_cycles // 4 * 3:
+        n //= 2
+    centi = (F_CPU_HZ * 100 + period_cycles // 2) // period_cycles
+    return centi / 100.0, n
+
+
+@dataclass(frozen=True, kw_only=True)
+class EmulatorConfig:
+    """Settings of a :class:`SensorEmulator`.
+
+    Attributes
+    ----------
+    rate_hz: initial sample rate [Hz] (the firmware boots at 100).
+    model: the ADXL335 part.
+    tilt: roll/pitch [rad] as a function of time since start [s].
+    seed: noise seed (None: fresh entropy).
+    adc_noise_counts: ADC transition noise RMS [counts].
+    aref_v: ADC reference [V]; None = the sensor supply (ratiometric wiring).
+    boot_garbage: bytes sent before the boot frame (a bootloader's output).
+    """
+
+    rate_hz: int = 100
+    model: Adxl335Model = field(default_factory=Adxl335Model)
+    tilt: TiltFunction = paper_tilt
+    seed: int | None = 0
+    adc_noise_counts: float = 0.3
+    aref_v: float | None = None
+    boot_garbage: bytes = b""
+
+    def __post_init__(self) -> None:
+        firmware_timing(self.rate_hz)  # validates the range
+        if self.adc_noise_counts < 0:
+            raise InputError(f"adc_noise_counts {self.adc_noise_counts} must be >= 0")
+
+
+class SensorEmulator:
+    """The firmware's protocol on a pty, driven by the ADXL335 model.
+
+    ``start()`` opens the pty and the thread; :attr:`port` is the path to give
+    to :class:`~stewart.sensors.link.SensorLink`.  ``pause()``/``resume()``
+    stop and restart the frames (a silent link), ``inject(data)`` writes raw
+    bytes (garbage) into the stream.
+    """
+
+    def __init__(self, config: EmulatorConfig | None = None) -> None:
+        self.config = config or EmulatorConfig()
+        self._master = -1
+        self._slave = -1
+        self._port = ""
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._paused = threading.Event()
+        self._lock = threading.Lock()
+        self._inject: list[bytes] = []
+        self._rate = self.config.rate_hz
+        self._seq = 0
+        self._rng = np.random.default_rng(self.config.seed)
+        self._t0 = 0.0
+        self._tilt: TiltFunction = self.config.tilt
+        self.frames_sent = 0
+        self.bytes_dropped = 0
+
+    @property
+    def port(self) -> str:
+        """Path of the pty's slave side (open it like /dev/ttyACM0)."""
+        if not self._port:
+            raise InputError("the emulator is not started; call start() first")
+        return self._port
+
+    @property
+    def rate_hz(self) -> int:
+        """Current sample rate [Hz]."""
+        return self._rate
+
+    def __enter__(self) -> SensorEmulator:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def start(self) -> None:
+        """Open the pty and start streaming."""
+        if self._thread is not None:
+            return
+        self._master, self._slave = os.openpty()
+        # raw, no echo: otherwise the line discipline echoes our own frames
+        # back to us and rewrites bytes such as 0x0A
+        tty.setraw(self._slave)
+        os.set_blocking(self._master, False)
+        self._port = os.ttyname(self._slave)
+        self._stop.clear()
+        self._t0 = time.monotonic()
+        self._thread = threading.Thread(target=self._run, name="stewart-sensor-emulator",
+                                        daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the thread and close the pty."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        for fd in (self._master, self._slave):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._master = self._slave = -1
+
+    def pause(self) -> None:
+        """Stop sending frames (the link should report silence)."""
+        self._paused.set()
+
+    def resume(self) -> None:
+        """Send frames again."""
+        self._paused.clear()
+
+    def set_tilt(self, tilt: TiltFunction) -> None:
+        """Move the emulated sensor: ``tilt(t)`` from now on (t since start [s])."""
+        with self._lock:
+            self._tilt = tilt
+
+    def inject(self, data: bytes) -> None:
+        """Write ``data`` into the stream before the next frame."""
+        with self._lock:
+            self._inject.append(bytes(data))
+
+    # ---- the thread ----
+    def _write(self, data: bytes) -> None:
+        try:
+            n = os.write(self._master, data)
+        except BlockingIOError:
+            n = 0
+        except OSError:
+            return
+        if n < len(data):
+            self.bytes_dropped += len(data) - n  # nobody reads: drop like USB CDC
+
+    def _status(self, reason: StatusReason) -> bytes:
+        actual, n = firmware_timing(self._rate)
+        return encode_status(self._seq, reason, rate_hz=self._rate, actual_rate_hz=actual,
+                             oversample=n)
+
+    def _handle(self, line: bytes) -> None:
+        cmd = line.strip().decode("ascii", "replace")
+        if cmd == "Q":
+            self._write(self._status(StatusReason.QUERY))
+        elif cmd.startswith("R") and 2 <= len(cmd) <= 4 and cmd[1:].isdigit():
+            hz = int(cmd[1:])
+            if RATE_MIN_HZ <= hz <= RATE_MAX_HZ:
+                self._rate = hz
+                self._write(self._status(StatusReason.RATE_SET))
+            else:
+                self._write(self._status(StatusReason.RATE_REJECTED))
+        elif cmd:
+            self._write(self._status(StatusReason.BAD_COMMAND))
+
+    def _sample(self, t: float) -> bytes:
+        _, n = firmware_timing(self._rate)
+        with self._lock:
+            tilt = self._tilt
+        roll, pitch = tilt(t)
+        g = gravity_from_tilt(roll, pitch)
+        counts = self.config.model.sample_counts(
+            g, self._rng, oversample=n, adc_noise_counts=self.config.adc_noise_counts,
+            aref_v=self.config.aref_v)
+        raw = tuple(int(round(c * COUNT_SCALE)) for c in counts)
+        frame = encode_sample(self._seq, (raw[0], raw[1], raw[2]), oversample=n)
+        self._seq = (self._seq + 1) & 0xFFFF
+        return frame
+
+    def _run(self) -> None:
+        if self.config.boot_garbage:
+            self._write(self.config.boot_garbage)
+        self._write(self._status(StatusReason.BOOT))
+        rx = bytearray()
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                data = os.read(self._master, 256)
+            except (BlockingIOError, OSError):
+                data = b""
+            if data:
+                rx += data
+                while b"\n" in rx or b"\r" in rx:
+                    cut = min(i for i in (rx.find(b"\n"), rx.find(b"\r")) if i >= 0)
+                    line = bytes(rx[:cut])
+                    del rx[:cut + 1]
+                    self._handle(line)
+            with self._lock:
+                pending, self._inject = self._inject, []
+            for chunk in pending:
+                self._write(chunk)
+            now = time.monotonic()
+            if now >= next_t:
+                actual, _ = firmware_timing(self._rate)
+                period = 1.0 / actual
+                if not self._paused.is_set():
+                    self._write(self._sample(next_t - self._t0))
+                    self.frames_sent += 1
+                next_t += period
+                if now - next_t > 0.5:  # the host stalled us: do not burst to catch up
+                    next_t = now + period
+            time.sleep(max(0.0, min(next_t - time.monotonic(), 0.002)))
