@@ -464,10 +464,12 @@ def test_plant_divergence_is_detected_by_the_plant_and_recorded_as_a_fault() -> 
     assert r.time[-1] == pytest.approx(3.0, abs=2 * DT)  # the run ended at the fault
     F = np.array(plant.forces_received)
     assert np.all(np.isfinite(F)) and np.abs(F).max() <= DESIGN.actuator.force
-    # the loop's handler records it with the supervisor (one FAULT event)
-    sup.record_exception(r.time[-1], PlantDivergenceError(r.diverged_reason))
-    sup.record_exception(r.time[-1], PlantDivergenceError(r.diverged_reason))
+    # the loop's handler recorded it with the supervisor: one FAULT event ...
     assert sup.state is S.FAULT and count_events(sup, Reason.PLANT_ERROR) == 1
+    assert any(e.get("reason") == Reason.PLANT_ERROR.value for e in r.events)
+    # ... and recording the same fault again does not log it twice
+    sup.record_exception(r.time[-1], PlantDivergenceError(r.diverged_reason))
+    assert count_events(sup, Reason.PLANT_ERROR) == 1
 
 
 def test_nan_measurements_fault_and_the_platform_does_not_drop() -> None:

@@ -719,6 +719,10 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
         # A tick that failed half-way was never counted (row advances after the
         # plant step), so the log holds only complete ticks.
         diverged_reason = f"{type(exc).__name__} at t = {t0 + k * dt:.4f} s: {exc}"
+        # The supervisor's event log must record what ended the run, too.
+        record = getattr(supervisor, "record_exception", None)
+        if record is not None:
+            record(t0 + k * dt, exc)
     except KeyboardInterrupt:
         interrupted = True
     finally:
