@@ -46,7 +46,7 @@ from ._jit import kernel
 from ._types import Array
 from .design import PlatformDesign
 from .errors import InputError, SingularityError
-from .kinematics import _as_batch, _raise_non_finite, _rotation, _solve6
+from .kinematics import _as_batch, _body_accel, _check_six, _raise_non_finite, _rotation, _solve6
 
 __all__ = [
     "inverse_dynamics",
@@ -161,12 +161,7 @@ def _leg_motion(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: Array, w:
     for k in range(3):
         nd[k] = (u[k] - ld * n[k]) / length
     # tip acceleration v̇ + ω̇ × r + ω × (ω × r)
-    c0 = w[1] * r[2] - w[2] * r[1]
-    c1 = w[2] * r[0] - w[0] * r[2]
-    c2 = w[0] * r[1] - w[1] * r[0]
-    acc[0] = a[0] + wd[1] * r[2] - wd[2] * r[1] + w[1] * c2 - w[2] * c1
-    acc[1] = a[1] + wd[2] * r[0] - wd[0] * r[2] + w[2] * c0 - w[0] * c2
-    acc[2] = a[2] + wd[0] * r[1] - wd[1] * r[0] + w[0] * c1 - w[1] * c0
+    _body_accel(w, wd, r, a, acc)
     uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
     ldd = n[0] * acc[0] + n[1] * acc[1] + n[2] * acc[2] + (uu - ld * ld) / length
     # n̈ from L̈ = l̈ n + 2 l̇ ṅ + l n̈
@@ -243,17 +238,6 @@ def _cross_into(a: Array, b: Array, out: Array) -> None:
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
-
-
-@kernel
-def _body_accel(w: Array, wd: Array, rho: Array, base: Array, out: Array) -> None:
-    """out = base + ω̇ × ρ + ω × (ω × ρ)."""
-    c0 = w[1] * rho[2] - w[2] * rho[1]
-    c1 = w[2] * rho[0] - w[0] * rho[2]
-    c2 = w[0] * rho[1] - w[1] * rho[0]
-    out[0] = base[0] + wd[1] * rho[2] - wd[2] * rho[1] + w[1] * c2 - w[2] * c1
-    out[1] = base[1] + wd[2] * rho[0] - wd[0] * rho[2] + w[2] * c0 - w[0] * c2
-    out[2] = base[2] + wd[0] * rho[1] - wd[1] * rho[0] + w[0] * c1 - w[1] * c0
 
 
 @kernel
@@ -489,6 +473,17 @@ def _batch_kernel(mode: int, pos: Array, Rs: Array, tw: Array, X: Array, wr: Arr
 
 
 @kernel
+def _add_rotational_energy(T: float, Rb: Array, inertia: Array, w: Array, Iw: Array) -> float:
+    """``T + ½ ωᵀ I_w ω`` [J], with ``I_w = Rb · inertia · Rbᵀ`` (into the work
+    array ``Iw``): a body's rotational kinetic energy, term by term onto ``T``."""
+    _world_inertia(Rb, inertia, Iw)
+    for j in range(3):
+        for m in range(3):
+            T += 0.5 * w[j] * Iw[j, m] * w[m]
+    return T
+
+
+@kernel
 def _energy_kernel(pos: Array, Rs: Array, tw: Array, b: Array, p: Array, F: Array,
                    masses: Array, coms: Array, inertias: Array, grav: Array, fric: Array,
                    out: Array) -> int:
@@ -532,10 +527,7 @@ def _energy_kernel(pos: Array, Rs: Array, tw: Array, b: Array, p: Array, F: Arra
             T += 0.5 * md * (vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2)
             for j in range(3):
                 V -= md * grav[j] * (b[i, j] + rho[j])
-            _world_inertia(Rl, inertias[0], Iw)
-            for j in range(3):
-                for m in range(3):
-                    T += 0.5 * wl[j] * Iw[j, m] * wl[m]
+            T = _add_rotational_energy(T, Rl, inertias[0], wl, Iw)
             # upper part
             _rotate(Rl, coms[1], rho)
             _cross_into(wl, rho, vel)
@@ -544,10 +536,7 @@ def _energy_kernel(pos: Array, Rs: Array, tw: Array, b: Array, p: Array, F: Arra
             T += 0.5 * mu * (vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2)
             for j in range(3):
                 V -= mu * grav[j] * (b[i, j] + length * n[j] + rho[j])
-            _world_inertia(Rl, inertias[1], Iw)
-            for j in range(3):
-                for m in range(3):
-                    T += 0.5 * wl[j] * Iw[j, m] * wl[m]
+            T = _add_rotational_energy(T, Rl, inertias[1], wl, Iw)
             # friction (power delivered by it, never positive)
             dw = (wl[0] - w[0]) ** 2 + (wl[1] - w[1]) ** 2 + (wl[2] - w[2]) ** 2
             P -= Cp * sc[1] ** 2 + Cu * (qd[0] ** 2 + qd[1] ** 2) + Cs * dw
@@ -558,10 +547,7 @@ def _energy_kernel(pos: Array, Rs: Array, tw: Array, b: Array, p: Array, F: Arra
         T += 0.5 * mp * (vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2)
         for j in range(3):
             V -= mp * grav[j] * (x[j] + rho[j])
-        _world_inertia(R, inertias[2], Iw)
-        for j in range(3):
-            for m in range(3):
-                T += 0.5 * w[j] * Iw[j, m] * w[m]
+        T = _add_rotational_energy(T, R, inertias[2], w, Iw)
         out[k, 0] = T
         out[k, 1] = V
         out[k, 2] = P
@@ -606,8 +592,8 @@ def _broadcast_states(design: PlatformDesign, named: list[tuple[str, ArrayLike |
     arrays = [None if val is None else np.asarray(val, dtype=np.float64)
               for _, val, _ in named]
     for (name, _, unit), arr in zip(named, arrays, strict=True):
-        if arr is not None and (arr.ndim == 0 or arr.shape[-1] != 6):
-            raise InputError(f"{name} must have shape (..., 6) {unit}, got shape {arr.shape}")
+        if arr is not None:
+            _check_six(arr, name, unit)
     shapes = [arr.shape for arr in arrays if arr is not None]
     try:
         shape = np.broadcast_shapes(*shapes)
@@ -664,6 +650,22 @@ def _args(params: DynamicsParameters) -> _KernelArgs:
             params.coms, params.inertias, params.gravity, params.friction)
 
 
+def _solve_states(design: PlatformDesign, mode: int, P: Array, T: Array, X: Array, W: Array,
+                  what: str) -> Array:
+    """(N, 6) result of :func:`_batch_kernel` in mode ``_INVERSE`` (X = twist_dot,
+    forces [N]) or ``_FORWARD`` (X = forces, twist_dot [m/s², rad/s²]) for
+    validated flat states; a singular or non-finite sample raises
+    :class:`SingularityError` naming ``what``."""
+    params = dynamics_parameters(design)
+    out = np.empty_like(P)
+    bad = _batch_kernel(mode, np.ascontiguousarray(P[:, :3]), _rotations(P), T, X, W,
+                        *_args(params), out, _NO_MATRICES, _NO_MATRICES)
+    if bad >= 0 or not np.all(np.isfinite(out)):
+        k = bad if bad >= 0 else int(np.argmax(~np.all(np.isfinite(out), axis=1)))
+        _raise_singular(design, P, k, what)
+    return out
+
+
 # ====================================================================== public API
 
 def inverse_dynamics(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike,
@@ -700,14 +702,8 @@ def inverse_dynamics(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike,
     (P, T, D, W), batch = _broadcast_states(design, [
         ("pose", pose, "[m, rad]"), ("twist", twist, "[m/s, rad/s]"),
         ("twist_dot", twist_dot, "[m/s^2, rad/s^2]"), ("wrench", wrench, "[N, N m]")])
-    params = dynamics_parameters(design)
-    out = np.empty_like(P)
-    bad = _batch_kernel(_INVERSE, np.ascontiguousarray(P[:, :3]), _rotations(P), T, D, W,
-                        *_args(params), out, _NO_MATRICES, _NO_MATRICES)
-    if bad >= 0 or not np.all(np.isfinite(out)):
-        k = bad if bad >= 0 else int(np.argmax(~np.all(np.isfinite(out), axis=1)))
-        _raise_singular(design, P, k, "the inverse dynamics")
-    return out.reshape(batch + (6,))
+    return _solve_states(design, _INVERSE, P, T, D, W, "the inverse dynamics").reshape(
+        batch + (6,))
 
 
 def trajectory_leg_forces(design: PlatformDesign, poses: ArrayLike, twists: ArrayLike,
@@ -796,14 +792,8 @@ def forward_dynamics(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike,
     (P, T, Fo, W), batch = _broadcast_states(design, [
         ("pose", pose, "[m, rad]"), ("twist", twist, "[m/s, rad/s]"),
         ("forces", forces, "[N]"), ("wrench", wrench, "[N, N m]")])
-    params = dynamics_parameters(design)
-    out = np.empty_like(P)
-    bad = _batch_kernel(_FORWARD, np.ascontiguousarray(P[:, :3]), _rotations(P), T, Fo, W,
-                        *_args(params), out, _NO_MATRICES, _NO_MATRICES)
-    if bad >= 0 or not np.all(np.isfinite(out)):
-        k = bad if bad >= 0 else int(np.argmax(~np.all(np.isfinite(out), axis=1)))
-        _raise_singular(design, P, k, "the forward dynamics")
-    return out.reshape(batch + (6,))
+    return _solve_states(design, _FORWARD, P, T, Fo, W, "the forward dynamics").reshape(
+        batch + (6,))
 
 
 def _energies(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike | None

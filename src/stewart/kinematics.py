@@ -47,11 +47,16 @@ __all__ = [
 
 # ------------------------------------------------------------------ helpers
 
+def _check_six(arr: Array, name: str, unit: str) -> None:
+    """Raise :class:`InputError` unless ``arr`` has shape (..., 6)."""
+    if arr.ndim == 0 or arr.shape[-1] != 6:
+        raise InputError(f"{name} must have shape (..., 6) {unit}, got shape {arr.shape}")
+
+
 def _as_batch(value: ArrayLike, name: str, unit: str) -> tuple[Array, tuple[int, ...]]:
     """Coerce to contiguous float64 (N, 6) plus the batch shape (no copy if possible)."""
     arr = np.asarray(value, dtype=np.float64)
-    if arr.ndim == 0 or arr.shape[-1] != 6:
-        raise InputError(f"{name} must have shape (..., 6) {unit}, got shape {arr.shape}")
+    _check_six(arr, name, unit)
     batch = arr.shape[:-1]
     flat = np.ascontiguousarray(arr.reshape(-1, 6))
     return flat, batch
@@ -118,6 +123,19 @@ def _legs(pose: Array, b: Array, p: Array, R: Array, r: Array, n: Array,
 
 
 @kernel
+def _body_accel(w: Array, wd: Array, rho: Array, base: Array, out: Array) -> None:
+    """out = base + ω̇ × ρ + ω × (ω × ρ): the acceleration [m/s²] of a point at
+    ρ [m] from a reference point accelerating at ``base`` [m/s²] on a body
+    turning at ω [rad/s] with ω̇ [rad/s²] (all in the base frame)."""
+    c0 = w[1] * rho[2] - w[2] * rho[1]
+    c1 = w[2] * rho[0] - w[0] * rho[2]
+    c2 = w[0] * rho[1] - w[1] * rho[0]
+    out[0] = base[0] + wd[1] * rho[2] - wd[2] * rho[1] + w[1] * c2 - w[2] * c1
+    out[1] = base[1] + wd[2] * rho[0] - wd[0] * rho[2] + w[2] * c0 - w[0] * c2
+    out[2] = base[2] + wd[0] * rho[1] - wd[1] * rho[0] + w[0] * c1 - w[1] * c0
+
+
+@kernel
 def _ik_kernel(poses: Array, b: Array, p: Array, out: Array) -> bool:
     finite = True
     R = np.empty((3, 3))
@@ -172,6 +190,7 @@ def _rates_kernel(poses: Array, twists: Array, twist_dots: Array, b: Array, p: A
     r = np.empty((6, 3))
     n = np.empty((6, 3))
     lengths = np.empty(6)
+    acc = np.empty(3)
     for k in range(poses.shape[0]):
         for j in range(6):
             if not (math.isfinite(poses[k, j]) and math.isfinite(twists[k, j])
@@ -188,18 +207,10 @@ def _rates_kernel(poses: Array, twists: Array, twist_dots: Array, b: Array, p: A
             ld = n[i, 0] * ux + n[i, 1] * uy + n[i, 2] * uz
             rates[k, i] = ld
             if want_acc:
-                a = twist_dots[k, :3]
-                al = twist_dots[k, 3:]
-                # ω × r
-                cx = w[1] * r[i, 2] - w[2] * r[i, 1]
-                cy = w[2] * r[i, 0] - w[0] * r[i, 2]
-                cz = w[0] * r[i, 1] - w[1] * r[i, 0]
                 # joint acceleration: a + α × r + ω × (ω × r)
-                ax = a[0] + al[1] * r[i, 2] - al[2] * r[i, 1] + w[1] * cz - w[2] * cy
-                ay = a[1] + al[2] * r[i, 0] - al[0] * r[i, 2] + w[2] * cx - w[0] * cz
-                az = a[2] + al[0] * r[i, 1] - al[1] * r[i, 0] + w[0] * cy - w[1] * cx
+                _body_accel(w, twist_dots[k, 3:], r[i], twist_dots[k, :3], acc)
                 sq = ux * ux + uy * uy + uz * uz
-                accs[k, i] = (n[i, 0] * ax + n[i, 1] * ay + n[i, 2] * az
+                accs[k, i] = (n[i, 0] * acc[0] + n[i, 1] * acc[1] + n[i, 2] * acc[2]
                               + (sq - ld * ld) / lengths[i])
     return finite
 

@@ -274,10 +274,6 @@ class Supervisor(Protocol):
 # ------------------------------------------------------------------ result
 
 
-def _as_list(x: Array) -> list[float]:
-    return [float(v) for v in np.asarray(x).ravel()]
-
-
 def _settling_time(time: Array, bad: Array) -> float | None:
     """First time after which ``bad`` is False for good (None if the last sample is bad)."""
     if bad.size == 0:

@@ -101,7 +101,14 @@ from ._types import Array
 from .control.base import Controller, LegReference
 from .design import PlatformDesign
 from .errors import InputError, SafetyError, SingularityError, StewartError
-from .kinematics import _legs, _rotation, inverse_kinematics, leg_accelerations, leg_rates
+from .kinematics import (
+    _all_finite,
+    _legs,
+    _rotation,
+    inverse_kinematics,
+    leg_accelerations,
+    leg_rates,
+)
 from .rotations import euler_rates_from_omega
 from .trajectory import ReferenceSample, twist_from_pose_derivatives
 from .workspace import REASONS, WorkspaceLimits, bisect_to_valid, check_pose
@@ -740,14 +747,6 @@ def _hold_kernel(lengths_d: Array, rates_d: Array, ff: Array, lengths: Array, ra
             f = -limit
         out[i] = f
     return finite
-
-
-@kernel
-def _all_finite(a: Array) -> bool:
-    for v in a.flat:
-        if not math.isfinite(v):
-            return False
-    return True
 
 
 # ====================================================================== hold controller

@@ -91,6 +91,25 @@ def _quat_to_matrix(q: Array, R: Array) -> None:
 
 
 @kernel
+def _leg_length_rate(R: Array, x: Array, v: Array, w: Array, pi: Array,
+                     bi: Array) -> tuple[float, float]:
+    """Length ``l = ‖L‖`` [m] of the leg ``L = x + R p_i − b_i`` and ``L · u``
+    [m²/s], with ``u = v + ω × R p_i`` the platform joint's velocity: the leg
+    rate is ``l̇ = L · u / l`` (the callers divide, each with its own guard)."""
+    r0 = R[0, 0] * pi[0] + R[0, 1] * pi[1] + R[0, 2] * pi[2]
+    r1 = R[1, 0] * pi[0] + R[1, 1] * pi[1] + R[1, 2] * pi[2]
+    r2 = R[2, 0] * pi[0] + R[2, 1] * pi[1] + R[2, 2] * pi[2]
+    L0 = x[0] + r0 - bi[0]
+    L1 = x[1] + r1 - bi[1]
+    L2 = x[2] + r2 - bi[2]
+    length = math.sqrt(L0 * L0 + L1 * L1 + L2 * L2)
+    u0 = v[0] + w[1] * r2 - w[2] * r1
+    u1 = v[1] + w[2] * r0 - w[0] * r2
+    u2 = v[2] + w[0] * r1 - w[1] * r0
+    return length, L0 * u0 + L1 * u1 + L2 * u2
+
+
+@kernel
 def _derivative(s: Array, forces: Array, wrench: Array, b: Array, p: Array, F: Array,
                 masses: Array, coms: Array, inertias: Array, grav: Array, fric: Array,
                 lo: float, hi: float, k_stop: float, c_stop: float, out: Array, R: Array,
@@ -105,17 +124,8 @@ def _derivative(s: Array, forces: Array, wrench: Array, b: Array, p: Array, F: A
     w = s[10:13]
     for i in range(6):
         # leg length and rate for the end-stops
-        r0 = R[0, 0] * p[i, 0] + R[0, 1] * p[i, 1] + R[0, 2] * p[i, 2]
-        r1 = R[1, 0] * p[i, 0] + R[1, 1] * p[i, 1] + R[1, 2] * p[i, 2]
-        r2 = R[2, 0] * p[i, 0] + R[2, 1] * p[i, 1] + R[2, 2] * p[i, 2]
-        L0 = x[0] + r0 - b[i, 0]
-        L1 = x[1] + r1 - b[i, 1]
-        L2 = x[2] + r2 - b[i, 2]
-        length = math.sqrt(L0 * L0 + L1 * L1 + L2 * L2)
-        u0 = v[0] + w[1] * r2 - w[2] * r1
-        u1 = v[1] + w[2] * r0 - w[0] * r2
-        u2 = v[2] + w[0] * r1 - w[1] * r0
-        ld = (L0 * u0 + L1 * u1 + L2 * u2) / length
+        length, dot = _leg_length_rate(R, x, v, w, p[i], b[i])
+        ld = dot / length
         f = forces[i]
         if length > hi:
             f -= max(0.0, k_stop * (length - hi) + c_stop * ld)
@@ -214,18 +224,9 @@ def _measure_kernel(state: Array, b: Array, p: Array, pose: Array, lengths: Arra
         pose[5] = math.atan2(R[1, 0], R[0, 0])
     pose[4] = math.atan2(-R[2, 0], cp)
     for i in range(6):
-        r0 = R[0, 0] * p[i, 0] + R[0, 1] * p[i, 1] + R[0, 2] * p[i, 2]
-        r1 = R[1, 0] * p[i, 0] + R[1, 1] * p[i, 1] + R[1, 2] * p[i, 2]
-        r2 = R[2, 0] * p[i, 0] + R[2, 1] * p[i, 1] + R[2, 2] * p[i, 2]
-        L0 = x[0] + r0 - b[i, 0]
-        L1 = x[1] + r1 - b[i, 1]
-        L2 = x[2] + r2 - b[i, 2]
-        length = math.sqrt(L0 * L0 + L1 * L1 + L2 * L2)
-        u0 = v[0] + w[1] * r2 - w[2] * r1
-        u1 = v[1] + w[2] * r0 - w[0] * r2
-        u2 = v[2] + w[0] * r1 - w[1] * r0
+        length, dot = _leg_length_rate(R, x, v, w, p[i], b[i])
         lengths[i] = length
-        rates[i] = (L0 * u0 + L1 * u1 + L2 * u2) / length if length > 0.0 else 0.0
+        rates[i] = dot / length if length > 0.0 else 0.0
 
 
 def _quaternion_from_matrix(R: Array) -> Array:

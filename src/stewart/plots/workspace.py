@@ -98,15 +98,28 @@ def _code_colorbar(fig: Any, mappable: Any, axes: Any, present: list[int]) -> No
     cb.set_label("limiting constraint (first violated)")
 
 
-def _slice_axes(s: PlaneSlice) -> tuple[str, str, str]:
+def _label_slice(ax: Any, s: PlaneSlice) -> None:
+    """Axis labels [mm], title and equal aspect of one slice's panel."""
     if s.plane == "xy":
-        return "x [mm]", "y [mm]", f"x–y slice at z = {s.level * 1e3:.1f} mm"
-    return "x [mm]", "z [mm]", f"x–z slice at y = {s.level * 1e3:.1f} mm"
+        xl, yl, title = "x [mm]", "y [mm]", f"x–y slice at z = {s.level * 1e3:.1f} mm"
+    else:
+        xl, yl, title = "x [mm]", "z [mm]", f"x–z slice at y = {s.level * 1e3:.1f} mm"
+    ax.set_xlabel(xl)
+    ax.set_ylabel(yl)
+    ax.set_title(title, fontsize=10)
+    ax.set_aspect("equal")
 
 
-def _grid_for(n: int) -> tuple[int, int]:
+def _slice_figure(n: int) -> tuple[Any, Any]:
+    """A figure with a grid of ``n`` slice panels (at most 3 a row; spare panels
+    hidden) and its axes, flat."""
     cols = min(3, n)
-    return math.ceil(n / cols), cols
+    rows = math.ceil(n / cols)
+    fig = new_figure(4.2 * cols + 1.5, 3.8 * rows, layout="constrained")
+    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    return fig, axes
 
 
 def _finish(fig: Any, path: str | Path | None) -> Any:
@@ -123,22 +136,14 @@ def _orientation_text(ori: Array) -> str:
 def plot_position_workspace(ws: PositionWorkspace, path: str | Path | None = None) -> Any:
     """Slices of a position workspace, coloured by the limiting constraint."""
     slices = ws.slices
-    rows, cols = _grid_for(len(slices))
-    fig = new_figure(4.2 * cols + 1.5, 3.8 * rows, layout="constrained")
-    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    fig, axes = _slice_figure(len(slices))
     cmap, norm, present = _categorical([s.code for s in slices])
     mappable = None
     for ax, s in zip(axes, slices, strict=False):
         mappable = ax.pcolormesh(_edges(s.u) * 1e3, _edges(s.v) * 1e3,
                                  _remap(s.code, present).T, cmap=cmap, norm=norm,
                                  shading="flat")
-        xl, yl, title = _slice_axes(s)
-        ax.set_xlabel(xl)
-        ax.set_ylabel(yl)
-        ax.set_title(title, fontsize=10)
-        ax.set_aspect("equal")
-    for ax in axes[len(slices):]:
-        ax.set_visible(False)
+        _label_slice(ax, s)
     if mappable is not None:
         _code_colorbar(fig, mappable, axes[: len(slices)].tolist(), present)
     fig.suptitle(
@@ -195,9 +200,7 @@ def plot_orientation_workspace(ow: OrientationWorkspace, path: str | Path | None
 def plot_force_workspace(fw: ForceWorkspace, path: str | Path | None = None) -> Any:
     """max |F| on the workspace slices, with the actuator-limit contour (red)."""
     slices = fw.slices
-    rows, cols = _grid_for(len(slices))
-    fig = new_figure(4.2 * cols + 1.5, 3.8 * rows, layout="constrained")
-    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    fig, axes = _slice_figure(len(slices))
     values = [s.value for s in slices if s.value is not None]
     finite = np.concatenate([v[np.isfinite(v)] for v in values]) if values else np.array([])
     vmin = float(finite.min()) if finite.size else 0.0
@@ -214,13 +217,7 @@ def plot_force_workspace(fw: ForceWorkspace, path: str | Path | None = None) -> 
         if fin.size and fin.min() < limit < fin.max():
             ax.contour(s.u * 1e3, s.v * 1e3, np.nan_to_num(s.value.T, nan=0.0),
                        levels=[limit], colors="red", linewidths=1.5)
-        xl, yl, title = _slice_axes(s)
-        ax.set_xlabel(xl)
-        ax.set_ylabel(yl)
-        ax.set_title(title, fontsize=10)
-        ax.set_aspect("equal")
-    for ax in axes[len(slices):]:
-        ax.set_visible(False)
+        _label_slice(ax, s)
     if mappable is not None:
         cb = fig.colorbar(mappable, ax=axes[: len(slices)].tolist(), shrink=0.9)
         cb.set_label("max |F| over the legs [N]")
