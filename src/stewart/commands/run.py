@@ -3,7 +3,17 @@
 Paper design, eqs. 33–34 ramped in from home, MuJoCo plant, the
 paper-faithful adaptive PID (DESIGN §6), 10 s at 1 kHz.  Writes
 ``figure7.png``, ``timeseries.csv`` and ``summary.json`` to ``--out`` and
-prints a summary table; the exit code is 1 if the run diverged.
+prints a summary table.
+
+With ``--supervise`` (implied by ``--inject``) the safety supervisor
+(stewart.safety) checks the whole trajectory before motion and every tick
+during it; its events are printed as they happen and saved to
+``events.json``.  ``--inject NAME[@time]`` injects a fault where it really
+happens (stewart.faults).
+
+Exit code: 0 done; 1 the run diverged (or a usage error); 3 the supervisor
+stopped the platform (SAFE_STOP or FAULT at the end) or refused the
+trajectory before motion.
 """
 
 from __future__ import annotations
@@ -12,11 +22,15 @@ import argparse
 import math
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 from ..errors import InputError
 
-__all__ = ["register", "build_config", "format_summary"]
+if TYPE_CHECKING:
+    from ..loop import Supervisor as LoopSupervisor
+
+__all__ = ["register", "build_config", "format_summary", "add_controller_arguments",
+           "controller_from_args", "exit_code", "CONTROLLERS"]
 
 CONTROLLERS = ("paper-adaptive", "paper-as-printed", "robust-adaptive", "pid",
                "computed-torque")
@@ -28,17 +42,17 @@ examples:
   stewart run --plant model --controller pid   # fixed PID on the analytic model
   stewart run --units si --gamma 1e8 --k0 -300 # the same law in SI units
   stewart run --reference recorded.csv         # a pose file (t_s, x_m, ..., yaw_rad)
+  stewart run --inject stuck-leg:2@2 --duration 3   # supervised; SAFE_STOP, exit code 3
+exit code: 0 done, 1 diverged (or a usage error), 3 stopped by the supervisor
 """
 
 
-def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> None:
-    p = subparsers.add_parser(
-        "run", help="run the paper's experiment (or a variant) and write figure7.png",
-        description=__doc__, epilog=EPILOG, formatter_class=formatter_class)
-    p.add_argument("--out", type=Path, default=Path("out/run"), help="output directory")
-    p.add_argument("--plant", choices=("mujoco", "model"), default="mujoco",
-                   help="independent MuJoCo multibody plant or the analytic model")
-    p.add_argument("--controller", choices=CONTROLLERS, default="paper-adaptive")
+def add_controller_arguments(p: argparse.ArgumentParser, *,
+                             default: str = "paper-adaptive") -> None:
+    """Add --controller, --gamma, --lam, --k0, --units and --model-error to ``p``
+    (shared by ``stewart run`` and ``stewart teleop``)."""
+    p.add_argument("--controller", choices=CONTROLLERS, default=default,
+                   help="the leg-force controller (DESIGN §6)")
     p.add_argument("--gamma", type=float, default=None,
                    help="adaptation gain γ (in --units; default 0.1 in mm, 1e8 in SI)")
     p.add_argument("--lam", type=float, default=None, help="λ of s = e + ė/λ [1/s] (10)")
@@ -49,6 +63,16 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     p.add_argument("--model-error", action="store_true",
                    help="computed torque / feedforward with a wrong model "
                         "(+20 %% platform mass, no friction)")
+
+
+def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> None:
+    p = subparsers.add_parser(
+        "run", help="run the paper's experiment (or a variant) and write figure7.png",
+        description=__doc__, epilog=EPILOG, formatter_class=formatter_class)
+    p.add_argument("--out", type=Path, default=Path("out/run"), help="output directory")
+    p.add_argument("--plant", choices=("mujoco", "model"), default="mujoco",
+                   help="independent MuJoCo multibody plant or the analytic model")
+    add_controller_arguments(p)
     p.add_argument("--duration", type=float, default=None,
                    help="simulated time [s] (10; a reference file's length by default)")
     p.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
@@ -63,7 +87,34 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     p.add_argument("--disturbance-n", type=float, default=0.0,
                    help="amplitude of a 0.5 Hz force disturbance on every leg [N]")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--supervise", action="store_true",
+                   help="run through the safety supervisor (validate before move, per-tick "
+                        "checks, events printed and saved); implied by --inject")
+    from ..faults import add_inject_argument
+
+    add_inject_argument(p)
     p.set_defaults(func=_run)
+
+
+def exit_code(*, failed: bool, stopped: bool, diverged: bool) -> int:
+    """The exit code of ``stewart run`` and ``stewart teleop``.
+
+    1 if the simulation itself failed (``failed``: a plant divergence or a
+    non-finite state ended it); else 3 if the supervisor stopped the platform
+    (SAFE_STOP or FAULT at the end, or a trajectory refused before motion);
+    else 1 if the summary says ``diverged`` (gains or saturation); else 0.
+    """
+    if failed:
+        return 1
+    if stopped:
+        return 3
+    return 1 if diverged else 0
+
+
+def controller_from_args(args: argparse.Namespace, design: Any) -> Any:
+    """The controller parameters that --controller, --gamma, --lam, --k0,
+    --units and --model-error describe."""
+    return _controller(args, design)
 
 
 def _controller(args: argparse.Namespace, design: Any) -> Any:
@@ -186,7 +237,14 @@ def _run(args: argparse.Namespace) -> int:
     from ..plots.figure7 import plot_figure7
 
     config = build_config(args)
-    result = run_closed_loop(config, progress=not args.no_progress)
+    supervised = bool(args.supervise or args.inject)
+    sup = None
+    if supervised:
+        result, sup = _run_supervised(config, args)
+        if result is None:
+            return 3
+    else:
+        result = run_closed_loop(config, progress=not args.no_progress)
     out: Path = args.out
     paths = result.save(out)
     figure = plot_figure7(result, out / "figure7.png")
@@ -195,8 +253,64 @@ def _run(args: argparse.Namespace) -> int:
     print(f"stewart run: {config.controller.name} on the {config.plant} plant, "
           f"design '{config.design.name}'")
     print(format_summary(summary))
-    print(f"  wrote {out / 'figure7.png'}, {paths['timeseries']}, {paths['summary']}")
-    if summary["diverged"]:
+    written = f"{out / 'figure7.png'}, {paths['timeseries']}, {paths['summary']}"
+    stopped = False
+    if sup is not None:
+        from ..safety import SafetyState
+
+        sup.events_to_json(out / "events.json")
+        written += f", {out / 'events.json'}"
+        faults = [e for e in sup.events if e.is_fault]
+        stopped = sup.state in (SafetyState.SAFE_STOP, SafetyState.FAULT)
+        print(f"  supervisor: final state {sup.state.value}, {len(sup.events)} events, "
+              f"{len(faults)} faults" + (f"; first: {faults[0].reason.value} at "
+                                         f"t = {faults[0].time:.4f} s" if faults else ""))
+    print(f"  wrote {written}")
+    code = exit_code(failed=result.diverged_reason is not None, stopped=stopped,
+                     diverged=bool(summary["diverged"]))
+    if code == 3:
+        print("stewart run: the supervisor STOPPED the platform (see the events above); "
+              "exit code 3", file=sys.stderr)
+    elif summary["diverged"]:
         print("stewart run: the run DIVERGED (see the reasons above)", file=sys.stderr)
-        return 1
-    return 0
+    return code
+
+
+def _run_supervised(config: Any, args: argparse.Namespace) -> tuple[Any, Any]:
+    """Run ``config`` through an armed supervisor with the injected faults.
+
+    Returns (result, supervisor); result is None if the supervisor refused the
+    trajectory before motion (its events are then saved to OUT/events.json).
+    """
+    from dataclasses import replace
+
+    from ..errors import SafetyError
+    from ..faults import apply_injections
+    from ..loop import make_plant, run_closed_loop
+    from ..safety import Supervisor, event_printer
+
+    design = config.design
+    plant = make_plant(config)
+    controller = config.controller.build(design, dt=config.dt)
+    injected = apply_injections(args.inject, dt=config.dt, plant=plant, controller=controller,
+                                reference=config.resolved_reference())
+    for line in injected.describe():
+        print(f"stewart run: {line}", file=sys.stderr)
+    sup = Supervisor(design, on_event=event_printer(sys.stderr, only_faults=False))
+    guarded = sup.guard(injected.controller if injected.controller is not None else controller)
+    # non-finite samples meet the supervisor at the source (refused before motion)
+    screened = replace(config, reference=sup.screen(injected.reference))
+    sup.arm()
+    try:
+        # cast: loop.Supervisor's settable ``events: Sequence`` vs a list attribute
+        result = run_closed_loop(screened, progress=not args.no_progress,
+                                 supervisor=cast("LoopSupervisor", sup), plant=injected.plant,
+                                 controller=guarded)
+    except SafetyError as exc:
+        out: Path = args.out
+        out.mkdir(parents=True, exist_ok=True)
+        sup.events_to_json(out / "events.json")
+        print(f"stewart run: {exc}; nothing moved (events in {out / 'events.json'}); "
+              "exit code 3", file=sys.stderr)
+        return None, sup
+    return result, sup

@@ -1,0 +1,182 @@
+"""``stewart teleop``: the accelerometer drives the simulated robot, live.
+
+The sensor (``--port``: the emulator by default, the real firmware on
+simavr, or a real Arduino Mega + ADXL335) streams its tilt; the platform
+(MuJoCo at 1 kHz, paced to the wall clock) follows it through the safety
+supervisor.  A status line on stderr shows time, the link, desired and actual
+roll/pitch, the largest leg error and force, and the supervisor's state;
+supervisor and link events are printed as they happen.  At the end (after
+``--seconds`` or Ctrl-C) ``figure7.png``, ``timeseries.csv``,
+``summary.json``, ``events.json`` and ``sensor.csv`` are written to ``--out``.
+See docs/teleop.md.
+
+Exit code: 0 done (also after Ctrl-C); 1 the run diverged (or an error, e.g.
+the port cannot be opened); 3 the supervisor stopped the platform (SAFE_STOP or
+FAULT at the end).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["register"]
+
+EPILOG = """\
+examples:
+  stewart teleop --seconds 10                         # the emulated sensor (paper's roll)
+  stewart teleop --port hil --seconds 10              # the real firmware on simavr
+  stewart teleop --port /dev/ttyACM0 --calibration cal.toml
+  stewart teleop --motion cone --controller paper-adaptive --out out/cone
+  stewart teleop --feedforward inverse-dynamics       # robust adaptive + model feedforward
+  stewart teleop --inject sensor-dropout@1.5 --seconds 3   # HOLD, then SAFE_STOP (exit 3)
+status line: t [s] | link state, frame rate [Hz], frames lost, bad frames (CRC) |
+  roll, pitch desired/actual [deg] | max |leg error| [mm] | max |force| [N] (both since
+  the last line) | supervisor state | how late the last tick ran [ms]
+operator commands (on a terminal; type the letter, then Enter): e = software e-stop,
+  a = arm again after a stop (the platform re-engages from the pose it holds), q = quit
+exit code: 0 done (also after Ctrl-C), 1 diverged (or an error), 3 stopped by the supervisor"""
+
+
+def _positive(value: str) -> float:
+    v = float(value)
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"{value} must be a finite number > 0")
+    return v
+
+
+def _rate(value: str) -> int:
+    v = int(value)
+    if not 1 <= v <= 500:
+        raise argparse.ArgumentTypeError(f"rate {v} Hz must be within 1-500 Hz")
+    return v
+
+
+def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> None:
+    """Add the ``teleop`` command to the CLI."""
+    from ..faults import add_inject_argument
+    from .run import add_controller_arguments
+    from .sensor import PORT_HELP
+
+    p = subparsers.add_parser(
+        "teleop", help="teleoperate the simulated robot with the accelerometer, in real time",
+        description=__doc__, epilog=EPILOG, formatter_class=formatter_class)
+    p.add_argument("--port", default="emulated", help=PORT_HELP)
+    p.add_argument("--seconds", type=_positive, default=None, metavar="S",
+                   help="stop after S seconds (none: run until Ctrl-C, at most --max-seconds)")
+    p.add_argument("--max-seconds", type=_positive, default=3600.0, metavar="S",
+                   help="longest open-ended session [s]")
+    p.add_argument("--calibration", default=None, metavar="FILE",
+                   help="calibration TOML from `stewart calibrate` (none: ADXL335 datasheet "
+                        "values, errors of several degrees)")
+    add_controller_arguments(p, default="robust-adaptive")
+    p.add_argument("--feedforward", choices=("none", "gravity", "inverse-dynamics"),
+                   default="none",
+                   help="robust-adaptive only: add the design's gravity or full inverse-"
+                        "dynamics leg forces at the desired state (then kP(0) defaults to "
+                        "-2 N/mm, see DESIGN §6)")
+    p.add_argument("--plant", choices=("mujoco", "model"), default="mujoco",
+                   help="independent MuJoCo multibody plant or the analytic model")
+    p.add_argument("--design", type=Path, default=None, help="platform design TOML")
+    p.add_argument("--out", type=Path, default=Path("out/teleop"), help="output directory")
+    p.add_argument("--rate", type=_rate, default=None, metavar="HZ",
+                   help="set the firmware's sample rate, 1-500 Hz (none: leave it; it boots "
+                        "at 100 Hz)")
+    p.add_argument("--motion", choices=("paper", "cone", "still"), default="paper",
+                   help="what a simulated sensor (emulated, hil) does: the paper's roll "
+                        "π/6 sin 2t, a 15° cone at 2 rad/s, or level")
+    p.add_argument("--limit-deg", type=_positive, default=30.0, metavar="DEG",
+                   help="clip desired roll and pitch to ±DEG degrees")
+    p.add_argument("--engage-s", type=_positive, default=1.0, metavar="S",
+                   help="blend from the home pose to the sensor over S seconds at the start")
+    p.add_argument("--latency-margin-ms", type=float, default=10.0, metavar="MS",
+                   help="the reference runs 2 frame periods + MS behind the stream; a sample "
+                        "later than that makes it stop and restart (a kink)")
+    p.add_argument("--reader", choices=("thread", "poll"), default="thread",
+                   help="read the link in its own thread, or poll it once per tick")
+    p.add_argument("--quiet", action="store_true", help="no status line and no event lines")
+    add_inject_argument(p)
+    p.set_defaults(func=_teleop)
+
+
+def _teleop(args: argparse.Namespace) -> int:
+    from ..design import load_design, paper_design
+    from ..errors import InputError
+    from ..sensors.calibration import Calibration
+    from ..teleop import TeleopConfig, run_teleop
+    from .run import controller_from_args, exit_code
+
+    design = load_design(args.design) if args.design is not None else paper_design()
+    calibration = Calibration.load(args.calibration) if args.calibration else None
+    if calibration is None and args.port not in ("emulated", "hil"):
+        print("warning: no --calibration: using ADXL335 datasheet values (errors of several "
+              "degrees; run `stewart calibrate` first)", file=sys.stderr)
+    limit = math.radians(args.limit_deg)
+    controller = controller_from_args(args, design)
+    if args.feedforward != "none":
+        if args.controller != "robust-adaptive":
+            raise InputError(f"--feedforward applies to robust-adaptive, not to "
+                             f"{args.controller}")
+        from dataclasses import replace
+
+        changes: dict[str, Any] = {"feedforward": args.feedforward}
+        if args.k0 is None:
+            # with the weight fed forward the gains no longer grow past the
+            # platform's negative gravity stiffness by themselves (DESIGN §6)
+            scale = 1e3 if args.units == "si" else 1.0
+            changes["k0"] = (-2.0 * scale, -0.3 * scale, -0.3 * scale)
+        controller = replace(controller, **changes)
+    config = TeleopConfig(port=args.port, seconds=args.seconds, max_seconds=args.max_seconds,
+                          calibration=calibration, calibration_source=args.calibration,
+                          controller=controller, plant=args.plant,
+                          design=design, sensor_rate_hz=args.rate, motion=args.motion,
+                          roll_limit_rad=limit, pitch_limit_rad=limit,
+                          engage_time_s=args.engage_s, injections=tuple(args.inject),
+                          latency_margin_s=args.latency_margin_ms * 1e-3,
+                          reader=args.reader)
+    if args.seconds is None:
+        print("stewart teleop: running until Ctrl-C", file=sys.stderr)
+    session = run_teleop(config, out_dir=args.out, quiet=args.quiet)
+    rep = session.report
+    rt = rep["realtime"]
+    print(f"stewart teleop: {config.controller.name} on the {config.plant} plant, sensor "
+          f"{rep['source']['kind']} ({rep['source']['device']}) at "
+          f"{rep['source']['sensor_rate_hz']:.2f} Hz")
+    if session.result is None:
+        print(f"  no motion: {session.refused or 'interrupted before the loop started'}")
+        print(f"  wrote {', '.join(str(p) for p in session.paths.values())}")
+        return 3 if session.refused else 130
+    from .run import format_summary
+
+    summary = session.result.summary()
+    print(format_summary(summary))
+    late = rt["tick_lateness_after_100_ticks_ms"]
+    print(f"  real time: factor {rt['realtime_factor']:.4f}, tick lateness median "
+          f"{late['median']:.2f} ms, p99 {late['p99']:.2f} ms, max {late['max']:.2f} ms")
+    sens = rep["sensor"]
+    print(f"  sensor: {sens['samples']} samples, {sens['frames_lost']} lost, "
+          f"{sens['frames_rejected_crc']} bad, {sens['gated']} gated; knots {sens['knots']}")
+    track = rep.get("tracking", {})
+    if "desired_vs_truth" in track:
+        d = track["desired_vs_truth"]
+        print(f"  desired vs the simulated sensor: roll lag {d['roll_lag_ms']:.1f} ms, "
+              f"residual {d['roll_residual_deg']:.2f} deg")
+    if "actual_minus_desired_deg" in track:
+        a = track["actual_minus_desired_deg"]
+        print(f"  actual vs desired: roll RMS {a['roll_rms']:.3f} deg (max {a['roll_max']:.3f}), "
+              f"pitch RMS {a['pitch_rms']:.3f} deg (max {a['pitch_max']:.3f})")
+    faults = [e for e in session.events if e.is_fault]
+    print(f"  supervisor: final state {session.final_state.value}, {len(session.events)} "
+          f"events, {len(faults)} faults")
+    print(f"  wrote {', '.join(str(p) for p in session.paths.values())}")
+    code = exit_code(failed=session.result.diverged_reason is not None,
+                     stopped=session.stopped, diverged=bool(summary["diverged"]))
+    if code == 3:
+        print("stewart teleop: the supervisor STOPPED the platform (see the events above); "
+              "exit code 3", file=sys.stderr)
+    elif code == 1:
+        print("stewart teleop: the run DIVERGED", file=sys.stderr)
+    return code
