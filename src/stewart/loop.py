@@ -251,7 +251,10 @@ class LiveReference(Protocol):
 class Supervisor(Protocol):
     """What :func:`run_closed_loop` calls on a safety supervisor."""
 
-    events: Sequence[Any]
+    @property
+    def events(self) -> Sequence[Any]:
+        """Events recorded so far (each with ``to_dict()``), copied into the result."""
+        ...
 
     def start(self, t0: float, measurement: Measurement,
               reference_batch: ReferenceSample) -> None:

@@ -74,7 +74,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
-from typing import TYPE_CHECKING, Any, Literal, TextIO, cast
+from typing import TYPE_CHECKING, Any, Literal, TextIO
 
 import numpy as np
 
@@ -95,7 +95,6 @@ from .trajectory import ReferenceSample
 
 if TYPE_CHECKING:
     from .loop import SimulationResult
-    from .loop import Supervisor as LoopSupervisor
     from .sensors.link import SerialPort
 
 __all__ = [
@@ -280,8 +279,7 @@ class _SerialSource(_Source):
 
 class _EmulatedSource(_Source):
     def __init__(self, motion: str) -> None:
-        from .commands.sensor import EMULATED_PART
-        from .sensors.emulator import EmulatorConfig, SensorEmulator
+        from .sensors.emulator import EMULATED_PART, EmulatorConfig, SensorEmulator
 
         self.kind = "emulated"
         self.motion = motion
@@ -301,7 +299,7 @@ class _EmulatedSource(_Source):
 
 class _HilSource(_Source):
     def __init__(self, motion: str) -> None:
-        from .commands.sensor import EMULATED_PART
+        from .sensors.emulator import EMULATED_PART
         from .sensors.hil import HilConfig, HilHarness
 
         self.kind = "hil"
@@ -957,7 +955,7 @@ def _warm_up(design: PlatformDesign, controller_params: ControllerParams, plant:
                      rate_hz=rate_hz)
     # cast: loop.Supervisor declares ``events`` as a settable Sequence, which a
     # list[SafetyEvent] attribute does not satisfy under mypy (invariance)
-    run_closed_loop(cfg, progress=False, supervisor=cast("LoopSupervisor", sup),
+    run_closed_loop(cfg, progress=False, supervisor=sup,
                     live_reference=still, plant=plant, controller=sup.guard(controller))
     return sup
 
@@ -1188,7 +1186,7 @@ def run_teleop(config: TeleopConfig, *, out_dir: str | Path | None = None,
         try:
             with _sigint_stops(tele, printer):
                 result = run_closed_loop(loop_cfg, progress=False,
-                                         supervisor=cast("LoopSupervisor", tap),
+                                         supervisor=tap,
                                          live_reference=live, realtime=True,
                                          plant=injected.plant, controller=guarded)
         except SafetyError as exc:

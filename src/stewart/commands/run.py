@@ -22,12 +22,12 @@ import argparse
 import math
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any
 
 from ..errors import InputError
 
 if TYPE_CHECKING:
-    from ..loop import Supervisor as LoopSupervisor
+    pass
 
 __all__ = ["register", "build_config", "format_summary", "add_controller_arguments",
            "controller_from_args", "exit_code", "CONTROLLERS"]
@@ -304,7 +304,7 @@ def _run_supervised(config: Any, args: argparse.Namespace) -> tuple[Any, Any]:
     try:
         # cast: loop.Supervisor's settable ``events: Sequence`` vs a list attribute
         result = run_closed_loop(screened, progress=not args.no_progress,
-                                 supervisor=cast("LoopSupervisor", sup), plant=injected.plant,
+                                 supervisor=sup, plant=injected.plant,
                                  controller=guarded)
     except SafetyError as exc:
         out: Path = args.out

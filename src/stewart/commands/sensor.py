@@ -33,19 +33,13 @@ from ..sensors.calibration import (
     nominal_calibration,
     orientation_tilt,
 )
+from ..sensors.emulator import EMULATED_PART
 from ..sensors.link import LinkConfig, LinkEvent, SensorLink
 from ..sensors.tilt import PoseMapConfig, TiltConfig, TiltToPose, ZProfile, tilt_from_gravity
 
 __all__ = ["register", "sensor_session", "SensorSession", "EMULATED_PART",
            "RECORD_COLUMNS", "load_calibration"]
 
-#: The simulated part behind ``--port emulated`` and ``--port hil``: offsets
-#: and sensitivity errors typical of a breakout, so calibration has work to do.
-EMULATED_PART = Adxl335Model(offset_v=np.array([0.040, -0.025, 0.060]),
-                             scale_error=np.array([0.02, -0.015, 0.01]),
-                             cross_axis=np.array([[0.0, 0.004, -0.003],
-                                                  [0.002, 0.0, 0.005],
-                                                  [-0.004, 0.003, 0.0]]))
 
 #: Columns of ``stewart record`` files (units in the names).
 RECORD_COLUMNS = ("t_s", "seq", "sensor_roll_rad", "sensor_pitch_rad",

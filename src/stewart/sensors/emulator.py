@@ -37,6 +37,7 @@ from .frames import (
 )
 
 __all__ = [
+    "EMULATED_PART",
     "TiltFunction",
     "paper_tilt",
     "still_tilt",
@@ -54,6 +55,14 @@ F_CPU_HZ = 16_000_000
 _PRESCALERS = (1, 8, 64, 256, 1024)
 _CYCLES_PER_CONVERSION = 13 * 128
 
+
+#: The simulated part behind ``--port emulated`` and ``--port hil``: offsets
+#: and sensitivity errors typical of a breakout, so calibration has work to do.
+EMULATED_PART = Adxl335Model(offset_v=np.array([0.040, -0.025, 0.060]),
+                             scale_error=np.array([0.02, -0.015, 0.01]),
+                             cross_axis=np.array([[0.0, 0.004, -0.003],
+                                                  [0.002, 0.0, 0.005],
+                                                  [-0.004, 0.003, 0.0]]))
 
 def paper_tilt(t_s: float) -> tuple[float, float]:
     """The paper's eq. (33) as a sensor motion: roll = π/6 sin 2t, pitch 0."""
