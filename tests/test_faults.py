@@ -20,6 +20,7 @@ from safety_support import (
     first_event,
 )
 from stewart import paper_design
+from stewart.control.adaptive import PaperAdaptivePIDParams, RobustAdaptivePIDParams
 from stewart.errors import InputError, PlantDivergenceError, SafetyError
 from stewart.faults import (
     FAULT_HELP,
@@ -36,8 +37,8 @@ from stewart.faults import (
     faulty_opener,
     parse_fault,
 )
-from stewart.kinematics import inverse_kinematics
-from stewart.loop import LoopConfig, run_closed_loop
+from stewart.kinematics import inverse_kinematics, leg_rates
+from stewart.loop import LoopConfig, MeasurementNoise, run_closed_loop
 from stewart.plants.mujoco import MujocoPlant
 from stewart.rotations import geodesic_angle, matrix_from_euler
 from stewart.safety import Reason, SafetyLimits, SafetyState, Supervisor
@@ -51,7 +52,7 @@ from stewart.sensors.frames import (
 )
 from stewart.sensors.link import LinkConfig, SensorLink, open_serial
 from stewart.sensors.reference import ReferenceConfig, SensorReference, StreamReference
-from stewart.trajectory import ReferenceSample
+from stewart.trajectory import PaperTrajectory, RampedReference, ReferenceSample
 from stewart.workspace import check_pose
 
 S = SafetyState
@@ -396,11 +397,12 @@ def test_a_stuck_leg_is_stopped_within_50_ms_inside_the_workspace(onset: float) 
     spec = FaultSpec(name="stuck-leg", start=onset, leg=2)
     r, sup, cfg = _paper_run(spec, onset + 0.9)
     # the leg stops following; whichever monitor sees it first stops the platform
-    # (the following error, or the controller saturating against the jammed leg)
+    # (the following error, the rate lag, or the controller saturating against it)
     trips = [e for e in sup.events if e.to_state is S.SAFE_STOP and e.is_transition]
     assert len(trips) == 1
     trip = trips[0]
-    assert trip.reason in (Reason.FOLLOWING_ERROR, Reason.FORCE_LIMIT)
+    assert trip.reason in (Reason.FOLLOWING_ERROR, Reason.RATE_FOLLOWING_ERROR,
+                           Reason.FORCE_LIMIT)
     assert trip.values["leg"] == 2
     assert 0.0 < trip.time - onset <= 0.050
     assert count_events(sup, trip.reason) == 1
@@ -508,3 +510,88 @@ def test_an_error_in_the_controller_becomes_a_fault_not_a_crash() -> None:
     assert ev.to_state is S.FAULT and ev.time == pytest.approx(1.0, abs=DT)
     assert check_pose(DESIGN, r.pose).all_valid
     assert "InputError" in ev.values["exception"]
+
+
+# ====================================================================== slow stuck leg
+
+
+_SLOW_ONSET = math.pi  # ω t = 2π: the scaled paper trajectory moves fastest, at home
+
+
+def _slow_reference(leg_speed: float, leg: int = 2) -> RampedReference:
+    """The paper's trajectory scaled so that ``leg`` moves at ``leg_speed`` [m/s] at
+    the onset (teleop-like slow motion; at ω t = 2π the pose is home, the rates
+    are linear in the scale)."""
+    base = PaperTrajectory()
+    s0 = base.sample(np.array(_SLOW_ONSET))
+    k = leg_speed / abs(float(leg_rates(DESIGN, s0.pose, s0.twist)[leg]))
+    inner = PaperTrajectory(roll_amplitude=base.roll_amplitude * k,
+                            z_amplitude=base.z_amplitude * k)
+    return RampedReference(inner=inner, start=DESIGN.home_pose, ramp_time=0.5)
+
+
+def _slow_stuck_run(leg_speed: float, limits: SafetyLimits | None = None,
+                    noise: MeasurementNoise | None = None):  # type: ignore[no-untyped-def]
+    cfg = LoopConfig(duration=_SLOW_ONSET + 0.25, plant="mujoco",
+                     controller=RobustAdaptivePIDParams(), reference=_slow_reference(leg_speed),
+                     noise=noise if noise is not None else MeasurementNoise())
+    plant = FaultyActuatorPlant(MujocoPlant(DESIGN),
+                                FaultSpec(name="stuck-leg", start=_SLOW_ONSET, leg=2))
+    sup = Supervisor(DESIGN, limits)
+    ctrl = sup.guard(cfg.controller.build(DESIGN, dt=cfg.dt))
+    sup.arm()
+    r = run_closed_loop(cfg, progress=False, supervisor=sup, plant=plant, controller=ctrl)
+    assert r.diverged_reason is None
+    k0 = int(np.searchsorted(r.time, _SLOW_ONSET))
+    assert abs(r.leg_rates_desired[k0, 2]) == pytest.approx(leg_speed, rel=1e-3)
+    trips = [e for e in sup.events if e.to_state is S.SAFE_STOP and e.is_transition]
+    return r, sup, trips
+
+
+@pytest.mark.parametrize("leg_speed", [0.040, 0.055, 0.098])
+def test_a_stuck_leg_on_a_slow_reference_is_stopped_within_50_ms(leg_speed: float) -> None:
+    # the robust law does not saturate against the jammed leg and the position
+    # error grows only at the reference speed: the rate lag sees it
+    noise = MeasurementNoise(length_std_m=5e-5, rate_std_m_s=1e-3)
+    r, sup, trips = _slow_stuck_run(leg_speed, noise=noise)
+    assert len(trips) == 1
+    trip = trips[0]
+    assert trip.reason is Reason.RATE_FOLLOWING_ERROR and trip.values["leg"] == 2
+    assert 0.0 < trip.time - _SLOW_ONSET <= 0.050
+    assert count_events(sup, Reason.RATE_FOLLOWING_ERROR) == 1
+    lim = sup.limits
+    assert trip.values["limit_m_s"] == lim.rate_following_error
+    assert trip.values["rate_lag_m_s"] > lim.rate_following_error
+    assert abs(trip.values["rate_error_m_s"]) >= trip.values["rate_lag_m_s"]
+    assert check_pose(DESIGN, r.pose).all_valid
+    k0 = int(np.searchsorted(r.time, _SLOW_ONSET))
+    assert np.ptp(r.leg_lengths[k0:, 2]) < 3e-3  # really jammed
+    # extra error against the undisturbed path: at most the reference speed
+    # times the detection time
+    kt = int(np.searchsorted(r.time, trip.time))
+    extra = np.abs(r.leg_lengths[kt, 2] - r.leg_lengths_desired[kt, 2])
+    assert extra <= leg_speed * 0.050 + 2e-3
+
+
+@pytest.mark.parametrize("rate_limit", [None, 0.040 + 1e-3])
+def test_the_rate_following_limit_has_teeth(rate_limit: float | None) -> None:
+    # disabled, or relaxed just past the reference speed: only the position
+    # error is left, and it needs far longer than 50 ms on a 40 mm/s reference
+    _, sup, trips = _slow_stuck_run(0.040, SafetyLimits(rate_following_error=rate_limit))
+    assert len(trips) == 1
+    assert trips[0].reason is not Reason.RATE_FOLLOWING_ERROR
+    assert trips[0].time - _SLOW_ONSET > 0.050
+    assert count_events(sup, Reason.RATE_FOLLOWING_ERROR) == 0
+
+
+@pytest.mark.parametrize("law", [PaperAdaptivePIDParams, RobustAdaptivePIDParams])
+def test_no_rate_following_trip_over_the_paper_trajectory_with_noise(law) -> None:  # type: ignore[no-untyped-def]
+    noise = MeasurementNoise(length_std_m=5e-5, rate_std_m_s=1e-3)
+    cfg = LoopConfig(duration=10.0, plant="mujoco", controller=law(), noise=noise, seed=1)
+    sup = Supervisor(DESIGN)
+    ctrl = sup.guard(cfg.controller.build(DESIGN, dt=cfg.dt))
+    sup.arm()
+    r = run_closed_loop(cfg, progress=False, supervisor=sup, controller=ctrl)
+    assert [e.reason for e in sup.events] == [Reason.ARMED, Reason.STARTED]
+    assert sup.state is S.RUNNING
+    assert r.time[-1] == pytest.approx(10.0, abs=2e-3)

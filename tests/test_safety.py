@@ -491,6 +491,7 @@ def test_fuzz_1e5_setpoints_nothing_outside_the_limits_reaches_the_controller() 
     rng = np.random.default_rng(20240611)
     ws = _workspace_for_fuzz()
     lim = SafetyLimits(workspace=ws, max_leg_speed=0.4, following_error=1.0,
+                       rate_following_error=None,
                        force_tracking_tolerance=1e9)
     N = 100_000
     kinds = ("walk",) * 36 + ("jitter",) * 8 + ("huge",) * 4 + ("speed",) * 4 + \
@@ -610,7 +611,8 @@ def test_fuzz_1e5_setpoints_nothing_outside_the_limits_reaches_the_controller() 
 
 def test_clamped_references_are_valid_and_on_the_segment() -> None:
     ws = _workspace_for_fuzz()
-    lim = SafetyLimits(workspace=ws, policy="clamp", following_error=1.0)
+    lim = SafetyLimits(workspace=ws, policy="clamp", following_error=1.0,
+                       rate_following_error=None)
     rig = Rig(DESIGN, lim, live=False).running()
     rng = np.random.default_rng(3)
     clamped = 0
@@ -933,3 +935,11 @@ def test_the_bare_adaptive_law_under_noise_is_stopped_before_it_leaves_the_works
     assert check_pose(DESIGN, r.pose).all_valid  # never left the workspace
     after = r.time > trips[0].time + 0.3
     assert np.linalg.norm(r.twist[after, :3], axis=1).max() < 5e-3  # held at rest
+
+
+def test_rate_following_limits_are_validated() -> None:
+    with pytest.raises(InputError, match="rate_following_error must be finite and > 0"):
+        SafetyLimits(rate_following_error=-0.01)
+    with pytest.raises(InputError, match=r"rate_following_time must be finite and > 0 \[s\]"):
+        SafetyLimits(rate_following_time=0.0)
+    assert SafetyLimits(rate_following_error=None).rate_following_error is None

@@ -398,7 +398,7 @@ def test_run_inject_stuck_leg_stops_within_50_ms_once_with_exit_code_3(
     trips = [e for e in events if e["to_state"] == "SAFE_STOP" and e["from_state"] != "SAFE_STOP"]
     assert len(trips) == 1, trips
     trip = trips[0]
-    assert trip["reason"] in ("following-error", "force-limit")
+    assert trip["reason"] in ("following-error", "rate-following-error", "force-limit")
     assert trip["values"]["leg"] == 2  # the default leg of the fault
     assert 0.0 < trip["time_s"] - 2.0 <= 0.050
     assert _count(events, trip["reason"]) == 1

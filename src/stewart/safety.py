@@ -210,6 +210,7 @@ class Reason(enum.StrEnum):
     STREAM_STALE = "stream-stale"
     HOLD_TIMEOUT = "hold-timeout"
     FOLLOWING_ERROR = "following-error"
+    RATE_FOLLOWING_ERROR = "rate-following-error"
     ACTUATOR_FORCE = "actuator-force-mismatch"
     FORCE_LIMIT = "force-limit"
     GAIN_LIMIT = "gain-limit"
@@ -226,7 +227,8 @@ class Reason(enum.StrEnum):
 #: Reasons that are faults (printed by :func:`print_fault`).
 FAULT_REASONS = frozenset({
     Reason.TRAJECTORY_REFUSED, Reason.REFERENCE_REFUSED, Reason.REFERENCE_CLAMPED,
-    Reason.STREAM_STALE, Reason.HOLD_TIMEOUT, Reason.FOLLOWING_ERROR, Reason.ACTUATOR_FORCE,
+    Reason.STREAM_STALE, Reason.HOLD_TIMEOUT, Reason.FOLLOWING_ERROR, Reason.RATE_FOLLOWING_ERROR,
+    Reason.ACTUATOR_FORCE,
     Reason.FORCE_LIMIT, Reason.GAIN_LIMIT, Reason.DEADLINE, Reason.NON_FINITE,
     Reason.INTERNAL_ERROR, Reason.PLANT_ERROR, Reason.ESTOP,
 })
@@ -378,6 +380,19 @@ class SafetyLimits:
         that stops while its reference moves at ``v`` is seen ``τ v`` early.
     following_time:
         How long the monitored error must exceed ``following_error`` [s] (5 ms).
+    rate_following_error:
+        Trip level of a leg's *rate lag* [m/s]: the part of the commanded leg
+        speed the leg does not deliver, ``min(|l̇_d|, sgn(l̇_d)(l̇_d − l̇))``
+        (a jammed leg: ``|l̇_d|``; a leg lagging by ``δ``: ``δ``; a leg that
+        moves faster than, or while, commanded to rest: 0; that is left to
+        ``following_error``).  0.03 m/s: normal tracking peaks at 16–21 mm/s
+        sustained over 15 ms (paper law, robust law, the live sensor chain,
+        with σ = 1 mm/s rate noise), so a leg that stops while its reference
+        moves at ≥ 40 mm/s trips well within 50 ms.  None disables it.
+    rate_following_time:
+        How long the rate lag must exceed ``rate_following_error`` [s] (15 ms:
+        the live stream's engagement and the paper law's start transient
+        exceed 30 mm/s for up to 10 ms).
     force_tracking_tolerance, force_tracking_fraction, force_tracking_time:
         A leg whose reported applied force differs from the force sent in the
         previous tick by more than ``tolerance + fraction·|sent|`` [N] for
@@ -428,6 +443,8 @@ class SafetyLimits:
     following_error: float = 8e-3
     following_lookahead: float = 0.05
     following_time: float = 5e-3
+    rate_following_error: float | None = 0.03
+    rate_following_time: float = 0.015
     force_tracking_tolerance: float = 3.0
     force_tracking_fraction: float = 0.1
     force_tracking_time: float = 5e-3
@@ -449,13 +466,15 @@ class SafetyLimits:
             raise InputError(f"SafetyLimits.workspace must be a WorkspaceLimits or None, got "
                              f"{type(self.workspace).__name__}")
         for name, unit in (("max_leg_speed", "m/s"), ("max_force", "N"),
-                           ("max_gain_norm", "gain units"), ("wall_deadline", "s")):
+                           ("max_gain_norm", "gain units"), ("wall_deadline", "s"),
+                           ("rate_following_error", "m/s")):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, _pos(getattr(self, name), name, unit))
         for name, unit in (("max_leg_acceleration", "m/s^2"), ("force_saturation_time", "s"),
                            ("max_leg_step", "m"), ("max_translation_step", "m"),
                            ("max_rotation_step", "rad"), ("consistency_tolerance", "m"),
                            ("following_error", "m"), ("following_time", "s"),
+                           ("rate_following_time", "s"),
                            ("force_tracking_tolerance", "N"), ("force_tracking_time", "s"),
                            ("stream_period", "s"), ("hold_timeout", "s"),
                            ("loop_period", "s"), ("stop_time", "s"),
@@ -655,7 +674,9 @@ def _monitor_kernel(lengths: Array, rates: Array, pose: Array, twist: Array, app
 
     Returns -2 if a measured value is not finite, else the worst leg of
     ``max(|e|, |e + τ ė|)`` (``out[0]``; ``out[1] = e`` of that leg) with
-    ``e = l − l_d``, ``ė = l̇ − l̇_d``.
+    ``e = l − l_d``, ``ė = l̇ − l̇_d``.  ``out[2]`` is the worst rate lag
+    ``min(|l̇_d|, sgn(l̇_d)(l̇_d − l̇))`` (the commanded leg speed not delivered),
+    ``out[3]`` its leg, ``out[4], out[5]`` that leg's ``l̇_d`` and ``l̇``.
     """
     for i in range(6):
         if not (math.isfinite(lengths[i]) and math.isfinite(rates[i])
@@ -664,6 +685,7 @@ def _monitor_kernel(lengths: Array, rates: Array, pose: Array, twist: Array, app
             return -2
     worst = -1.0
     leg = 0
+    lag_worst = -math.inf
     for i in range(6):
         e = lengths[i] - lengths_d[i]
         ed = rates[i] - rates_d[i]
@@ -671,7 +693,15 @@ def _monitor_kernel(lengths: Array, rates: Array, pose: Array, twist: Array, app
         if not m <= worst:
             worst, leg = m, i
             out[1] = e
+        vd = rates_d[i]
+        lag = min(abs(vd), -ed if vd > 0.0 else (ed if vd < 0.0 else 0.0))
+        if lag > lag_worst:
+            lag_worst = lag
+            out[3] = i
+            out[4] = vd
+            out[5] = rates[i]
     out[0] = worst
+    out[2] = lag_worst
     return leg
 
 
@@ -931,6 +961,7 @@ class Supervisor:
         self._hold_since = 0.0
         self._active: set[Reason] = set()
         self._fe_since: float | None = None
+        self._re_since: float | None = None
         self._ft_since: float | None = None
         self._sat_since: float | None = None
         self._sent: Array | None = None
@@ -938,7 +969,7 @@ class Supervisor:
         self._nan6 = np.full(6, np.nan)
         self._info = np.zeros(5)
         self._fout = np.zeros(3)
-        self._mout = np.zeros(2)
+        self._mout = np.zeros(6)
         self._zero6 = np.zeros(6)
 
     # ------------------------------------------------------------ configuration
@@ -1130,7 +1161,7 @@ class Supervisor:
             # a trajectory needs a new start(); a stream a sample newer than now
             self._need_start = self._mode != "live"
             self._armed_at = self._now()
-            self._fe_since = self._ft_since = self._sat_since = None
+            self._fe_since = self._re_since = self._ft_since = self._sat_since = None
             self._overruns = self._wall_overruns = 0
 
     def disarm(self) -> None:
@@ -1467,7 +1498,7 @@ class Supervisor:
             self._out = here_ref
             self._since_ok = 1
             self._sent = None
-            self._fe_since = self._ft_since = self._sat_since = None
+            self._fe_since = self._re_since = self._ft_since = self._sat_since = None
             self._begin_hold(here)
             if live:
                 if self._stream is None:
@@ -1770,6 +1801,24 @@ class Supervisor:
                             "onset_s": self._fe_since})
         else:
             self._fe_since = None
+        thr = lim.rate_following_error
+        if thr is not None and self._state in (SafetyState.RUNNING, SafetyState.HOLD,
+                                               SafetyState.ARMED) and fo[2] > thr:
+            if self._re_since is None:
+                self._re_since = t
+            if t - self._re_since >= lim.rate_following_time - 1e-12:
+                rl = int(fo[3])
+                self._trip(Reason.RATE_FOLLOWING_ERROR,
+                           f"leg {rl} does not move as commanded: it runs at "
+                           f"{fo[5] * 1e3:.1f} mm/s against {fo[4] * 1e3:.1f} mm/s desired "
+                           f"(lag {fo[2] * 1e3:.1f} mm/s above {thr * 1e3:.1f} mm/s for "
+                           f"{(t - self._re_since) * 1e3:.1f} ms); jammed or weak? stopping",
+                           {"leg": rl, "rate_error_m_s": float(fo[5] - fo[4]),
+                            "rate_lag_m_s": float(fo[2]), "rate_m_s": float(fo[5]),
+                            "rate_desired_m_s": float(fo[4]), "limit_m_s": thr,
+                            "onset_s": self._re_since})
+        else:
+            self._re_since = None
 
     def filter_forces(self, t: float, measurement: Measurement, forces: Array,
                       controller_state: Mapping[str, Any]) -> Array:
