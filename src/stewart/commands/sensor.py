@@ -36,6 +36,7 @@ from ..sensors.calibration import (
 from ..sensors.emulator import EMULATED_PART
 from ..sensors.link import LinkConfig, LinkEvent, SensorLink
 from ..sensors.tilt import PoseMapConfig, TiltConfig, TiltToPose, ZProfile, tilt_from_gravity
+from . import positive_float, sensor_rate_hz
 
 __all__ = ["register", "sensor_session", "SensorSession", "EMULATED_PART",
            "RECORD_COLUMNS", "load_calibration"]
@@ -114,20 +115,6 @@ def load_calibration(path: str | None) -> Calibration:
 
 def _print_event(ev: LinkEvent) -> None:
     print(f"# link {ev.kind}: {ev.message}", file=sys.stderr, flush=True)
-
-
-def _positive(value: str) -> float:
-    v = float(value)
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"{value} must be a finite number > 0")
-    return v
-
-
-def _rate(value: str) -> int:
-    v = int(value)
-    if not 1 <= v <= 500:
-        raise argparse.ArgumentTypeError(f"rate {v} Hz must be within 1-500 Hz")
-    return v
 
 
 # ---- dump ----
@@ -249,7 +236,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 # ---- registration ----
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--port", default="emulated", help=PORT_HELP)
-    p.add_argument("--rate", type=_rate, default=None, metavar="HZ",
+    p.add_argument("--rate", type=sensor_rate_hz, default=None, metavar="HZ",
                    help="set the firmware's sample rate, 1-500 Hz (none: leave it; the "
                         "firmware boots at 100 Hz)")
 
@@ -267,7 +254,7 @@ def _add_dump(sub: argparse._SubParsersAction[argparse.ArgumentParser], name: st
                "roll_rad, pitch_rad [rad].")
     _add_common(p)
     p.add_argument("--json", action="store_true", help="one JSON object per line")
-    p.add_argument("--seconds", type=_positive, default=None, metavar="S",
+    p.add_argument("--seconds", type=positive_float, default=None, metavar="S",
                    help="stop after S seconds (none: run until Ctrl-C)")
     p.add_argument("--calibration", default=None, metavar="FILE",
                    help="calibration TOML (none: ADXL335 datasheet values)")
@@ -287,13 +274,13 @@ def _add_record(sub: argparse._SubParsersAction[argparse.ArgumentParser], name: 
                "  stewart record --out demo.csv --seconds 10      # the emulator")
     _add_common(p)
     p.add_argument("--out", required=True, metavar="FILE", help="CSV file to write")
-    p.add_argument("--seconds", type=_positive, default=None, metavar="S",
+    p.add_argument("--seconds", type=positive_float, default=None, metavar="S",
                    help="stop after S seconds (none: run until Ctrl-C)")
     p.add_argument("--calibration", default=None, metavar="FILE",
                    help="calibration TOML (none: ADXL335 datasheet values)")
-    p.add_argument("--limit-deg", type=_positive, default=30.0, metavar="DEG",
+    p.add_argument("--limit-deg", type=positive_float, default=30.0, metavar="DEG",
                    help="clip desired roll and pitch to ±DEG degrees")
-    p.add_argument("--gate-g", type=_positive, default=None, metavar="G",
+    p.add_argument("--gate-g", type=positive_float, default=None, metavar="G",
                    help="drop samples whose |a| differs from 1 g by more than G (none: 0.15 g "
                         "with a calibration, 0.5 g without)")
     p.add_argument("--z-profile", action="store_true",
@@ -320,9 +307,9 @@ def _add_calibrate(sub: argparse._SubParsersAction[argparse.ArgumentParser], nam
                    help="calibration method")
     p.add_argument("--orientations", type=int, default=14, metavar="N",
                    help="orientations for the ellipsoid method (>= 12)")
-    p.add_argument("--window-s", type=_positive, default=0.5, metavar="S",
+    p.add_argument("--window-s", type=positive_float, default=0.5, metavar="S",
                    help="the sensor counts as still after S seconds without motion")
-    p.add_argument("--average-s", type=_positive, default=1.0, metavar="S",
+    p.add_argument("--average-s", type=positive_float, default=1.0, metavar="S",
                    help="then average each pose over S more seconds")
     p.set_defaults(func=_cmd_calibrate)
 

@@ -23,6 +23,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from . import positive_float, sensor_rate_hz
+
 __all__ = ["register"]
 
 EPILOG = """\
@@ -41,20 +43,6 @@ operator commands (on a terminal; type the letter, then Enter): e = software e-s
 exit code: 0 done (also after Ctrl-C), 1 diverged (or an error), 3 stopped by the supervisor"""
 
 
-def _positive(value: str) -> float:
-    v = float(value)
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"{value} must be a finite number > 0")
-    return v
-
-
-def _rate(value: str) -> int:
-    v = int(value)
-    if not 1 <= v <= 500:
-        raise argparse.ArgumentTypeError(f"rate {v} Hz must be within 1-500 Hz")
-    return v
-
-
 def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> None:
     """Add the ``teleop`` command to the CLI."""
     from ..faults import add_inject_argument
@@ -65,9 +53,9 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
         "teleop", help="teleoperate the simulated robot with the accelerometer, in real time",
         description=__doc__, epilog=EPILOG, formatter_class=formatter_class)
     p.add_argument("--port", default="emulated", help=PORT_HELP)
-    p.add_argument("--seconds", type=_positive, default=None, metavar="S",
+    p.add_argument("--seconds", type=positive_float, default=None, metavar="S",
                    help="stop after S seconds (none: run until Ctrl-C, at most --max-seconds)")
-    p.add_argument("--max-seconds", type=_positive, default=3600.0, metavar="S",
+    p.add_argument("--max-seconds", type=positive_float, default=3600.0, metavar="S",
                    help="longest open-ended session [s]")
     p.add_argument("--calibration", default=None, metavar="FILE",
                    help="calibration TOML from `stewart calibrate` (none: ADXL335 datasheet "
@@ -82,15 +70,15 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                    help="independent MuJoCo multibody plant or the analytic model")
     p.add_argument("--design", type=Path, default=None, help="platform design TOML")
     p.add_argument("--out", type=Path, default=Path("out/teleop"), help="output directory")
-    p.add_argument("--rate", type=_rate, default=None, metavar="HZ",
+    p.add_argument("--rate", type=sensor_rate_hz, default=None, metavar="HZ",
                    help="set the firmware's sample rate, 1-500 Hz (none: leave it; it boots "
                         "at 100 Hz)")
     p.add_argument("--motion", choices=("paper", "cone", "still"), default="paper",
                    help="what a simulated sensor (emulated, hil) does: the paper's roll "
                         "π/6 sin 2t, a 15° cone at 2 rad/s, or level")
-    p.add_argument("--limit-deg", type=_positive, default=30.0, metavar="DEG",
+    p.add_argument("--limit-deg", type=positive_float, default=30.0, metavar="DEG",
                    help="clip desired roll and pitch to ±DEG degrees")
-    p.add_argument("--engage-s", type=_positive, default=1.0, metavar="S",
+    p.add_argument("--engage-s", type=positive_float, default=1.0, metavar="S",
                    help="blend from the home pose to the sensor over S seconds at the start")
     p.add_argument("--latency-margin-ms", type=float, default=10.0, metavar="MS",
                    help="the reference runs 2 frame periods + MS behind the stream; a sample "
