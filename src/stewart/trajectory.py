@@ -18,6 +18,7 @@ The live sensor stream is :mod:`stewart.sensors.reference`.
 
 from __future__ import annotations
 
+import abc
 import csv
 import math
 from dataclasses import dataclass, field
@@ -87,15 +88,16 @@ def twist_from_pose_derivatives(pose: Array, pose_dot: Array, pose_ddot: Array
     return twist, twist_dot
 
 
-class EulerReference:
+class EulerReference(abc.ABC):
     """Base class for references defined by a pose curve in Euler coordinates.
 
     Subclasses implement :meth:`pose_derivatives` returning the pose and its
     first two time derivatives (Euler rates, not ω); :meth:`sample` converts.
     """
 
-    def pose_derivatives(self, t: Array) -> tuple[Array, Array, Array]:  # pragma: no cover
-        raise NotImplementedError
+    @abc.abstractmethod
+    def pose_derivatives(self, t: Array) -> tuple[Array, Array, Array]:
+        """Pose [m, rad], its first and second time derivatives (Euler rates) at ``t``."""
 
     def sample(self, t: ArrayLike) -> ReferenceSample:
         tt = np.asarray(t, dtype=np.float64)
