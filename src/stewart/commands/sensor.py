@@ -241,6 +241,14 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                         "firmware boots at 100 Hz)")
 
 
+def _add_stream_options(p: argparse.ArgumentParser) -> None:
+    """--seconds and --calibration, shared by the commands that read a stream."""
+    p.add_argument("--seconds", type=positive_float, default=None, metavar="S",
+                   help="stop after S seconds (none: run until Ctrl-C)")
+    p.add_argument("--calibration", default=None, metavar="FILE",
+                   help="calibration TOML (none: ADXL335 datasheet values)")
+
+
 def _add_dump(sub: argparse._SubParsersAction[argparse.ArgumentParser], name: str,
               fmt: type[argparse.HelpFormatter]) -> None:
     p = sub.add_parser(
@@ -254,10 +262,7 @@ def _add_dump(sub: argparse._SubParsersAction[argparse.ArgumentParser], name: st
                "roll_rad, pitch_rad [rad].")
     _add_common(p)
     p.add_argument("--json", action="store_true", help="one JSON object per line")
-    p.add_argument("--seconds", type=positive_float, default=None, metavar="S",
-                   help="stop after S seconds (none: run until Ctrl-C)")
-    p.add_argument("--calibration", default=None, metavar="FILE",
-                   help="calibration TOML (none: ADXL335 datasheet values)")
+    _add_stream_options(p)
     p.set_defaults(func=_cmd_dump)
 
 
@@ -274,10 +279,7 @@ def _add_record(sub: argparse._SubParsersAction[argparse.ArgumentParser], name: 
                "  stewart record --out demo.csv --seconds 10      # the emulator")
     _add_common(p)
     p.add_argument("--out", required=True, metavar="FILE", help="CSV file to write")
-    p.add_argument("--seconds", type=positive_float, default=None, metavar="S",
-                   help="stop after S seconds (none: run until Ctrl-C)")
-    p.add_argument("--calibration", default=None, metavar="FILE",
-                   help="calibration TOML (none: ADXL335 datasheet values)")
+    _add_stream_options(p)
     p.add_argument("--limit-deg", type=positive_float, default=30.0, metavar="DEG",
                    help="clip desired roll and pitch to ±DEG degrees")
     p.add_argument("--gate-g", type=positive_float, default=None, metavar="G",
