@@ -1,7 +1,9 @@
-"""Shared fixtures: the paper design, a general (asymmetric) design, pose comparison."""
+"""Shared fixtures: the paper design, a general (asymmetric) design, pose comparison,
+the HIL toolchain check."""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 
 import numpy as np
@@ -65,3 +67,19 @@ def _assert_poses_close(actual: ArrayLike, expected: ArrayLike, *, atol_m: float
 def assert_poses_close() -> Callable[..., None]:
     """``assert_poses_close(actual, expected, atol_m=1e-9, atol_rad=1e-9)``."""
     return _assert_poses_close
+
+
+@pytest.fixture(scope="session")
+def hil_toolchain() -> None:
+    """Require the AVR toolchain and simavr for HIL tests: a missing package is a
+    failure under CI (``CI=true``, where `make test` installs them as root) and a
+    skip naming the packages elsewhere."""
+    from stewart.sensors.hil import HIL_PACKAGES, missing_hil_tools
+
+    missing = missing_hil_tools()
+    if missing:
+        msg = (f"the simavr HIL needs the Debian packages {' '.join(missing)} "
+               f"(all: {' '.join(HIL_PACKAGES)}); run scripts/install-system-deps.sh as root")
+        if os.environ.get("CI") == "true":
+            pytest.fail(msg)
+        pytest.skip(msg)

@@ -13,7 +13,6 @@ under CI (CI=true), where they fail.
 from __future__ import annotations
 
 import math
-import os
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -33,12 +32,10 @@ from stewart.sensors.calibration import (
 from stewart.sensors.emulator import firmware_timing
 from stewart.sensors.frames import SampleFrame, StatusFrame, StatusReason
 from stewart.sensors.hil import (
-    HIL_PACKAGES,
     HilArtifacts,
     HilConfig,
     HilHarness,
     build_hil,
-    missing_hil_tools,
 )
 from stewart.sensors.link import LinkConfig, Sample, SensorLink
 from stewart.sensors.reference import StreamReference
@@ -56,14 +53,7 @@ PART = Adxl335Model(
 
 
 @pytest.fixture(scope="module")
-def artifacts(tmp_path_factory: pytest.TempPathFactory) -> HilArtifacts:
-    missing = missing_hil_tools()
-    if missing:
-        msg = (f"the simavr HIL needs the Debian packages {' '.join(missing)} "
-               f"(all: {' '.join(HIL_PACKAGES)}); run scripts/install-system-deps.sh as root")
-        if os.environ.get("CI") == "true":
-            pytest.fail(msg)
-        pytest.skip(msg)
+def artifacts(tmp_path_factory: pytest.TempPathFactory, hil_toolchain: None) -> HilArtifacts:
     t0 = time.perf_counter()
     arts = build_hil(build_dir=tmp_path_factory.mktemp("hil-build"))
     print(f"\nHIL build from source: {time.perf_counter() - t0:.2f} s")

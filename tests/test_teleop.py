@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -340,18 +339,11 @@ def test_after_a_safe_stop_nothing_moves_until_the_operator_re_arms(
 
 
 @pytest.fixture(scope="module")
-def hil_built() -> None:
-    """Build firmware and harness where `--port hil` finds them (fails under CI
-    without the toolchain, skips otherwise)."""
-    from stewart.sensors.hil import HIL_PACKAGES, build_hil, missing_hil_tools
+def hil_built(hil_toolchain: None) -> None:
+    """Build firmware and harness where `--port hil` finds them (the toolchain
+    check is the shared ``hil_toolchain`` fixture: fails under CI, skips otherwise)."""
+    from stewart.sensors.hil import build_hil
 
-    missing = missing_hil_tools()
-    if missing:
-        msg = (f"the simavr HIL needs the Debian packages {' '.join(missing)} "
-               f"(all: {' '.join(HIL_PACKAGES)}); run scripts/install-system-deps.sh as root")
-        if os.environ.get("CI") == "true":
-            pytest.fail(msg)
-        pytest.skip(msg)
     build_hil()
 
 
