@@ -13,6 +13,7 @@ under CI (CI=true), where they fail.
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -185,6 +186,40 @@ def test_rate_command_changes_the_frame_period(bench: Bench) -> None:
     assert not any(tf.frame.timer_overrun or tf.frame.tx_overflow for tf in bench.h.frames
                    if isinstance(tf.frame, SampleFrame))
 
+
+
+def test_a_rate_change_during_a_burst_raises_no_overrun(bench: Bench) -> None:
+    """R500 lands at 8 phases across a 250 Hz period, whose N = 8 burst fills
+    2.5 of its 4 ms.  Regression: the first 500 Hz tick used to come before the
+    old rate's burst had ended and flag a spurious timer overrun.
+
+    The commands are written to the pty while emulation is paused, so the
+    harness hands them to the UART at a known emulated instant (not at
+    whatever instant a background thread happens to reach)."""
+    fd = os.open(bench.h.pty_path, os.O_WRONLY | os.O_NOCTTY)
+
+    def inject(command: bytes) -> None:
+        os.write(fd, command)
+        time.sleep(0.05)  # the paused harness polls its pty every 5 ms of wall time
+
+    try:
+        bench.run(0.05)
+        for k in range(8):
+            inject(b"R250\n")
+            bench.run(0.020 + 0.0005 * k)  # 5 periods, then step the phase by 1/8
+            start = len(bench.h.frames)
+            inject(b"R500\n")
+            bench.run(0.030)
+            new = bench.h.frames[start:]
+            acks = [tf.frame for tf in new if isinstance(tf.frame, StatusFrame)]
+            assert [(a.reason, a.rate_hz) for a in acks] == [(StatusReason.RATE_SET, 500)], k
+            flagged = [tf.t_s for tf in new if isinstance(tf.frame, SampleFrame)
+                       and (tf.frame.timer_overrun or tf.frame.tx_overflow)]
+            assert not flagged, (k, flagged)
+    finally:
+        os.close(fd)
+    seqs = [tf.frame.seq for tf in bench.h.frames if isinstance(tf.frame, SampleFrame)]
+    assert seqs == list(range(len(seqs)))
 
 def hold(b: Bench, roll: float, pitch: float, seconds: float) -> list[Sample]:
     """Tilt the sensor, run, and return the samples whose ADC burst started after it."""

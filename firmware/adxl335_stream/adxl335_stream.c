@@ -264,6 +264,18 @@ static void configure_rate(uint16_t hz)
     }
 
     cli();
+    /* A running burst belongs to the old rate and lasts up to 3/4 of the old
+     * period (<= 5 ms); the new timer's first tick could come before it ends
+     * and be reported as a spurious overrun.  Sleep until it completes (the
+     * ADC interrupt ends it; the sample it makes is sent by the main loop
+     * as usual), then reprogram the timer with interrupts off. */
+    while (burst_active) {
+        sleep_enable();
+        sei(); /* the instruction after SEI runs before any interrupt */
+        sleep_cpu();
+        sleep_disable();
+        cli();
+    }
     /* CTC mode, TOP = OCR1A.  The clock is selected before OCR1A is written
      * because simavr only honours an OCR write once the timer has a mode; a
      * compare match during these few cycles is cleared by the TIFR1 write. */
