@@ -73,7 +73,7 @@ def test_config_is_picklable_and_validated():
         _config(substeps=0)
     with pytest.raises(InputError, match="controller must be a controller parameter object"):
         _config(controller="pid")
-    with pytest.raises(InputError, match="noise.rate_std_m_s must be finite and >= 0"):
+    with pytest.raises(InputError, match="MeasurementNoise.rate_std_m_s must be finite and >= 0"):
         MeasurementNoise(rate_std_m_s=-1.0)
     with pytest.raises(InputError, match="phases_rad must be six"):
         Disturbance(amplitude_n=1.0, phases_rad=(0.0,))

@@ -11,7 +11,8 @@ from stewart import dynamics as dy
 from stewart.errors import InputError, PlantDivergenceError
 from stewart.kinematics import inverse_kinematics, leg_rates
 from stewart.plants import Plant
-from stewart.plants.model import MeasurementNoise, ModelPlant
+from stewart.plants.base import MeasurementNoise
+from stewart.plants.model import ModelPlant
 from stewart.workspace import Payload, static_leg_forces
 
 NO_FRICTION = Friction(prismatic=0.0, base_joint=0.0, platform_joint=0.0)
@@ -151,20 +152,19 @@ def test_end_stop_overrun(paper: PlatformDesign, direction: int) -> None:
 
 
 def test_noise_is_seeded_and_has_the_stated_sigma(paper: PlatformDesign) -> None:
-    noise = MeasurementNoise(length_sigma=1e-4, rate_sigma=2e-3, seed=7)
+    noise = MeasurementNoise(length_std_m=1e-4, rate_std_m_s=2e-3)
     hold = static_leg_forces(paper, paper.home_pose, Payload(mass=0.0))
     runs = []
     for seed in (7, 7, 8):
-        plant = ModelPlant(paper, noise=MeasurementNoise(length_sigma=1e-4, rate_sigma=2e-3,
-                                                         seed=seed))
+        plant = ModelPlant(paper, noise=noise, noise_seed=seed)
         plant.reset()
         runs.append(np.array([plant.step(hold, 1e-3).leg_lengths for _ in range(300)]))
     np.testing.assert_array_equal(runs[0], runs[1])
     assert not np.array_equal(runs[0], runs[2])
     residual = runs[0] - paper.home_lengths
-    assert abs(residual.std() / noise.length_sigma - 1.0) < 0.1
+    assert abs(residual.std() / noise.length_std_m - 1.0) < 0.1
     # reset restarts the noise stream: the run is a pure function of the seed
-    plant = ModelPlant(paper, noise=noise)
+    plant = ModelPlant(paper, noise=noise, noise_seed=7)
     first = [plant.step(hold, 1e-3).leg_rates for _ in range(5)]
     plant.reset()
     again = [plant.step(hold, 1e-3).leg_rates for _ in range(5)]
@@ -202,8 +202,11 @@ def test_bad_arguments_rejected(paper: PlatformDesign) -> None:
         ModelPlant(paper, internal_step=-1.0)
     with pytest.raises(InputError, match="stop_stiffness must be"):
         ModelPlant(paper, stop_stiffness=0.0)
-    with pytest.raises(InputError, match="length_sigma must be finite and >= 0 m"):
-        MeasurementNoise(length_sigma=-1.0)
+    with pytest.raises(InputError, match=r"length_std_m must be finite and >= 0 \[m\], got -1"):
+        MeasurementNoise(length_std_m=-1.0)
+    for bad_seed in (-1, 1.5, True):
+        with pytest.raises(InputError, match="noise_seed must be an integer >= 0"):
+            ModelPlant(paper, noise_seed=bad_seed)  # type: ignore[arg-type]
     with pytest.raises(InputError, match="reset twist must be a finite"):
         plant.reset(twist=[0, 0, np.inf, 0, 0, 0])
     with pytest.raises(InputError, match="pose must be finite"):

@@ -21,7 +21,7 @@ from stewart import ActuatorLimits, Friction, PlatformDesign, cli, paper_design,
 from stewart.errors import InputError, PlantDivergenceError, UnreachablePoseError
 from stewart.kinematics import inverse_jacobian, inverse_kinematics, leg_rates
 from stewart.plants import mujoco as smj
-from stewart.plants.model import MeasurementNoise
+from stewart.plants.base import MeasurementNoise
 from stewart.rotations import geodesic_angle, matrix_from_euler
 from stewart.validate import (
     CLOSURE_LIMIT_M,
@@ -499,8 +499,8 @@ def test_default_stiffness_would_let_the_stops_give_way(paper: PlatformDesign) -
 
 
 def test_noise_is_seeded_and_deterministic(paper: PlatformDesign) -> None:
-    def run(noise: MeasurementNoise | None) -> np.ndarray:
-        plant = smj.MujocoPlant(paper, noise=noise)
+    def run(noise: MeasurementNoise | None, seed: int = 7) -> np.ndarray:
+        plant = smj.MujocoPlant(paper, noise=noise, noise_seed=seed)
         out = [plant.reset().leg_lengths]
         for _ in range(200):
             m = plant.step(np.full(6, 12.7), 1e-3)
@@ -508,11 +508,11 @@ def test_noise_is_seeded_and_deterministic(paper: PlatformDesign) -> None:
         out.append(plant.reset().leg_lengths)
         return np.concatenate(out)
 
-    noise = MeasurementNoise(length_sigma=1e-5, rate_sigma=1e-3, seed=7)
+    noise = MeasurementNoise(length_std_m=1e-5, rate_std_m_s=1e-3)
     a, b = run(noise), run(noise)
     np.testing.assert_array_equal(a, b)
     clean = run(None)
-    other = run(MeasurementNoise(length_sigma=1e-5, rate_sigma=1e-3, seed=8))
+    other = run(noise, seed=8)
     assert not np.array_equal(a, other)
     lengths = np.concatenate([a[6:-6].reshape(-1, 12)[:, :6].ravel()])
     rates = a[6:-6].reshape(-1, 12)[:, 6:].ravel()

@@ -55,7 +55,7 @@ from .errors import (
     UnreachablePoseError,
 )
 from .kinematics import inverse_kinematics, leg_accelerations, leg_rates
-from .plants.base import Measurement, Plant
+from .plants.base import Measurement, MeasurementNoise, Plant
 from .trajectory import POSE_COLUMNS, Reference, ReferenceSample, paper_reference
 
 if TYPE_CHECKING:
@@ -86,31 +86,6 @@ PlantKind = Literal["mujoco", "model"]
 
 
 # ------------------------------------------------------------------ configuration
-
-
-@dataclass(frozen=True, kw_only=True)
-class MeasurementNoise:
-    """Gaussian white noise on what the controller measures (seeded by the run).
-
-    Attributes
-    ----------
-    length_std_m: σ on each leg length [m] ≥ 0 (issue 4's robustness test: 5e-5).
-    rate_std_m_s: σ on each leg rate [m/s] ≥ 0 (issue 4: 1e-3).
-    """
-
-    length_std_m: float = 0.0
-    rate_std_m_s: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name, unit in (("length_std_m", "m"), ("rate_std_m_s", "m/s")):
-            v = float(getattr(self, name))
-            if not (math.isfinite(v) and v >= 0.0):
-                raise InputError(f"noise.{name} must be finite and >= 0 [{unit}], got {v}")
-            object.__setattr__(self, name, v)
-
-    @property
-    def active(self) -> bool:
-        return self.length_std_m > 0.0 or self.rate_std_m_s > 0.0
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -3,6 +3,6 @@
 ``stewart.plants.mujoco`` imports MuJoCo; import it explicitly when needed.
 """
 
-from .base import Measurement, Plant, check_forces
+from .base import Measurement, MeasurementNoise, Plant, check_forces
 
-__all__ = ["Measurement", "Plant", "check_forces"]
+__all__ = ["Measurement", "MeasurementNoise", "Plant", "check_forces"]

@@ -10,6 +10,7 @@ actually applied.  Nothing non-finite is accepted.
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,8 +20,7 @@ from .._types import Array
 from ..design import PlatformDesign
 from ..errors import InputError
 
-__all__ = ["Measurement", "Plant", "check_forces"]
-
+__all__ = ["Measurement", "MeasurementNoise", "Plant", "check_forces", "check_noise_seed"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,6 +44,47 @@ class Measurement:
     actuator_forces: Array
     pose: Array
     twist: Array
+
+
+@dataclass(frozen=True, kw_only=True)
+class MeasurementNoise:
+    """Gaussian white noise on measured leg lengths and rates.
+
+    One type for both places noise can enter: a plant's own sensors
+    (``ModelPlant(..., noise=, noise_seed=)``, ``MujocoPlant(...)``) and what
+    the controller sees in a closed-loop run (``LoopConfig(noise=)``, seeded by
+    the run's ``seed``).  The generator's seed is deliberately not a field: the
+    owner of the noise passes it, so one noise level can be reused with
+    different seeds.
+
+    Attributes
+    ----------
+    length_std_m: σ on each leg length [m], ≥ 0 (issue 4's robustness test: 5e-5).
+    rate_std_m_s: σ on each leg rate [m/s], ≥ 0 (issue 4: 1e-3).
+    """
+
+    length_std_m: float = 0.0
+    rate_std_m_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name, unit in (("length_std_m", "m"), ("rate_std_m_s", "m/s")):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value >= 0.0):
+                raise InputError(f"MeasurementNoise.{name} must be finite and >= 0 [{unit}], "
+                                 f"got {value}")
+            object.__setattr__(self, name, value)
+
+    @property
+    def active(self) -> bool:
+        """True when either σ is non-zero."""
+        return self.length_std_m > 0.0 or self.rate_std_m_s > 0.0
+
+
+def check_noise_seed(seed: object) -> int:
+    """Validate a noise generator seed: an integer ≥ 0 (what numpy accepts)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or int(seed) < 0:
+        raise InputError(f"noise_seed must be an integer >= 0, got {seed!r}")
+    return int(seed)
 
 
 def check_forces(forces: ArrayLike, limit: float, time: float) -> Array:

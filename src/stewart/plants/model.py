@@ -32,7 +32,6 @@ Part A.8):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -44,34 +43,10 @@ from ..dynamics import _forward_one, _scratch, dynamics_parameters
 from ..errors import InputError, PlantDivergenceError
 from ..kinematics import as_pose_array
 from ..rotations import GIMBAL_LOCK_TOLERANCE, matrix_from_euler
-from .base import Measurement, Plant, check_forces
+from .base import Measurement, MeasurementNoise, Plant, check_forces, check_noise_seed
 
+# MeasurementNoise is re-exported: it lived here before it moved to .base
 __all__ = ["ModelPlant", "MeasurementNoise"]
-
-
-@dataclass(frozen=True, kw_only=True)
-class MeasurementNoise:
-    """Gaussian noise added to the measured leg lengths and rates.
-
-    Attributes
-    ----------
-    length_sigma: standard deviation on leg lengths [m], ≥ 0.
-    rate_sigma: standard deviation on leg rates [m/s], ≥ 0.
-    seed: seed of the generator (restarted at every reset).
-    """
-
-    length_sigma: float = 0.0
-    rate_sigma: float = 0.0
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        for name, unit in (("length_sigma", "m"), ("rate_sigma", "m/s")):
-            value = float(getattr(self, name))
-            if not (math.isfinite(value) and value >= 0.0):
-                raise InputError(f"MeasurementNoise.{name} must be finite and >= 0 {unit}, "
-                                 f"got {value}")
-            object.__setattr__(self, name, value)
-        object.__setattr__(self, "seed", int(self.seed))
 
 
 # ---------------------------------------------------------------- kernels
@@ -267,7 +242,10 @@ class ModelPlant(Plant):
         Largest RK4 sub-step [s], > 0 (default 2.5e-4 s: see docs/performance.md
         "Dynamics" for the accuracy measured against a 1e-5 s reference).
     noise:
-        Optional :class:`MeasurementNoise` (seeded).
+        Optional :class:`~stewart.plants.base.MeasurementNoise` on the
+        measured leg lengths and rates.
+    noise_seed:
+        Seed of the noise generator, integer ≥ 0 (restarted at every reset).
     wrench:
         Constant external wrench on the platform ``[f; m]`` [N, N m], base
         frame, moment about the platform origin; default none.
@@ -280,7 +258,8 @@ class ModelPlant(Plant):
     name = "model"
 
     def __init__(self, design: PlatformDesign, *, internal_step: float = 2.5e-4,
-                 noise: MeasurementNoise | None = None, wrench: ArrayLike | None = None,
+                 noise: MeasurementNoise | None = None, noise_seed: int = 0,
+                 wrench: ArrayLike | None = None,
                  stop_stiffness: float = 2e6, stop_damping: float = 2e3) -> None:
         if not isinstance(design, PlatformDesign):
             raise InputError(f"design must be a PlatformDesign, got {type(design).__name__}")
@@ -300,6 +279,7 @@ class ModelPlant(Plant):
         self.design = design
         self.internal_step = h
         self.noise = noise
+        self.noise_seed = check_noise_seed(noise_seed)
         self.stop_stiffness = k
         self.stop_damping = c
         self._wrench = np.ascontiguousarray(W)
@@ -308,7 +288,7 @@ class ModelPlant(Plant):
         self._time = 0.0
         self._forces: Array = np.zeros(6)
         self._diverged: str | None = None
-        self._rng = np.random.default_rng(noise.seed if noise is not None else 0)
+        self._rng = np.random.default_rng(self.noise_seed)
         self.reset()
 
     # ------------------------------------------------------------ state
@@ -360,7 +340,7 @@ class ModelPlant(Plant):
         self._time = 0.0
         self._forces = np.zeros(6)
         self._diverged = None
-        self._rng = np.random.default_rng(self.noise.seed if self.noise is not None else 0)
+        self._rng = np.random.default_rng(self.noise_seed)
         return self._measure()
 
     def step(self, forces: ArrayLike, dt: float) -> Measurement:
@@ -413,8 +393,8 @@ class ModelPlant(Plant):
         _measure_kernel(self._state, self._params.base_joints, self._params.platform_joints,
                         pose, lengths, rates)
         if self.noise is not None:
-            lengths += self.noise.length_sigma * self._rng.standard_normal(6)
-            rates += self.noise.rate_sigma * self._rng.standard_normal(6)
+            lengths += self.noise.length_std_m * self._rng.standard_normal(6)
+            rates += self.noise.rate_std_m_s * self._rng.standard_normal(6)
         return Measurement(time=self._time, leg_lengths=lengths, leg_rates=rates,
                            actuator_forces=self._forces.copy(), pose=pose,
                            twist=self._state[7:13].copy())

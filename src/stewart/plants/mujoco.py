@@ -53,8 +53,7 @@ from ..errors import (
 )
 from ..kinematics import as_pose_array
 from ..rotations import matrix_from_euler
-from .base import Measurement, Plant, check_forces
-from .model import MeasurementNoise
+from .base import Measurement, MeasurementNoise, Plant, check_forces, check_noise_seed
 
 try:
     import mujoco
@@ -925,11 +924,12 @@ class MujocoPlant(Plant):
     base_joint: ``"universal"`` (default) or ``"spherical"``.
     timestep: MuJoCo step [s]; ``step(forces, dt)`` needs ``dt`` a multiple.
     constraints: closure/limit stiffness (:class:`ConstraintSettings`).
-    noise: optional :class:`~stewart.plants.model.MeasurementNoise` (the same
+    noise: optional :class:`~stewart.plants.base.MeasurementNoise` (the same
         type as the analytic plant's): Gaussian noise on the measured leg
-        lengths and rates, from ``numpy.random.default_rng(noise.seed)``
+        lengths and rates, from ``numpy.random.default_rng(noise_seed)``
         restarted at every :meth:`reset`, so equal seeds give equal runs (and
         the same draws as :class:`~stewart.plants.model.ModelPlant`).
+    noise_seed: seed of that generator, integer ≥ 0.
 
     Each MuJoCo step applies the platform-joint friction ``Cs`` as passive
     torques computed from the velocities at the start of the step
@@ -944,7 +944,7 @@ class MujocoPlant(Plant):
 
     def __init__(self, design: PlatformDesign, *, base_joint: BaseJoint = "universal",
                  timestep: float = 1e-3, constraints: ConstraintSettings | None = None,
-                 noise: MeasurementNoise | None = None) -> None:
+                 noise: MeasurementNoise | None = None, noise_seed: int = 0) -> None:
         self.design = design
         self.mj = compile_model(design, base_joint=base_joint, timestep=timestep,
                                 constraints=constraints)
@@ -952,10 +952,11 @@ class MujocoPlant(Plant):
         # A data of its own: the MujocoModel's scratch data is for posing/oracles.
         self.data = mujoco.MjData(self.model)
         if noise is not None and not isinstance(noise, MeasurementNoise):
-            raise InputError(f"noise must be a stewart.plants.model.MeasurementNoise, got "
+            raise InputError(f"noise must be a stewart.plants.base.MeasurementNoise, got "
                              f"{type(noise).__name__}")
         self.noise = noise
-        self._rng = np.random.default_rng(noise.seed if noise is not None else 0)
+        self.noise_seed = check_noise_seed(noise_seed)
+        self._rng = np.random.default_rng(self.noise_seed)
         self._limit = float(design.actuator.force)
         self._cs = float(design.friction.platform_joint)
         self._warn = self.data.warning.number  # live view of the counters
@@ -977,8 +978,7 @@ class MujocoPlant(Plant):
         # Everything the measurement kernel reads, bound once (views into mjData).
         self._kernel_args = (self._qpos, self._qvel, self._qacc, self._warn,
                              self._actuator_force, idx, self._home)
-        self._noisy = noise is not None and (noise.length_sigma > 0.0
-                                             or noise.rate_sigma > 0.0)
+        self._noisy = noise is not None and noise.active
         self._dt_cache: float | None = None
         self._n_cache = 1
         self.reset()
@@ -1019,7 +1019,7 @@ class MujocoPlant(Plant):
         d.qpos[:] = js.qpos[0]
         d.qvel[:] = js.qvel[0]
         mujoco.mj_forward(m, d)
-        self._rng = np.random.default_rng(self.noise.seed if self.noise is not None else 0)
+        self._rng = np.random.default_rng(self.noise_seed)
         self._diverged = None
         self._time = float(d.time)
         return self._measure(self._time)
@@ -1095,8 +1095,8 @@ class MujocoPlant(Plant):
         if nz is None:  # pragma: no cover - _noisy implies a noise model
             return
         # Same draw order as ModelPlant: lengths, then rates.
-        lengths += nz.length_sigma * self._rng.standard_normal(6)
-        rates += nz.rate_sigma * self._rng.standard_normal(6)
+        lengths += nz.length_std_m * self._rng.standard_normal(6)
+        rates += nz.rate_std_m_s * self._rng.standard_normal(6)
 
     def _state_text(self) -> str:
         d = self.data
