@@ -12,6 +12,10 @@ Run: ``.venv/bin/python benchmarks/bench_loop.py``.  Prints medians of:
   ``controller.state``, building the tick's ``LegReference``, and the batch
   reference precomputation (sampling + ``inverse_kinematics`` +
   ``leg_rates`` + ``leg_accelerations`` for all 10 000 ticks) amortised;
+* the same experiment through the safety supervisor
+  (``supervised_run``, what ``stewart run --supervise`` runs), interleaved
+  with the bare default, for information (no target: issue 4's targets are
+  for the default experiment, which runs bare);
 * the other controllers' loops (one warm run each) for information.
 
 "warm" = after a first run in this process; "cold" = the first run in a fresh
@@ -32,7 +36,7 @@ from _bench import cold_seconds, fmt, machine_info, median_seconds, report
 from stewart.control import LegReference
 from stewart.design import paper_design
 from stewart.dynamics import inverse_dynamics
-from stewart.experiments import default_controllers
+from stewart.experiments import default_controllers, supervised_run
 from stewart.loop import LoopConfig, _precompute_reference, run_closed_loop
 from stewart.plants.mujoco import MujocoPlant
 
@@ -91,6 +95,27 @@ def main() -> int:
           f"{RATIO_TARGET:g}   {'ok' if ratio >= RATIO_TARGET else 'MISSED'}")
     print(f"  (result: leg RMS last 5 s {1e3 * s['leg_rms_error_last_5s_m']:.3f} mm, "
           f"diverged {s['diverged']})")
+
+    # ---------------------------------------------------------------- supervised
+    supervised_run(cfg)  # warm the supervisor's kernels
+    plain, supervised = [], []
+    for _ in range(ROUNDS):
+        t0 = time.perf_counter()
+        run_closed_loop(cfg, progress=False)
+        plain.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        _, sup = supervised_run(cfg)
+        supervised.append(time.perf_counter() - t0)
+    extra = [(b - a) / ticks for a, b in zip(plain, supervised, strict=True)]
+    sup_s = statistics.median(supervised)
+    print(f"\nthe same experiment through the safety supervisor (supervised_run), warm, "
+          f"median of {ROUNDS} rounds interleaved with the bare run; final state "
+          f"{sup.state.value}")
+    report("supervised_run(LoopConfig()) wall time", sup_s)
+    print(f"  {'speed-up over real time':<52s} {cfg.duration / sup_s:>9.1f}×")
+    report("  supervisor per tick (paired difference, incl. start())",
+           statistics.median(extra))
+    print(f"  {'ratio bare mj_step / supervised loop':<52s} {bare_s / sup_s:>10.2f}")
 
     # ---------------------------------------------------------------- breakdown
     plant = MujocoPlant(design)

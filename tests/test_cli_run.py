@@ -32,6 +32,7 @@ def test_run_writes_figure_timeseries_and_summary(tmp_path, capsys):
     assert header[0] == "t_s" and "leg0_force_applied_N" in header
     data = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
     assert data.shape[0] == 2000
+    assert doc["metadata"]["supervised"] is False and not (out / "events.json").exists()
 
 
 def test_run_options_reach_the_configuration(tmp_path):
@@ -59,10 +60,29 @@ def test_run_with_a_reference_file(tmp_path):
 
 
 def test_diverged_run_exits_non_zero(tmp_path, capsys):
+    """Bare loop (the default): the as-printed law runs away and the run says so."""
+    out = tmp_path / "bad"
     code = main(["run", "--controller", "paper-as-printed", "--duration", "1", "--out",
-                 str(tmp_path / "bad"), "--no-progress"])
+                 str(out), "--no-progress"])
     assert code == 1
     assert "DIVERGED" in capsys.readouterr().err
+    assert not (out / "events.json").exists()
+    assert json.loads((out / "summary.json").read_text())["metadata"]["supervised"] is False
+
+
+def test_the_supervisor_stops_a_diverging_law(tmp_path, capsys):
+    """--supervise: the same law is stopped on its gain bound, exit code 3."""
+    out = tmp_path / "stopped"
+    code = main(["run", "--controller", "paper-as-printed", "--duration", "1", "--out",
+                 str(out), "--no-progress", "--supervise"])
+    assert code == 3
+    captured = capsys.readouterr()
+    assert "supervisor STOPPED the platform" in captured.err
+    assert "final state SAFE_STOP" in captured.out
+    reasons = [e["reason"] for e in json.loads((out / "events.json").read_text())]
+    assert reasons[:3] == ["armed", "started", "gain-limit"] and reasons[-1] == "stopped"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["metadata"]["supervised"] is True
 
 
 def test_bad_option_combination_is_an_error(tmp_path, capsys):

@@ -17,8 +17,9 @@ from stewart.control import (
     wrong_model,
 )
 from stewart.design import paper_design
-from stewart.experiments import paper_config, paper_experiment
+from stewart.experiments import paper_config, paper_experiment, supervised_run
 from stewart.loop import Disturbance, MeasurementNoise, SimulationResult
+from stewart.safety import SafetyState
 
 DESIGN = paper_design()
 _cache: dict[tuple[str, float], SimulationResult] = {}
@@ -49,6 +50,18 @@ def test_paper_faithful_law_tracks_on_mujoco(lam):
     assert r.time.size == 10_000
     # the platform really followed the paper's roll of ±30° (not a trivial pass)
     assert np.max(r.pose[:, 3]) > np.deg2rad(29.0)
+
+
+def test_the_supervised_run_is_the_same_experiment():
+    """``supervised_run`` (``stewart run --supervise``): on the paper's (valid)
+    trajectory every tick passes the supervisor untouched, so every logged
+    array is bit-identical to the bare run the figures above come from."""
+    bare = _paper("mujoco", 10.0)
+    supervised, sup = supervised_run(paper_config())
+    assert sup.state is SafetyState.RUNNING
+    assert [e.reason.value for e in sup.events] == ["armed", "started"]
+    for name in ("time", "pose", "leg_lengths", "forces_commanded", "forces_applied", "gains"):
+        np.testing.assert_array_equal(getattr(supervised, name), getattr(bare, name), name)
 
 
 @pytest.mark.parametrize("lam", [10.0, 20.0])

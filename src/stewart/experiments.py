@@ -3,6 +3,8 @@
 * :func:`paper_experiment` — the paper's Fig. 7: paper design, eqs. 33–34
   ramped in from home (DESIGN §5), the paper-faithful adaptive PID (DESIGN §6),
   10 s on the MuJoCo plant at 1 kHz;
+* :func:`supervised_run` — any configuration through the armed safety
+  supervisor, as ``stewart run`` runs it by default;
 * :func:`compare_controllers` — every controller on both plants;
 * :func:`sensitivity_study` — the paper-faithful law over a grid of ``γ`` and
   ``λ`` (the sensitivity analysis the paper names as its future work).
@@ -20,7 +22,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .control import (
     ComputedTorqueParams,
@@ -32,11 +34,17 @@ from .control import (
     wrong_model,
 )
 from .design import PlatformDesign
-from .loop import LoopConfig, SimulationResult, run_closed_loop
+from .loop import LoopConfig, SimulationResult, make_plant, run_closed_loop
+
+if TYPE_CHECKING:
+    from .control.base import Controller
+    from .plants.base import Plant
+    from .safety import Supervisor
 
 __all__ = [
     "paper_config",
     "paper_experiment",
+    "supervised_run",
     "default_controllers",
     "compare_controllers",
     "sensitivity_study",
@@ -68,6 +76,45 @@ def paper_experiment(config: LoopConfig | None = None, *, progress: bool = False
                      ) -> SimulationResult:
     """Run the paper's experiment (or the given variant of it)."""
     return run_closed_loop(config if config is not None else paper_config(), progress=progress)
+
+
+def supervised_run(config: LoopConfig | None = None, *, supervisor: Supervisor | None = None,
+                   plant: Plant | None = None, controller: Controller | None = None,
+                   reference: Any = None, progress: bool = False
+                   ) -> tuple[SimulationResult, Supervisor]:
+    """Run ``config`` (default the paper's experiment) through an armed supervisor.
+
+    This is what ``stewart run`` does unless given ``--no-supervise``: the
+    supervisor screens the reference where it enters the loop, guards the
+    controller, checks the whole trajectory before motion and every tick
+    during it, and stops the platform (SAFE_STOP / FAULT) when anything goes
+    wrong.  On a valid trajectory with a well-behaved controller it changes
+    nothing: the result is bit-identical to ``run_closed_loop(config)``.
+
+    ``plant``, ``controller`` and ``reference`` replace the ones ``config``
+    describes (fault injection wraps them); ``supervisor`` defaults to
+    ``Supervisor(config.design)`` with the default limits — pass your own to
+    choose the limits or to read its events after a refusal.
+
+    Returns ``(result, supervisor)``.  Raises :class:`~stewart.errors.SafetyError`
+    if the trajectory is refused before motion (nothing moved; the
+    supervisor's events say which sample and which limit).
+    """
+    from .safety import Supervisor
+
+    cfg = config if config is not None else paper_config()
+    sup = supervisor if supervisor is not None else Supervisor(cfg.design)
+    the_plant = plant if plant is not None else make_plant(cfg)
+    inner = controller if controller is not None else cfg.controller.build(cfg.design,
+                                                                           dt=cfg.dt)
+    source = reference if reference is not None else cfg.resolved_reference()
+    # non-finite samples meet the supervisor at the source (refused before motion)
+    screened = replace(cfg, reference=sup.screen(source))
+    guarded = sup.guard(inner)
+    sup.arm()
+    result = run_closed_loop(screened, progress=progress, supervisor=sup, plant=the_plant,
+                             controller=guarded)
+    return result, sup
 
 
 def default_controllers(design: PlatformDesign) -> dict[str, ControllerParams]:

@@ -5,11 +5,17 @@ paper-faithful adaptive PID (DESIGN §6), 10 s at 1 kHz.  Writes
 ``figure7.png``, ``timeseries.csv`` and ``summary.json`` to ``--out`` and
 prints a summary table.
 
+By default the loop is bare, as in the paper (nothing between reference and
+controller; the plant still clips forces to the actuator limit and refuses
+non-finite ones), so a diverging law runs to its end and the run reports it.
 With ``--supervise`` (implied by ``--inject``) the safety supervisor
-(stewart.safety) checks the whole trajectory before motion and every tick
-during it; its events are printed as they happen and saved to
-``events.json``.  ``--inject NAME[@time]`` injects a fault where it really
-happens (stewart.faults).
+(stewart.safety, ``stewart.experiments.supervised_run``) checks the whole
+trajectory before motion and every tick during it, and stops the platform
+(exit code 3) when anything goes wrong; its events are printed as they happen
+and saved to ``events.json``.  On a valid trajectory it changes nothing (the
+run is bit-identical), at about 16 µs per tick (docs/performance.md).
+``--inject NAME[@time]`` injects a fault where it really happens
+(stewart.faults).
 
 Exit code: 0 done; 1 the run diverged (or a usage error); 3 the supervisor
 stopped the platform (SAFE_STOP or FAULT at the end) or refused the
@@ -42,7 +48,9 @@ examples:
   stewart run --plant model --controller pid   # fixed PID on the analytic model
   stewart run --units si --gamma 1e8 --k0 -300 # the same law in SI units
   stewart run --reference recorded.csv         # a pose file (t_s, x_m, ..., yaw_rad)
+  stewart run --supervise --out out/safe      # the same, through the safety supervisor
   stewart run --inject stuck-leg:2@2 --duration 3   # supervised; SAFE_STOP, exit code 3
+  stewart run --controller paper-as-printed   # the law as printed diverges (exit 1)
 exit code: 0 done, 1 diverged (or a usage error), 3 stopped by the supervisor
 """
 
@@ -88,8 +96,9 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                    help="amplitude of a 0.5 Hz force disturbance on every leg [N]")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--supervise", action="store_true",
-                   help="run through the safety supervisor (validate before move, per-tick "
-                        "checks, events printed and saved); implied by --inject")
+                   help="run through the safety supervisor (validate before motion, per-tick "
+                        "checks, stop on a fault, events printed and saved); implied by "
+                        "--inject")
     from ..faults import add_inject_argument
 
     add_inject_argument(p)
@@ -282,11 +291,10 @@ def _run_supervised(config: Any, args: argparse.Namespace) -> tuple[Any, Any]:
     Returns (result, supervisor); result is None if the supervisor refused the
     trajectory before motion (its events are then saved to OUT/events.json).
     """
-    from dataclasses import replace
-
     from ..errors import SafetyError
+    from ..experiments import supervised_run
     from ..faults import apply_injections
-    from ..loop import make_plant, run_closed_loop
+    from ..loop import make_plant
     from ..safety import Supervisor, event_printer
 
     design = config.design
@@ -297,15 +305,11 @@ def _run_supervised(config: Any, args: argparse.Namespace) -> tuple[Any, Any]:
     for line in injected.describe():
         print(f"stewart run: {line}", file=sys.stderr)
     sup = Supervisor(design, on_event=event_printer(sys.stderr, only_faults=False))
-    guarded = sup.guard(injected.controller if injected.controller is not None else controller)
-    # non-finite samples meet the supervisor at the source (refused before motion)
-    screened = replace(config, reference=sup.screen(injected.reference))
-    sup.arm()
     try:
-        # cast: loop.Supervisor's settable ``events: Sequence`` vs a list attribute
-        result = run_closed_loop(screened, progress=not args.no_progress,
-                                 supervisor=sup, plant=injected.plant,
-                                 controller=guarded)
+        result, _ = supervised_run(
+            config, supervisor=sup, plant=injected.plant,
+            controller=injected.controller if injected.controller is not None else controller,
+            reference=injected.reference, progress=not args.no_progress)
     except SafetyError as exc:
         out: Path = args.out
         out.mkdir(parents=True, exist_ok=True)
