@@ -4,7 +4,7 @@
   ramped in from home (DESIGN §5), the paper-faithful adaptive PID (DESIGN §6),
   10 s on the MuJoCo plant at 1 kHz;
 * :func:`supervised_run` — any configuration through the armed safety
-  supervisor, as ``stewart run`` runs it by default;
+  supervisor, as ``stewart run --supervise`` runs it;
 * :func:`compare_controllers` — every controller on both plants;
 * :func:`sensitivity_study` — the paper-faithful law over a grid of ``γ`` and
   ``λ`` (the sensitivity analysis the paper names as its future work).
@@ -84,7 +84,7 @@ def supervised_run(config: LoopConfig | None = None, *, supervisor: Supervisor |
                    ) -> tuple[SimulationResult, Supervisor]:
     """Run ``config`` (default the paper's experiment) through an armed supervisor.
 
-    This is what ``stewart run`` does unless given ``--no-supervise``: the
+    This is what ``stewart run --supervise`` (and ``--inject``) does: the
     supervisor screens the reference where it enters the loop, guards the
     controller, checks the whole trajectory before motion and every tick
     during it, and stops the platform (SAFE_STOP / FAULT) when anything goes

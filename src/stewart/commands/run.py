@@ -13,7 +13,7 @@ With ``--supervise`` (implied by ``--inject``) the safety supervisor
 trajectory before motion and every tick during it, and stops the platform
 (exit code 3) when anything goes wrong; its events are printed as they happen
 and saved to ``events.json``.  On a valid trajectory it changes nothing (the
-run is bit-identical), at about 16 µs per tick (docs/performance.md).
+run is bit-identical), at ≈ 16–18 µs per tick (docs/performance.md).
 ``--inject NAME[@time]`` injects a fault where it really happens
 (stewart.faults).
 
