@@ -239,7 +239,8 @@ def calibrate_on_bench(b: Bench, method: str) -> Calibration:
                                        lambda t, k=k: orientation_tilt(k)))
     return calibrate_six_position(stream, prompt=lambda s: None, confirm=lambda s: None,
                                   clock=b.h.clock,
-                                  on_pose=lambda p: b.h.set_tilt(lambda t, p=p: POSE_TILTS[p]))
+                                  on_pose=lambda p: b.h.set_tilt(lambda t, p=p: POSE_TILTS[p]),
+                                  full_matrix=method == "six-position-full")
 
 
 def tilt_errors_deg(b: Bench, cal: Calibration, poses) -> float:
@@ -260,17 +261,20 @@ COMBINED = [(math.radians(r), math.radians(p)) for r in range(-45, 46, 15)
 
 
 @pytest.mark.parametrize(("method", "single_limit_deg"), [("ellipsoid", 1.0),
+                                                         ("six-position-full", 1.0),
                                                          ("six-position", 1.25)])
 def test_calibrated_tilt_accuracy(bench: Bench, method: str, single_limit_deg: float) -> None:
     """After calibration on the HIL: single-axis tilts to ±60° within 1°,
     combined |roll|, |pitch| <= 45° within 1.5° — every frame, not averages.
 
-    The ellipsoid fit (full 3x3) meets both.  The per-axis six-position fit
-    cannot remove this part's 1 % cross-axis terms; its single-axis error is
-    ≈ 1.07°, so it is held to 1.25° here (docs/protocol.md recommends the
-    ellipsoid method for the 1° figure)."""
+    The ellipsoid fit (full symmetric 3x3) and the full-matrix six-position
+    fit (the poses here are exactly square) meet both.  The per-axis
+    six-position fit cannot remove this part's 1 % cross-axis terms; its
+    single-axis error is ≈ 1.07°, so it is held to 1.25° here (docs/protocol.md
+    recommends the other two for the 1° figure)."""
     bench.run(0.2)
     cal = calibrate_on_bench(bench, method)
+    assert cal.method == method
     single = tilt_errors_deg(bench, cal, SINGLE)
     combined = tilt_errors_deg(bench, cal, COMBINED)
     print(f"\n{method}: residual {cal.residual_g * 1e3:.2f} mg, worst single-axis error "

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stewart.errors import CalibrationError
+from stewart.errors import CalibrationError, InputError
 from stewart.rotations import matrix_from_euler
 from stewart.sensors.adxl335 import ADC_BITS, Adxl335Model, gravity_from_tilt
 from stewart.sensors.calibration import (
@@ -116,6 +116,54 @@ def test_ellipsoid_corrects_cross_axis_where_six_position_cannot() -> None:
         errs[name] = math.degrees(max(np.abs(r - roll).max(), np.abs(p - pitch).max()))
     assert errs["ellipsoid"] < 0.25
     assert errs["six"] > errs["ellipsoid"]
+
+
+def _worst_tilt_error_deg(cal: Calibration, model: Adxl335Model,
+                          rng: np.random.Generator) -> float:
+    roll = rng.uniform(-math.radians(45), math.radians(45), 200)
+    pitch = rng.uniform(-math.radians(45), math.radians(45), 200)
+    counts = model.sample_counts(gravity_from_tilt(roll, pitch), rng, adc_noise_counts=0.3)
+    r, p = tilt_from_gravity(cal.accel_from_counts(counts))
+    return math.degrees(max(np.abs(r - roll).max(), np.abs(p - pitch).max()))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_six_position_full_matrix_recovers_the_whole_gain(seed: int) -> None:
+    """Square poses (≤ 0.2° off): the full fit recovers K including its
+    cross-axis terms (asymmetric ones too, which the ellipsoid cannot see), so
+    the tilt error is far below the per-axis fit's on the same readings."""
+    rng = np.random.default_rng(300 + seed)
+    model = Adxl335Model.random_part(rng)
+    readings = {p: reading(model, misaligned(np.array(AXIS_UP[p], float), rng, 0.2), rng)
+                for p in SIX_POSES}
+    full = fit_six_position(readings, full_matrix=True)
+    per_axis = fit_six_position(readings)
+    assert full.method == "six-position-full" and full.readings == 6
+    check_offsets_and_scales(full, model)
+    K = true_gain_counts(model)
+    K_fit = np.linalg.inv(full.matrix_g_per_count)
+    assert np.max(np.abs(K_fit - K)) < 0.003 * np.min(np.diag(K)), K_fit - K
+    err_full = _worst_tilt_error_deg(full, model, rng)
+    err_axis = _worst_tilt_error_deg(per_axis, model, rng)
+    # single frames at up to 45°: quantisation and noise alone give ≈ 0.2–0.25°
+    assert err_full < 0.4
+    assert err_full < 0.5 * err_axis
+
+
+def test_six_position_full_matrix_refuses_a_tilted_pose() -> None:
+    rng = np.random.default_rng(7)
+    model = Adxl335Model.random_part(rng)
+    readings = {p: reading(model, AXIS_UP[p], rng) for p in SIX_POSES}
+    tilted = dict(readings)
+    tilted["+x"] = reading(model, matrix_from_euler(np.array([0.0, math.radians(3.0), 0.0]))
+                           @ np.array([1.0, 0.0, 0.0]), rng)
+    # 3° -> sin 3° / 3 = 17.4 mg from the mean offset
+    with pytest.raises(CalibrationError, match=r"±X poses' midpoint is 1[6-9]\.\d mg from "
+                                               r"the offset.*limit 6\.0 mg.*per-axis"):
+        fit_six_position(tilted, full_matrix=True)
+    fit_six_position(tilted)  # the per-axis fit tolerates it (scale error 1 - cos 3°)
+    with pytest.raises(InputError, match="max_midpoint_spread_g must be finite and > 0"):
+        fit_six_position(readings, full_matrix=True, max_midpoint_spread_g=0.0)
 
 
 def test_nominal_calibration_of_a_nominal_part() -> None:

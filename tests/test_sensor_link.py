@@ -420,17 +420,18 @@ def test_cli_dump_json_lines(capsys: pytest.CaptureFixture[str]) -> None:
         assert abs(r - x["roll_rad"]) < 1e-3 and abs(p - x["pitch_rad"]) < 1e-3
 
 
-def test_cli_calibrate_on_the_emulator(tmp_path: Path,
-                                       capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize("method", ["six-position", "six-position-full"])
+def test_cli_calibrate_on_the_emulator(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                       method: str) -> None:
     from stewart.cli import main
     from stewart.commands.sensor import EMULATED_PART
     from stewart.sensors.calibration import Calibration
 
     out = tmp_path / "cal.toml"
     assert main(["calibrate", "--out", str(out), "--rate", "200", "--window-s", "0.2",
-                 "--average-s", "0.3"]) == 0
-    assert "saved six-position calibration" in capsys.readouterr().out
+                 "--average-s", "0.3", "--method", method]) == 0
+    assert f"saved {method} calibration" in capsys.readouterr().out
     cal = Calibration.load(out)
-    assert cal.method == "six-position" and cal.note == "port emulated"
+    assert cal.method == method and cal.note == "port emulated"
     zero = EMULATED_PART.zero_g_v / EMULATED_PART.supply_v * 1024 - 0.5
     assert np.all(np.abs(cal.offset_counts - zero) < 0.6)  # ≈ 6 mg

@@ -210,13 +210,14 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
         note = f"port {args.port}"
         still = StillnessConfig(window_s=args.window_s, average_s=args.average_s)
-        if args.method == "six-position":
+        if args.method in ("six-position", "six-position-full"):
             def place_pose(pose: str) -> None:
                 if sess.move is not None:
                     sess.move(*POSE_TILTS[pose])
 
             cal = calibrate_six_position(samples, confirm=confirm, note=note,
-                                         on_pose=place_pose, stillness=still)
+                                         on_pose=place_pose, stillness=still,
+                                         full_matrix=args.method == "six-position-full")
         else:
             def place_k(k: int) -> None:
                 if sess.move is not None:
@@ -302,11 +303,17 @@ def _add_calibrate(sub: argparse._SubParsersAction[argparse.ArgumentParser], nam
         epilog="examples:\n"
                "  stewart calibrate --port /dev/ttyACM0 --out cal.toml\n"
                "  stewart calibrate --port /dev/ttyACM0 --method ellipsoid --out cal.toml\n"
+               "  stewart calibrate --port /dev/ttyACM0 --method six-position-full "
+               "--out cal.toml   # square poses (a cube)\n"
                "  stewart calibrate --out cal.toml                 # the emulator")
     _add_common(p)
     p.add_argument("--out", required=True, metavar="FILE", help="calibration TOML to write")
-    p.add_argument("--method", choices=("six-position", "ellipsoid"), default="six-position",
-                   help="calibration method")
+    p.add_argument("--method", choices=("six-position", "six-position-full", "ellipsoid"),
+                   default="six-position",
+                   help="six-position: per-axis offset and scale, tolerant of tilted poses; "
+                        "six-position-full: the full 3x3 matrix (cross-axis too) from the same "
+                        "six poses, which must be square (a cube or fixture); ellipsoid: full "
+                        "symmetric matrix from many orientations")
     p.add_argument("--orientations", type=int, default=14, metavar="N",
                    help="orientations for the ellipsoid method (>= 12)")
     p.add_argument("--window-s", type=positive_float, default=0.5, metavar="S",

@@ -12,9 +12,17 @@ Three ways to get one:
   given.  Zero-g offsets of real parts differ by up to a few hundred mV, so
   expect errors of several degrees.
 * :func:`fit_six_position` — the sensor rests with each axis pointing up and
-  down (±1 g).  Per axis: ``b_i = (c_i(+i) + c_i(-i)) / 2`` and sensitivity
-  ``s_i = (c_i(+i) - c_i(-i)) / 2``; ``M = diag(1/s)``.  Cross-axis terms are
-  not estimated.  :func:`calibrate_six_position` is the guided procedure.
+  down (±1 g).  Per axis (the default): ``b_i = (c_i(+i) + c_i(-i)) / 2`` and
+  sensitivity ``s_i = (c_i(+i) - c_i(-i)) / 2``; ``M = diag(1/s)``.
+  Cross-axis terms are not estimated, and a pose tilted by δ costs only
+  ``1 - cos δ`` of scale.  With ``full_matrix=True`` (method
+  "six-position-full") all three channels of every pose are used: column ``i``
+  of the gain matrix is ``(c(+i) - c(-i)) / 2``, ``b`` is the mean of the six
+  readings and ``M`` the inverse — scale, cross-axis and the sensor's
+  rotation relative to the poses, but a pose tilted by δ now tilts its column
+  by ≈ δ/2, so the poses must be square (a cube or a machined fixture); the
+  fit refuses poses whose pair midpoints disagree.
+  :func:`calibrate_six_position` is the guided procedure.
 * :func:`fit_ellipsoid` — least squares on many static orientations: the
   calibrated readings must lie on the unit sphere, ``‖M (c - b)‖ = 1``.  Gives
   the offset and a full symmetric 3×3 ``M`` (scale and cross-axis).  A rotation
@@ -66,7 +74,8 @@ __all__ = [
 ]
 
 CALIBRATION_FORMAT_VERSION = 1
-CalibrationMethod = Literal["nominal", "six-position", "ellipsoid"]
+CalibrationMethod = Literal["nominal", "six-position", "six-position-full", "ellipsoid"]
+_METHODS: tuple[str, ...] = ("nominal", "six-position", "six-position-full", "ellipsoid")
 
 #: The six poses, in the order the guided procedure asks for them.
 SIX_POSES: tuple[str, ...] = ("+z", "-z", "+x", "-x", "+y", "-y")
@@ -113,7 +122,7 @@ class Calibration:
     ----------
     offset_counts: zero-g reading ``b`` [counts], (3,).
     matrix_g_per_count: ``M`` [g/count], (3, 3).
-    method: "nominal", "six-position" or "ellipsoid".
+    method: "nominal", "six-position", "six-position-full" or "ellipsoid".
     created: ISO 8601 UTC date-time of the fit.
     residual_g: RMS of ``‖a‖ - 1`` over the calibration readings [g].
     readings: number of static readings used.
@@ -159,9 +168,9 @@ class Calibration:
                 f"sensitivities {np.round(sens, 1)} counts/g are outside 20..400 "
                 "(nominal 102.4 with AREF = 3.3 V); check the wiring and AREF"
             )
-        if self.method not in ("nominal", "six-position", "ellipsoid"):
+        if self.method not in _METHODS:
             raise CalibrationError(
-                f"method {self.method!r} must be 'nominal', 'six-position' or 'ellipsoid'"
+                f"method {self.method!r} must be one of {', '.join(map(repr, _METHODS))}"
             )
         if not (math.isfinite(self.residual_g) and self.residual_g >= 0):
             raise CalibrationError(f"residual_g {self.residual_g} must be finite and >= 0")
@@ -277,11 +286,17 @@ def _residual(cal_M: Array, cal_b: Array, readings: Array) -> float:
 
 
 def fit_six_position(readings: Mapping[str, ArrayLike], *, aref_v: float = NOMINAL_SUPPLY_V,
-                     note: str = "") -> Calibration:
-    """Per-axis offset and scale from the six static ±1 g poses.
+                     note: str = "", full_matrix: bool = False,
+                     max_midpoint_spread_g: float = 0.006) -> Calibration:
+    """Offset and scale (per axis, or the full matrix) from the six static ±1 g poses.
 
     ``readings`` maps each of :data:`SIX_POSES` ("+x", "-x", ...) to the mean
-    counts (3,) of that pose.
+    counts (3,) of that pose.  ``full_matrix=True``: the full gain matrix
+    (module docstring); then each pair's midpoint ``(c(+i) + c(-i)) / 2``
+    must lie within ``max_midpoint_spread_g`` [g] of the offset ``b`` (the
+    mean of all six) — one pose tilted by δ puts its pair's midpoint
+    ≈ sin δ / 3 g from ``b`` (5.8 mg per degree), so the default 6 mg admits
+    about 1° of single-pose error (≈ 0.5° on its column).
     """
     missing = [p for p in SIX_POSES if p not in readings]
     if missing:
@@ -298,9 +313,34 @@ def fit_six_position(readings: Mapping[str, ArrayLike], *, aref_v: float = NOMIN
                 f"axis {name.upper()}: reading up {up:.1f} is not above reading down "
                 f"{down:.1f} counts; the +{name}/-{name} poses were swapped or wrong"
             )
-    M = np.diag(1.0 / s)
     data = np.stack([r[k] for k in SIX_POSES])
-    return Calibration(offset_counts=b, matrix_g_per_count=M, method="six-position",
+    if not full_matrix:
+        M = np.diag(1.0 / s)
+        return Calibration(offset_counts=b, matrix_g_per_count=M, method="six-position",
+                           residual_g=_residual(M, b, data), readings=6, aref_v=aref_v,
+                           note=note)
+    if not (math.isfinite(max_midpoint_spread_g) and max_midpoint_spread_g > 0):
+        raise InputError(f"max_midpoint_spread_g must be finite and > 0 g, got "
+                         f"{max_midpoint_spread_g}")
+    # c(±i) = ±K e_i + b: column i of K from the pair, b from all six readings
+    K = np.column_stack([0.5 * (r["+" + name] - r["-" + name]) for name in "xyz"])
+    b = data.mean(axis=0)
+    try:
+        M = np.asarray(np.linalg.inv(K), dtype=np.float64)
+    except np.linalg.LinAlgError as exc:
+        raise CalibrationError("the six poses give a singular gain matrix; redo them") from exc
+    for name in "xyz":
+        mid = 0.5 * (r["+" + name] + r["-" + name])
+        off_g = float(np.linalg.norm(M @ (mid - b)))
+        if off_g > max_midpoint_spread_g:
+            raise CalibrationError(
+                f"the ±{name.upper()} poses' midpoint is {off_g * 1e3:.1f} mg from the offset "
+                f"all six poses give (limit {max_midpoint_spread_g * 1e3:.1f} mg; one pose "
+                "tilted by 1° gives ≈ 6 mg): a pose was not square. The full-matrix fit needs "
+                "square poses (a cube or fixture); redo them, or use the per-axis six-position "
+                "fit"
+            )
+    return Calibration(offset_counts=b, matrix_g_per_count=M, method="six-position-full",
                        residual_g=_residual(M, b, data), readings=6, aref_v=aref_v, note=note)
 
 
@@ -533,8 +573,10 @@ def calibrate_six_position(samples: Iterator[CountSample], *,
                            stillness: StillnessConfig | None = None,
                            gates: PoseGates | None = None, max_attempts: int = 3,
                            aref_v: float = NOMINAL_SUPPLY_V, note: str = "",
-                           on_pose: Callable[[str], object] | None = None) -> Calibration:
-    """Guided six-position calibration.
+                           on_pose: Callable[[str], object] | None = None,
+                           full_matrix: bool = False) -> Calibration:
+    """Guided six-position calibration (per-axis, or ``full_matrix``: see
+    :func:`fit_six_position`).
 
     For each pose of :data:`SIX_POSES`: ``confirm(text)`` asks the user to place
     the sensor (returns when they are ready, e.g. ``input``), the procedure
@@ -582,8 +624,8 @@ def calibrate_six_position(samples: Iterator[CountSample], *,
                 k -= 1
                 continue
         k += 1
-    cal = fit_six_position(readings, aref_v=aref_v, note=note)
-    prompt(f"six-position calibration: offsets {np.round(cal.offset_counts, 2)} counts, "
+    cal = fit_six_position(readings, aref_v=aref_v, note=note, full_matrix=full_matrix)
+    prompt(f"{cal.method} calibration: offsets {np.round(cal.offset_counts, 2)} counts, "
            f"sensitivities {np.round(cal.sensitivity_counts_per_g, 2)} counts/g, "
            f"residual {cal.residual_g * 1e3:.2f} mg")
     return cal
