@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Install the Debian packages the hardware-in-the-loop tests need (DESIGN §8):
-# the AVR toolchain that builds the firmware and simavr that runs it.
+# the AVR toolchain that builds the firmware, simavr that runs it, and the
+# Arduino AVR core (arduino-core-avr) with which `make -C firmware/adxl335_stream
+# arduino` builds the sketch as the Arduino IDE does.
 # As root (CI, the team's machines) it installs what is missing; otherwise it
 # says what to install.  Under CI a missing package is an error, never a skip.
 set -euo pipefail
-PKGS="gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev pkg-config gcc make"
+PKGS="gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev pkg-config gcc make arduino-core-avr"
 missing=""
 for p in $PKGS; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"

@@ -69,17 +69,29 @@ def assert_poses_close() -> Callable[..., None]:
     return _assert_poses_close
 
 
-@pytest.fixture(scope="session")
-def hil_toolchain() -> None:
-    """Require the AVR toolchain and simavr for HIL tests: a missing package is a
-    failure under CI (``CI=true``, where `make test` installs them as root) and a
-    skip naming the packages elsewhere."""
-    from stewart.sensors.hil import HIL_PACKAGES, missing_hil_tools
-
-    missing = missing_hil_tools()
+def _require_debian_packages(missing: list[str], what: str) -> None:
+    """A missing package is a failure under CI (``CI=true``, where `make test`
+    installs them as root) and a skip naming the packages elsewhere."""
     if missing:
-        msg = (f"the simavr HIL needs the Debian packages {' '.join(missing)} "
-               f"(all: {' '.join(HIL_PACKAGES)}); run scripts/install-system-deps.sh as root")
+        msg = (f"{what} needs the Debian packages {' '.join(missing)}; run "
+               "scripts/install-system-deps.sh as root")
         if os.environ.get("CI") == "true":
             pytest.fail(msg)
         pytest.skip(msg)
+
+
+@pytest.fixture(scope="session")
+def hil_toolchain() -> None:
+    """Require the AVR toolchain and simavr (HIL tests)."""
+    from stewart.sensors.hil import HIL_PACKAGES, missing_hil_tools
+
+    _require_debian_packages(missing_hil_tools(),
+                             f"the simavr HIL (all: {' '.join(HIL_PACKAGES)})")
+
+
+@pytest.fixture(scope="session")
+def arduino_core(hil_toolchain: None) -> None:
+    """Also require the Arduino AVR core (the IDE-build test)."""
+    from stewart.sensors.hil import missing_arduino_core
+
+    _require_debian_packages(missing_arduino_core(), "building the sketch as the Arduino IDE")

@@ -36,6 +36,7 @@ from stewart.sensors.hil import (
     HilArtifacts,
     HilConfig,
     HilHarness,
+    build_as_arduino_ide,
     build_hil,
 )
 from stewart.sensors.link import LinkConfig, Sample, SensorLink
@@ -220,6 +221,40 @@ def test_a_rate_change_during_a_burst_raises_no_overrun(bench: Bench) -> None:
         os.close(fd)
     seqs = [tf.frame.seq for tf in bench.h.frames if isinstance(tf.frame, SampleFrame)]
     assert seqs == list(range(len(seqs)))
+
+def test_the_sketch_built_as_the_arduino_ide_runs_like_the_makefile_build(
+        artifacts: HilArtifacts, arduino_core: None,
+        tmp_path_factory: pytest.TempPathFactory) -> None:
+    """`make arduino` reproduces the IDE's build of the sketch folder (core.a,
+    the .ino wrapped behind Arduino.h, -flto): it links — our main() and ISRs,
+    none of the core's — and on the HIL it boots, streams the same counts at
+    the same exact period and obeys a rate command like the Makefile's ELF."""
+    elf = build_as_arduino_ide(build_dir=tmp_path_factory.mktemp("ide-build"))
+    ide = HilArtifacts(elf=elf, harness=artifacts.harness)
+    runs = {}
+    for name, arts in (("make", artifacts), ("ide", ide)):
+        b = Bench(arts, model=Adxl335Model(), seed=None)
+        try:
+            samples = b.run(0.5)
+            ack = b.while_running(lambda b=b: b.link.set_rate(250, timeout_s=2.0))
+            start = b.h.emulated_time_s
+            b.run(0.2)
+            assert isinstance(ack, StatusFrame) and ack.reason == StatusReason.RATE_SET
+            t = np.array([tf.t_s for tf in b.h.frames
+                          if isinstance(tf.frame, SampleFrame) and tf.t_s > start])
+            runs[name] = (b.statuses[0], [list(s.counts) for s in samples],
+                          np.diff(t)[1:], (ack.rate_hz, ack.actual_rate_hz, ack.oversample))
+        finally:
+            b.close()
+    (boot_m, counts_m, periods_m, ack_m), (boot_i, counts_i, periods_i, ack_i) = \
+        runs["make"], runs["ide"]
+    assert boot_i.reason == StatusReason.BOOT and boot_i.rate_hz == 100
+    assert (boot_i.version, boot_i.oversample) == (boot_m.version, boot_m.oversample)
+    assert counts_i == counts_m and len(counts_i) >= 45
+    assert ack_i == ack_m == (250, 250.0, 8)
+    assert len(periods_i) >= 40 and np.allclose(periods_i, 1 / 250, atol=2e-6)
+    assert np.allclose(periods_m, 1 / 250, atol=2e-6)
+
 
 def hold(b: Bench, roll: float, pitch: float, seconds: float) -> list[Sample]:
     """Tilt the sensor, run, and return the samples whose ADC burst started after it."""

@@ -52,6 +52,10 @@ __all__ = [
     "HilHarness",
     "TimedFrame",
     "build_hil",
+    "build_as_arduino_ide",
+    "missing_arduino_core",
+    "ARDUINO_CORE_PACKAGE",
+    "ARDUINO_AVR_DIR",
     "missing_hil_tools",
     "repo_root",
     "HIL_PACKAGES",
@@ -60,6 +64,11 @@ __all__ = [
 #: Debian packages the HIL needs.
 HIL_PACKAGES = ("gcc-avr", "avr-libc", "binutils-avr", "simavr", "libsimavr-dev",
                 "libelf-dev", "pkg-config", "gcc", "make")
+
+#: Debian package with the Arduino AVR core (``make arduino`` builds the sketch with it).
+ARDUINO_CORE_PACKAGE = "arduino-core-avr"
+#: Where that package puts the core (the ``ARDUINO_AVR`` of the firmware Makefile).
+ARDUINO_AVR_DIR = Path("/usr/share/arduino/hardware/arduino/avr")
 
 #: specific force [g] in the sensor frame (3,) as a function of emulated time [s]
 AccelFunction = Callable[[float], ArrayLike]
@@ -109,8 +118,17 @@ class HilArtifacts:
     harness: Path
 
 
-def _make(directory: Path, what: str, build_dir: Path | None) -> None:
+def missing_arduino_core() -> list[str]:
+    """``[ARDUINO_CORE_PACKAGE]`` if the Arduino AVR core is missing, else ``[]``."""
+    present = (ARDUINO_AVR_DIR / "cores" / "arduino" / "Arduino.h").is_file()
+    return [] if present else [ARDUINO_CORE_PACKAGE]
+
+
+def _make(directory: Path, what: str, build_dir: Path | None,
+          target: str | None = None) -> None:
     cmd = ["make", "-C", str(directory)]
+    if target is not None:
+        cmd.append(target)
     if build_dir is not None:
         cmd.append(f"BUILD={build_dir}")
     try:
@@ -151,6 +169,32 @@ def build_hil(root: Path | None = None, *, build_dir: Path | None = None) -> Hil
         if not p.is_file():
             raise SensorError(f"the build did not produce {p}")
     return arts
+
+
+def build_as_arduino_ide(root: Path | None = None, *, build_dir: Path | None = None) -> Path:
+    """Build the firmware folder as the Arduino IDE builds the sketch; return the ELF.
+
+    ``make arduino`` in ``firmware/adxl335_stream`` (the IDE's platform.txt
+    recipes for the Mega 2560 against Debian's Arduino AVR core; its comment
+    lists the one deviation).  The ELF runs on the HIL like the Makefile's.
+    ``build_dir``: build into ``build_dir/firmware/arduino``.  Raises
+    :class:`DependencyError` naming the Debian packages when the toolchain or
+    the core is missing, :class:`SensorError` when the build fails.
+    """
+    missing = [p for p in missing_hil_tools() if p in ("gcc-avr", "binutils-avr", "avr-libc",
+                                                        "make")] + missing_arduino_core()
+    if missing:
+        raise DependencyError(
+            "building the sketch as the Arduino IDE does needs the Debian packages "
+            + " ".join(missing) + f": sudo apt-get install {' '.join(missing)}"
+        )
+    fw_dir = (root or repo_root()) / "firmware" / "adxl335_stream"
+    fw_build = None if build_dir is None else Path(build_dir).resolve() / "firmware"
+    _make(fw_dir, "sketch as the Arduino IDE builds it", fw_build, target="arduino")
+    elf = (fw_build or fw_dir / "build") / "arduino" / "adxl335_stream.ino.elf"
+    if not elf.is_file():
+        raise SensorError(f"the build did not produce {elf}")
+    return elf
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
