@@ -3,15 +3,33 @@
 from __future__ import annotations
 
 import importlib
+import pkgutil
 
 import pytest
 
 import stewart
 from stewart import errors
 
-MODULES = ["stewart", "stewart.design", "stewart.rotations", "stewart.kinematics",
-           "stewart.workspace", "stewart.trajectory", "stewart.errors", "stewart.plots",
-           "stewart.plots.workspace"]
+
+def _public_modules() -> list[str]:
+    """Every module of the package except private ones and ``__main__``."""
+    names = ["stewart"]
+    for info in pkgutil.walk_packages(stewart.__path__, "stewart."):
+        if not any(part.startswith("_") for part in info.name.split(".")):
+            names.append(info.name)
+    return names
+
+
+MODULES = _public_modules()
+
+
+def test_the_module_list_is_complete() -> None:
+    # a guard on the walk itself: these must be among the modules checked below
+    for name in ("stewart.design", "stewart.plants.base", "stewart.plants.mujoco",
+                 "stewart.safety", "stewart.sensors.calibration", "stewart.commands.run",
+                 "stewart.cli", "stewart.experiments"):
+        assert name in MODULES, name
+    assert not any(m.endswith("__main__") for m in MODULES)
 
 
 @pytest.mark.parametrize("module", MODULES)

@@ -15,6 +15,8 @@ from collections.abc import Sequence
 
 from .errors import StewartError
 
+__all__ = ["COMMAND_MODULES", "build_parser", "main"]
+
 #: Command modules, in the order ``stewart --help`` lists them.
 COMMAND_MODULES = (
     "run",

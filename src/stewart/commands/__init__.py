@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 import math
 
+__all__ = ["positive_float", "sensor_rate_hz"]
+
 
 def positive_float(value: str) -> float:
     """argparse type: a finite number > 0 (seconds, degrees, g ...)."""
