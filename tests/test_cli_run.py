@@ -83,6 +83,23 @@ def test_the_supervisor_stops_a_diverging_law(tmp_path, capsys):
     assert reasons[:3] == ["armed", "started", "gain-limit"] and reasons[-1] == "stopped"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["metadata"]["supervised"] is True
+    # the supervisor's own summary, as stewart teleop writes it
+    assert summary["supervisor"]["state"] == "SAFE_STOP"
+    assert summary["supervisor"]["first_fault"]["reason"] == "gain-limit"
+    assert summary["supervisor"]["limits"]
+
+
+def test_extra_summary_entries_cannot_overwrite_the_runs_own(tmp_path):
+    from stewart.errors import InputError
+    from stewart.experiments import paper_config, paper_experiment
+
+    r = paper_experiment(paper_config(duration=0.05))
+    with pytest.raises(InputError, match=r"extra summary keys \['events', 'plant'\] would "
+                                         "overwrite"):
+        r.save(tmp_path, extra={"plant": "x", "events": []})
+    r.save(tmp_path, extra={"supervisor": {"state": "RUNNING"}})
+    assert json.loads((tmp_path / "summary.json").read_text())["supervisor"] == \
+        {"state": "RUNNING"}
 
 
 def test_bad_option_combination_is_an_error(tmp_path, capsys):

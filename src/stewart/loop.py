@@ -441,9 +441,15 @@ class SimulationResult:
             blocks.append(arr)
         return names, np.hstack(blocks) if blocks else np.zeros((0, 0))
 
-    def save(self, out_dir: str | Path) -> dict[str, Path]:
+    def save(self, out_dir: str | Path, *,
+             extra: Mapping[str, Any] | None = None) -> dict[str, Path]:
         """Write ``timeseries.csv`` (units in the column names) and ``summary.json``
-        (the summary, the configuration metadata and the events) into ``out_dir``."""
+        (the summary, the configuration metadata, the events and the ``extra``
+        top-level entries, e.g. ``{"supervisor": sup.summary()}``) into ``out_dir``."""
+        doc = dict(self.summary())
+        clash = sorted(set(extra or {}) & (set(doc) | {"metadata", "events"}))
+        if clash:
+            raise InputError(f"extra summary keys {clash} would overwrite the run's own")
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         names, data = self.columns()
@@ -451,9 +457,9 @@ class SimulationResult:
         np.savetxt(csv_path, data, delimiter=",", header=",".join(names), comments="",
                    fmt="%.10g")
         summary_path = out / "summary.json"
-        doc = dict(self.summary())
         doc["metadata"] = self.metadata
         doc["events"] = self.events
+        doc.update(extra or {})
         summary_path.write_text(json.dumps(doc, indent=2, default=_json_default) + "\n",
                                 encoding="utf-8")
         return {"timeseries": csv_path, "summary": summary_path}

@@ -255,7 +255,7 @@ def _run(args: argparse.Namespace) -> int:
     else:
         result = run_closed_loop(config, progress=not args.no_progress)
     out: Path = args.out
-    paths = result.save(out)
+    paths = result.save(out, extra=None if sup is None else {"supervisor": sup.summary()})
     figure = plot_figure7(result, out / "figure7.png")
     del figure
     summary = result.summary()
