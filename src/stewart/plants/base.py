@@ -20,7 +20,8 @@ from .._types import Array
 from ..design import PlatformDesign
 from ..errors import InputError
 
-__all__ = ["Measurement", "MeasurementNoise", "Plant", "check_forces", "check_noise_seed"]
+__all__ = ["Measurement", "MeasurementNoise", "Plant", "SeededNoise", "check_forces",
+           "check_noise_seed"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,6 +86,37 @@ def check_noise_seed(seed: object) -> int:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or int(seed) < 0:
         raise InputError(f"noise_seed must be an integer >= 0, got {seed!r}")
     return int(seed)
+
+
+class SeededNoise:
+    """A plant's measurement noise: the model, its seed and its generator.
+
+    Both plants use it, so they validate alike and draw alike (lengths, then
+    rates, six each per measurement): equal seeds give equal noise on either
+    plant.  :meth:`restart` at every plant reset makes a run from reset a pure
+    function of its inputs and the seed.
+    """
+
+    def __init__(self, noise: MeasurementNoise | None, seed: int) -> None:
+        if noise is not None and not isinstance(noise, MeasurementNoise):
+            raise InputError(f"noise must be a stewart.plants.base.MeasurementNoise, got "
+                             f"{type(noise).__name__}")
+        self.noise = noise
+        self.seed = check_noise_seed(seed)
+        #: True when there is noise to add (fixed: the noise model is frozen).
+        self.active = noise is not None and noise.active
+        self._rng = np.random.default_rng(self.seed)
+
+    def restart(self) -> None:
+        """Restart the generator from the seed."""
+        self._rng = np.random.default_rng(self.seed)
+
+    def add(self, lengths: Array, rates: Array) -> None:
+        """Add the noise in place to leg ``lengths`` [m] and ``rates`` [m/s], (6,)."""
+        if self.noise is None or not self.active:
+            return
+        lengths += self.noise.length_std_m * self._rng.standard_normal(6)
+        rates += self.noise.rate_std_m_s * self._rng.standard_normal(6)
 
 
 def check_forces(forces: ArrayLike, limit: float, time: float) -> Array:

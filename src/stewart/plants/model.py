@@ -43,7 +43,7 @@ from ..dynamics import _forward_one, _scratch, dynamics_parameters
 from ..errors import InputError, PlantDivergenceError
 from ..kinematics import as_pose_array
 from ..rotations import GIMBAL_LOCK_TOLERANCE, matrix_from_euler
-from .base import Measurement, MeasurementNoise, Plant, check_forces, check_noise_seed
+from .base import Measurement, MeasurementNoise, Plant, SeededNoise, check_forces
 
 # MeasurementNoise is re-exported: it lived here before it moved to .base
 __all__ = ["ModelPlant", "MeasurementNoise"]
@@ -271,15 +271,12 @@ class ModelPlant(Plant):
             raise InputError(f"stop_stiffness must be finite and > 0 N/m, got {stop_stiffness}")
         if not (math.isfinite(c) and c >= 0.0):
             raise InputError(f"stop_damping must be finite and >= 0 N s/m, got {stop_damping}")
-        if noise is not None and not isinstance(noise, MeasurementNoise):
-            raise InputError(f"noise must be a MeasurementNoise, got {type(noise).__name__}")
+        self._noise = SeededNoise(noise, noise_seed)
         W = np.zeros(6) if wrench is None else np.asarray(wrench, dtype=np.float64)
         if W.shape != (6,) or not np.all(np.isfinite(W)):
             raise InputError(f"wrench must be a finite (6,) array [N, N m], got {W}")
         self.design = design
         self.internal_step = h
-        self.noise = noise
-        self.noise_seed = check_noise_seed(noise_seed)
         self.stop_stiffness = k
         self.stop_damping = c
         self._wrench = np.ascontiguousarray(W)
@@ -288,7 +285,6 @@ class ModelPlant(Plant):
         self._time = 0.0
         self._forces: Array = np.zeros(6)
         self._diverged: str | None = None
-        self._rng = np.random.default_rng(self.noise_seed)
         self.reset()
 
     # ------------------------------------------------------------ state
@@ -297,6 +293,16 @@ class ModelPlant(Plant):
     def time(self) -> float:
         """Current simulation time [s]."""
         return self._time
+
+    @property
+    def noise(self) -> MeasurementNoise | None:
+        """The measurement noise model (None: noise-free)."""
+        return self._noise.noise
+
+    @property
+    def noise_seed(self) -> int:
+        """Seed of the noise generator."""
+        return self._noise.seed
 
     @property
     def pose(self) -> Array:
@@ -340,7 +346,7 @@ class ModelPlant(Plant):
         self._time = 0.0
         self._forces = np.zeros(6)
         self._diverged = None
-        self._rng = np.random.default_rng(self.noise_seed)
+        self._noise.restart()
         return self._measure()
 
     def step(self, forces: ArrayLike, dt: float) -> Measurement:
@@ -392,9 +398,7 @@ class ModelPlant(Plant):
         rates = np.empty(6)
         _measure_kernel(self._state, self._params.base_joints, self._params.platform_joints,
                         pose, lengths, rates)
-        if self.noise is not None:
-            lengths += self.noise.length_std_m * self._rng.standard_normal(6)
-            rates += self.noise.rate_std_m_s * self._rng.standard_normal(6)
+        self._noise.add(lengths, rates)
         return Measurement(time=self._time, leg_lengths=lengths, leg_rates=rates,
                            actuator_forces=self._forces.copy(), pose=pose,
                            twist=self._state[7:13].copy())

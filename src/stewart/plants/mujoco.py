@@ -53,7 +53,7 @@ from ..errors import (
 )
 from ..kinematics import as_pose_array
 from ..rotations import matrix_from_euler
-from .base import Measurement, MeasurementNoise, Plant, check_forces, check_noise_seed
+from .base import Measurement, MeasurementNoise, Plant, SeededNoise, check_forces
 
 try:
     import mujoco
@@ -951,12 +951,7 @@ class MujocoPlant(Plant):
         self.model = self.mj.model
         # A data of its own: the MujocoModel's scratch data is for posing/oracles.
         self.data = mujoco.MjData(self.model)
-        if noise is not None and not isinstance(noise, MeasurementNoise):
-            raise InputError(f"noise must be a stewart.plants.base.MeasurementNoise, got "
-                             f"{type(noise).__name__}")
-        self.noise = noise
-        self.noise_seed = check_noise_seed(noise_seed)
-        self._rng = np.random.default_rng(self.noise_seed)
+        self._noise = SeededNoise(noise, noise_seed)
         self._limit = float(design.actuator.force)
         self._cs = float(design.friction.platform_joint)
         self._warn = self.data.warning.number  # live view of the counters
@@ -978,7 +973,6 @@ class MujocoPlant(Plant):
         # Everything the measurement kernel reads, bound once (views into mjData).
         self._kernel_args = (self._qpos, self._qvel, self._qacc, self._warn,
                              self._actuator_force, idx, self._home)
-        self._noisy = noise is not None and noise.active
         self._dt_cache: float | None = None
         self._n_cache = 1
         self.reset()
@@ -989,6 +983,16 @@ class MujocoPlant(Plant):
     def time(self) -> float:
         """Current simulation time [s]."""
         return self._time
+
+    @property
+    def noise(self) -> MeasurementNoise | None:
+        """The measurement noise model (None: noise-free)."""
+        return self._noise.noise
+
+    @property
+    def noise_seed(self) -> int:
+        """Seed of the noise generator."""
+        return self._noise.seed
 
     @property
     def base_joint(self) -> BaseJoint:
@@ -1019,7 +1023,7 @@ class MujocoPlant(Plant):
         d.qpos[:] = js.qpos[0]
         d.qvel[:] = js.qvel[0]
         mujoco.mj_forward(m, d)
-        self._rng = np.random.default_rng(self.noise_seed)
+        self._noise.restart()
         self._diverged = None
         self._time = float(d.time)
         return self._measure(self._time)
@@ -1085,18 +1089,10 @@ class MujocoPlant(Plant):
             if status == _WARNED:
                 self._fail_warning(t0)
             self._fail("non-finite state (qpos, qvel or qacc)", t0)
-        if self._noisy:
-            self._add_noise(out[3], out[4], out[0], out[1])
+        if self._noise.active:  # skip the call on the (usual) noise-free hot path
+            self._noise.add(out[0], out[1])
         return Measurement(time=self._time, leg_lengths=out[0], leg_rates=out[1],
                            actuator_forces=out[2], pose=out[3], twist=out[4])
-
-    def _add_noise(self, pose: Array, twist: Array, lengths: Array, rates: Array) -> None:
-        nz = self.noise
-        if nz is None:  # pragma: no cover - _noisy implies a noise model
-            return
-        # Same draw order as ModelPlant: lengths, then rates.
-        lengths += nz.length_std_m * self._rng.standard_normal(6)
-        rates += nz.rate_std_m_s * self._rng.standard_normal(6)
 
     def _state_text(self) -> str:
         d = self.data
