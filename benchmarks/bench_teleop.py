@@ -18,9 +18,14 @@ tick lateness (``monotonic() − anchor − t`` at each tick; after the first
 sample minus the sample's time), the process CPU per tick, the chain's lag
 (desired vs the simulated sensor's true roll) and the tracking error.
 
-Targets: real-time factor ≥ 0.99, lateness p99 ≤ 5 ms, no supervisor fault.
-Exits non-zero if a target is missed.  These are wall-clock figures on a
-shared machine: they vary with its load (printed).
+Targets (issue 9): real-time factor ≥ 0.999, lateness p99 ≤ 2 ms, no
+supervisor fault, and the control thread busy ≤ 30 % of the 1 ms period.
+``--neighbour N`` runs N CPU-bound processes beside the sessions (the "one
+CPU-bound process beside it" case: no deadline fault).  A bare ``mj_step`` of
+the default model is timed in the same run, so the figures can be read as
+ratios on machines of different speed.  Exits non-zero if a target is
+missed.  These are wall-clock figures on a shared machine: they vary with its
+load (printed).
 """
 
 from __future__ import annotations
@@ -41,11 +46,30 @@ from stewart.sensors.calibration import fit_ellipsoid, orientation_tilt
 from stewart.sensors.hil import missing_hil_tools
 from stewart.teleop import TeleopConfig, run_teleop
 
-RTF_TARGET = 0.99
-P99_TARGET_MS = 5.0
+RTF_TARGET = 0.999
+P99_TARGET_MS = 2.0
+BUSY_TARGET = 0.30  # of the control period
 
 
-def _session(label: str, seconds: float, **kw: Any) -> bool:
+def _bare_mj_step_us() -> float:
+    """Median of a bare ``mj_step`` of the default model [µs] (the ratio's unit)."""
+    import mujoco
+
+    from stewart import paper_design
+    from stewart.plants.mujoco import MujocoPlant
+
+    plant = MujocoPlant(paper_design())
+    m, d = plant.model, plant.data
+    samples = []
+    for _ in range(7):
+        t0 = time.perf_counter()
+        for _ in range(1000):
+            mujoco.mj_step(m, d)
+        samples.append((time.perf_counter() - t0) / 1000)
+    return float(np.median(samples)) * 1e6
+
+
+def _session(label: str, seconds: float, strict_busy: bool = True, **kw: Any) -> bool:
     readings = np.array([EMULATED_PART.expected_counts(gravity_from_tilt(*orientation_tilt(k)))
                          for k in range(26)])
     cal = fit_ellipsoid(readings)
@@ -59,8 +83,12 @@ def _session(label: str, seconds: float, **kw: Any) -> bool:
     truth = trk.get("desired_vs_truth", {})
     act = trk.get("actual_minus_desired_deg", {})
     faults = [e for e in res.events if e.is_fault]
-    ok = (rt["realtime_factor"] >= RTF_TARGET and late["p99"] <= P99_TARGET_MS
-          and not faults)
+    busy = rt["loop_busy_per_tick_ms"]
+    if strict_busy:
+        ok = (rt["realtime_factor"] >= RTF_TARGET and late["p99"] <= P99_TARGET_MS
+              and not faults and busy <= BUSY_TARGET)
+    else:  # loaded machine: the target is no deadline fault
+        ok = not any(e.reason.value == "deadline-overrun" for e in faults)
     print(f"  {label}")
     print(f"    real-time factor {rt['realtime_factor']:.5f}  (loop {rt['loop_wall_s']:.3f} s "
           f"for {rt['simulated_s']:.3f} s)   target ≥ {RTF_TARGET}")
@@ -68,7 +96,9 @@ def _session(label: str, seconds: float, **kw: Any) -> bool:
           f"max {late['max']:.3f} ms, std {late['std']:.3f} ms (first 100 ticks: max "
           f"{first['max']:.2f} ms)   target p99 ≤ {P99_TARGET_MS} ms")
     print(f"    knot delivery delay median {dly['median']:.2f} ms, p99 {dly['p99']:.2f} ms, "
-          f"max {dly['max']:.2f} ms; CPU {rt['cpu_per_tick_ms'] * 1e3:.0f} µs per tick")
+          f"max {dly['max']:.2f} ms; process CPU {rt['cpu_per_tick_ms'] * 1e3:.0f} µs per "
+          f"tick; control thread busy {busy * 1e3:.0f} µs per tick "
+          f"({busy / 1.0:.0%} of the period; target ≤ {BUSY_TARGET:.0%})")
     if truth:
         print(f"    lag desired vs true roll {truth['roll_lag_ms']:.1f} ms (residual "
               f"{truth['roll_residual_deg']:.3f} deg); actual − desired roll RMS "
@@ -92,17 +122,36 @@ def _cold() -> None:
 
 
 def main() -> int:
-    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    seconds = float(args[0]) if args else 10.0
+    neighbours = 0
+    for a in sys.argv[1:]:
+        if a.startswith("--neighbour"):
+            neighbours = int(a.split("=", 1)[1]) if "=" in a else 1
     print(f"bench_teleop: {seconds:g} s sessions, paper motion, robust-adaptive on MuJoCo; "
           f"{machine_info()}")
-    ok = _session("emulated, reader thread", seconds, reader="thread")
-    ok &= _session("emulated, poll per tick", seconds, reader="poll")
-    if not missing_hil_tools():
-        ok &= _session("hil (real firmware on simavr), reader thread", seconds, port="hil")
-    else:
-        print("  hil: skipped (AVR toolchain missing)")
+    bare = _bare_mj_step_us()
+    print(f"  bare mj_step of the default model: {bare:.1f} µs (median of 7 × 1000)")
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+            for _ in range(neighbours)]
+    if hogs:
+        print(f"  with {neighbours} CPU-bound process(es) beside the sessions: the target is "
+              "no deadline fault (lateness and busy time are reported)")
+    try:
+        strict = not hogs
+        ok = _session("emulated, reader thread", seconds, strict, reader="thread")
+        ok &= _session("emulated, poll per tick", seconds, strict, reader="poll")
+        if not missing_hil_tools():
+            ok &= _session("hil (real firmware on simavr), reader thread", seconds, strict,
+                           port="hil")
+        else:
+            print("  hil: skipped (AVR toolchain missing)")
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
     _cold()
-    print(f"  {machine_info()}")
+    print(f"  bare mj_step again: {_bare_mj_step_us():.1f} µs; {machine_info()}")
     return 0 if ok else 1
 
 

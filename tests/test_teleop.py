@@ -457,7 +457,8 @@ def test_teleop_stops_cleanly_on_ctrl_c(tmp_path: Path, calibration_file: Path) 
     while time.monotonic() < deadline:
         line = proc.stderr.readline()
         seen += line
-        if line.startswith("t ") and "RUNNING" in line:
+        # a status line of the running session, late enough that the run is not trivial
+        if line.startswith("t ") and "RUNNING" in line and float(line.split()[1]) > 0.6:
             break
     else:
         proc.kill()

@@ -36,6 +36,7 @@ __all__ = [
     "inverse_jacobian",
     "leg_rates",
     "leg_accelerations",
+    "leg_reference",
     "leg_geometry",
     "LegGeometry",
     "forward_kinematics",
@@ -215,6 +216,36 @@ def _rates_kernel(poses: Array, twists: Array, twist_dots: Array, b: Array, p: A
     return finite
 
 
+@kernel
+def _leg_reference_kernel(pose: Array, twist: Array, twist_dot: Array, b: Array, p: Array,
+                          out: Array) -> bool:
+    """One pose: leg lengths, rates and accelerations into rows 0, 1, 2 of
+    ``out`` (3, 6) in one compiled call (the live loop's per-tick kinematics)."""
+    finite = True
+    for j in range(6):
+        if not (math.isfinite(pose[j]) and math.isfinite(twist[j])
+                and math.isfinite(twist_dot[j])):
+            finite = False
+    R = np.empty((3, 3))
+    r = np.empty((6, 3))
+    n = np.empty((6, 3))
+    acc = np.empty(3)
+    _legs(pose, b, p, R, r, n, out[0])
+    v = twist[:3]
+    w = twist[3:]
+    for i in range(6):
+        ux = v[0] + w[1] * r[i, 2] - w[2] * r[i, 1]
+        uy = v[1] + w[2] * r[i, 0] - w[0] * r[i, 2]
+        uz = v[2] + w[0] * r[i, 1] - w[1] * r[i, 0]
+        ld = n[i, 0] * ux + n[i, 1] * uy + n[i, 2] * uz
+        out[1, i] = ld
+        _body_accel(w, twist_dot[3:], r[i], twist_dot[:3], acc)
+        sq = ux * ux + uy * uy + uz * uz
+        out[2, i] = (n[i, 0] * acc[0] + n[i, 1] * acc[1] + n[i, 2] * acc[2]
+                     + (sq - ld * ld) / out[0, i])
+    return finite
+
+
 # ------------------------------------------------------------------ public API
 
 def inverse_kinematics(design: PlatformDesign, pose: ArrayLike) -> Array:
@@ -293,6 +324,26 @@ def leg_accelerations(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike,
     """
     _, accs, batch = _rates(design, pose, twist, twist_dot)
     return accs.reshape(batch + (6,))
+
+
+def leg_reference(design: PlatformDesign, pose: Array, twist: Array,
+                  twist_dot: Array) -> tuple[Array, Array, Array]:
+    """Leg lengths [m], rates [m/s] and accelerations [m/s²] at one pose, in one
+    compiled call: the same values as :func:`inverse_kinematics`,
+    :func:`leg_rates` and :func:`leg_accelerations` (bitwise), without their
+    broadcasting — for a control loop's per-tick use.
+
+    ``pose`` (6,) [m, rad], ``twist`` (6,) [m/s, rad/s], ``twist_dot`` (6,)
+    [m/s², rad/s²], float64 and C-contiguous.  Raises :class:`InputError` on a
+    non-finite input.
+    """
+    out = np.empty((3, 6))
+    if not _leg_reference_kernel(pose, twist, twist_dot, design.base_joints,
+                                 design.platform_joints, out):
+        for arr, name in ((pose, "pose"), (twist, "twist"), (twist_dot, "twist_dot")):
+            if not np.all(np.isfinite(arr)):
+                _raise_non_finite(np.asarray(arr).reshape(1, 6), name, "")
+    return out[0], out[1], out[2]
 
 
 @dataclass(frozen=True)

@@ -54,7 +54,7 @@ from .errors import (
     SingularityError,
     UnreachablePoseError,
 )
-from .kinematics import inverse_kinematics, leg_accelerations, leg_rates
+from .kinematics import inverse_kinematics, leg_accelerations, leg_rates, leg_reference
 from .plants.base import Measurement, MeasurementNoise, Plant
 from .trajectory import POSE_COLUMNS, Reference, ReferenceSample, paper_reference
 
@@ -532,12 +532,12 @@ def _check_stroke(design: PlatformDesign, times: Array, lengths: Array) -> None:
 
 
 def _leg_reference_from_sample(design: PlatformDesign, s: ReferenceSample) -> LegReference:
-    pose = np.asarray(s.pose, dtype=np.float64)
-    twist = np.asarray(s.twist, dtype=np.float64)
-    twist_dot = np.asarray(s.twist_dot, dtype=np.float64)
-    return LegReference(lengths=inverse_kinematics(design, pose),
-                        rates=leg_rates(design, pose, twist),
-                        accelerations=leg_accelerations(design, pose, twist, twist_dot),
+    pose = np.ascontiguousarray(s.pose, dtype=np.float64).reshape(6)
+    twist = np.ascontiguousarray(s.twist, dtype=np.float64).reshape(6)
+    twist_dot = np.ascontiguousarray(s.twist_dot, dtype=np.float64).reshape(6)
+    # one compiled call per tick (the live loop's budget, docs/performance.md)
+    lengths, rates, accelerations = leg_reference(design, pose, twist, twist_dot)
+    return LegReference(lengths=lengths, rates=rates, accelerations=accelerations,
                         pose=pose, twist=twist, twist_dot=twist_dot)
 
 
@@ -637,7 +637,8 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
     interrupted = False
     row = 0
     k = 0
-    wall0 = _time.perf_counter()
+    busy = 0.0  # [s] of work between the real-time pacing's sleeps
+    wall0 = mark = _time.perf_counter()
     try:
         while k < n_ticks:
             stop = min(n_ticks, k + chunk)
@@ -690,9 +691,12 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
                     row += 1
                 k += 1
                 if realtime:
-                    ahead = (k * dt) - (_time.perf_counter() - wall0)
+                    now = _time.perf_counter()
+                    busy += now - mark
+                    ahead = (k * dt) - (now - wall0)
                     if ahead > 5e-4:
                         _time.sleep(ahead)
+                    mark = _time.perf_counter()
             if bar is not None:
                 bar.update(stop - bar.n)
     except _DIVERGENCE_ERRORS as exc:
@@ -725,6 +729,9 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
     lengths = log_len[:rows]
     metadata = _metadata(config, ctrl, the_plant, batch is None, supervisor is not None,
                          interrupted)
+    if realtime:
+        # the loop's own work per tick, its sleeps (and their oversleep) excluded
+        metadata["busy_per_tick_s"] = busy / k if k else None
     events: list[dict[str, Any]] = []
     if supervisor is not None:
         for ev in getattr(supervisor, "events", []):

@@ -111,7 +111,7 @@ from .kinematics import (
 )
 from .rotations import euler_rates_from_omega
 from .trajectory import ReferenceSample, twist_from_pose_derivatives
-from .workspace import REASONS, WorkspaceLimits, bisect_to_valid, check_pose
+from .workspace import REASONS, PoseValidator, WorkspaceLimits, bisect_to_valid, check_pose
 
 if TYPE_CHECKING:
     from .plants.base import Measurement
@@ -982,6 +982,7 @@ class Supervisor:
             else WorkspaceLimits.from_design(self.design)
         self._limits = limits
         self.workspace = ws
+        self._validator = PoseValidator(self.design, ws)
         self._speed = limits.leg_speed(self.design)
         self._force = limits.force(self.design)
         self._par = np.array([ws.stroke[0], ws.stroke[1], self._speed,
@@ -1226,7 +1227,7 @@ class Supervisor:
         p = np.asarray(pose, dtype=np.float64)
         if p.shape != (6,):
             return False
-        return bool(check_pose(self.design, p, self.workspace).all_valid)
+        return self._validator(p)
 
     def check_reference(self, reference: LegReference,
                         previous: LegReference | None = None, *,
@@ -1260,10 +1261,12 @@ class Supervisor:
                              "shape (6,) float64 are required")
         if code != 0:
             return self._describe_check(code, float(info[0]), float(info[1]), int(info[2]))
-        if info[3] == 1.0 or np.array_equal(ref.pose, self._checked_pose):
+        if info[3] == 1.0 or bool((ref.pose == self._checked_pose).all()):
             return _OK
-        chk = check_pose(self.design, ref.pose, self.workspace)
-        if not chk.all_valid:
+        # the full check in one compiled call; the result object (margins, for
+        # the message) only when it fails
+        if self._validator.code(ref.pose) != 0:
+            chk = check_pose(self.design, ref.pose, self.workspace)
             name = REASONS[int(chk.code)]
             return TickCheck(ok=False, check=f"workspace:{name}", value=math.nan, limit=0.0,
                              leg=int(chk.leg), detail=chk)

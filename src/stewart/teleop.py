@@ -78,6 +78,7 @@ from typing import TYPE_CHECKING, Any, Literal, TextIO
 
 import numpy as np
 
+from ._jit import kernel
 from ._types import Array
 from .control.adaptive import RobustAdaptivePIDParams
 from .control.base import Controller, ControllerParams, LegReference
@@ -87,8 +88,16 @@ from .faults import FaultSpec, apply_injections, parse_fault
 from .plants.base import Measurement, Plant
 from .safety import Reason, SafetyEvent, SafetyLimits, SafetyState, Supervisor, events_to_json
 from .sensors.calibration import Calibration, nominal_calibration
-from .sensors.emulator import TiltFunction, paper_tilt, still_tilt
-from .sensors.link import LinkConfig, LinkEvent, LinkStatus, Sample, SensorLink, open_serial
+from .sensors.emulator import TiltFunction, cone_tilt, paper_tilt, still_tilt
+from .sensors.link import (
+    LinkConfig,
+    LinkEvent,
+    LinkStatus,
+    PollResult,
+    Sample,
+    SensorLink,
+    open_serial,
+)
 from .sensors.reference import PushResult, ReferenceConfig, SensorReference
 from .sensors.tilt import PoseMapConfig, TiltConfig, TiltToPose
 from .trajectory import ReferenceSample
@@ -106,12 +115,6 @@ __all__ = [
     "cone_tilt",
     "OPERATOR_HELP",
 ]
-
-
-def cone_tilt(t_s: float) -> tuple[float, float]:
-    """A sensor tracing a cone: roll = 15° sin 2t, pitch = 15° cos 2t [rad]."""
-    a = math.radians(15.0)
-    return a * math.sin(2.0 * t_s), a * math.cos(2.0 * t_s)
 
 
 #: Motions of a simulated sensor (``--motion``): tilt(t [s]) -> (roll, pitch) [rad].
@@ -283,11 +286,12 @@ class _EmulatedSource(_Source):
 
         self.kind = "emulated"
         self.motion = motion
-        self._emu = SensorEmulator(EmulatorConfig(model=EMULATED_PART, tilt=MOTIONS[motion]))
-        # the emulator's motion clock starts inside start(); bracket it
-        before = time.monotonic()
+        # a child process, like the HIL's simavr: an emulator thread here would
+        # compete with the control loop for the interpreter lock
+        self._emu = SensorEmulator(EmulatorConfig(model=EMULATED_PART, tilt=MOTIONS[motion]),
+                                   isolation="process")
         self._emu.start()
-        self._t0 = 0.5 * (before + time.monotonic())
+        self._t0 = self._emu.start_time_monotonic
         self.device = self._emu.port
 
     def truth_offset(self) -> float | None:
@@ -299,15 +303,18 @@ class _EmulatedSource(_Source):
 
 class _HilSource(_Source):
     def __init__(self, motion: str) -> None:
+        from .sensors.device import DeviceProcess
         from .sensors.emulator import EMULATED_PART
-        from .sensors.hil import HilConfig, HilHarness
+        from .sensors.hil import HilConfig
 
         self.kind = "hil"
         self.motion = motion
-        self._h = HilHarness(HilConfig(model=EMULATED_PART, tilt=MOTIONS[motion],
-                                       realtime=True, trace_uart=False))
+        # The harness's feeder (ADC voltages every 10 ms of emulated time) runs
+        # in a child process with it: not a thread beside the control loop.
+        self._h = DeviceProcess("hil", HilConfig(model=EMULATED_PART, tilt=MOTIONS[motion],
+                                                 realtime=True, trace_uart=False))
         self._h.start()
-        self.device = self._h.pty_path
+        self.device = self._h.get("pty_path")
         self._offset = math.inf
         self._lock = threading.Lock()
         self.refine()
@@ -320,7 +327,10 @@ class _HilSource(_Source):
         # The harness reports the emulated time it reached (an "AT" line, read by
         # its feeder thread); reading it later can only make monotonic − emulated
         # larger than the true offset, so the minimum converges to it.
-        t_emu = self._h.emulated_time_s
+        try:
+            t_emu = float(self._h.get("emulated_time_s"))
+        except SensorError:  # stopped (the session is ending): the estimate stands
+            return
         now = time.monotonic()
         if t_emu > 0.0:
             with self._lock:
@@ -542,6 +552,18 @@ class _Snapshot:
     lateness_s: float
 
 
+@kernel
+def _max_abs_difference(a: Array, b: Array) -> float:
+    """max |a − b| over two (6,) arrays (NaN if any is NaN): a few µs less per
+    tick than the numpy expression, which the status line pays twice a tick."""
+    m = 0.0
+    for i in range(a.shape[0]):
+        d = abs(a[i] - b[i])
+        if not d <= m:
+            m = d
+    return m
+
+
 class _SupervisorTap:
     """The loop's supervisor hook: delegates to the :class:`Supervisor` and
     keeps what the status line needs (cheap: a few numpy reductions a tick)."""
@@ -558,6 +580,7 @@ class _SupervisorTap:
         self._actual = (0.0, 0.0)
         self.pose_out: Array = np.asarray(reference.home, dtype=np.float64)
         self.snapshot: _Snapshot | None = None
+        self._zeros = np.zeros(6)
 
     @property
     def events(self) -> list[SafetyEvent]:
@@ -573,7 +596,7 @@ class _SupervisorTap:
     def filter_reference(self, t: float, measurement: Measurement,
                          reference: LegReference) -> LegReference:
         out = self.sup.filter_reference(t, measurement, reference)
-        e = float(np.max(np.abs(measurement.leg_lengths - out.lengths)))
+        e = _max_abs_difference(measurement.leg_lengths, out.lengths)
         if e > self._err or not math.isfinite(e):
             self._err = e
         self._desired = (float(out.pose[3]), float(out.pose[4]))
@@ -584,7 +607,7 @@ class _SupervisorTap:
     def filter_forces(self, t: float, measurement: Measurement, forces: Array,
                       controller_state: dict[str, Array]) -> Array:
         out = self.sup.filter_forces(t, measurement, forces, controller_state)
-        f = float(np.max(np.abs(out)))
+        f = _max_abs_difference(out, self._zeros)
         if f > self._force or not math.isfinite(f):
             self._force = f
         self._k += 1
@@ -607,9 +630,15 @@ class _SupervisorTap:
 class _LinkReader:
     """Reads the link: in its own thread (``thread``) or per tick (``poll``).
 
-    Samples go to a deque the control thread drains; link events and a
-    periodic :class:`LinkStatus` go to the printer.  The link is only ever
-    touched by one thread.
+    ``thread``: the reader thread only does the I/O (:meth:`SensorLink.read_chunk`,
+    blocking on the port with one fixed timeout) and queues the raw chunks;
+    the control thread decodes them in :meth:`fetch` (:meth:`SensorLink.ingest`,
+    ~14 bytes per sample).  The reader then holds the interpreter lock only for
+    a read: the control loop releases it in every ``mj_step`` and would
+    otherwise wait for a whole decode to get it back — on the slower machines
+    of our kind that cost ticks of 2–5 ms (docs/performance.md).  ``poll``
+    polls the link without waiting (``poll(timeout_s=0)``) once per tick.
+    Link events and a periodic :class:`LinkStatus` go to the printer.
     """
 
     def __init__(self, link: SensorLink, mode: Reader,
@@ -617,7 +646,7 @@ class _LinkReader:
         self.link = link
         self.mode = mode
         self.on_event = on_event
-        self._dq: collections.deque[Sample] = collections.deque()
+        self._chunks: collections.deque[tuple[float, bytes]] = collections.deque()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.status: LinkStatus = link.status
@@ -625,8 +654,7 @@ class _LinkReader:
         self.error: BaseException | None = None
         self.polls = 0
 
-    def _poll_once(self, timeout_s: float | None) -> list[Sample]:
-        res = self.link.poll(timeout_s)
+    def _publish(self, res: PollResult) -> list[Sample]:
         self.polls += 1
         for ev in res.events:
             self.on_event(ev)
@@ -637,11 +665,15 @@ class _LinkReader:
         return res.samples
 
     def _run(self) -> None:
+        # Block on the port for up to one frame period (2–20 ms), with one fixed
+        # timeout (pyserial reconfigures the port on each change): the thread
+        # wakes when bytes arrive, not to poll.
+        timeout = min(max(self.link.period_s, 0.002), 0.02)
         try:
             while not self._stop.is_set():
-                got = self._poll_once(None)
-                if got:
-                    self._dq.extend(got)
+                chunk = self.link.read_chunk(timeout)
+                if chunk[1]:
+                    self._chunks.append(chunk)
         except BaseException as exc:  # noqa: BLE001 - reported; the watchdog sees the silence
             self.error = exc
             self.on_event(LinkEvent(t_s=time.monotonic(), kind="reader-failed",
@@ -649,29 +681,28 @@ class _LinkReader:
                                             f"{exc}; the stream is silent"))
 
     def start(self) -> None:
-        # whatever arrived while the session was being set up is stale
         if self.mode == "thread":
             self._thread = threading.Thread(target=self._run, name="stewart-teleop-link",
                                             daemon=True)
             self._thread.start()
 
     def fetch(self) -> list[Sample]:
-        """Samples since the last call (never blocks)."""
-        if self.mode == "poll":
-            if self.error is not None:
-                return []
-            try:
-                return self._poll_once(0.0)
-            except (LinkError, InputError) as exc:
-                self.error = exc
-                self.on_event(LinkEvent(t_s=time.monotonic(), kind="reader-failed",
-                                        message=f"the link failed: {exc}; the stream is silent"))
-                return []
-        dq = self._dq
-        out: list[Sample] = []
-        while dq:
-            out.append(dq.popleft())
-        return out
+        """Samples since the last call (never blocks on the port)."""
+        if self.error is not None and self.mode == "poll":
+            return []
+        try:
+            if self.mode == "poll":
+                return self._publish(self.link.poll(0.0))
+            chunks = self._chunks
+            got: list[tuple[float, bytes]] = []
+            while chunks:
+                got.append(chunks.popleft())
+            return self._publish(self.link.ingest(got))
+        except (LinkError, InputError) as exc:
+            self.error = exc
+            self.on_event(LinkEvent(t_s=time.monotonic(), kind="reader-failed",
+                                    message=f"the link failed: {exc}; the stream is silent"))
+            return []
 
     def stop(self) -> None:
         self._stop.set()
@@ -947,6 +978,7 @@ def _warm_up(design: PlatformDesign, controller_params: ControllerParams, plant:
     reset by the real run.  Returns the throwaway supervisor (for tests)."""
     from .loop import LoopConfig, run_closed_loop
 
+    _max_abs_difference(np.zeros(6), np.zeros(6))  # the status tap's kernel
     still = _StillReference(np.asarray(design.home_pose))
     sup = Supervisor(design, stream=still)
     still.estop = sup.estop
@@ -1246,6 +1278,11 @@ def _report(config: TeleopConfig, tele: TeleopReference, link: SensorLink, reade
             # CPU of the whole process (loop, reader, printer, an in-process
             # emulator) per tick: the headroom left in the 1 ms period
             "cpu_per_tick_ms": cpu_s / n * 1e3 if n else None,
+            # the control thread's own work per tick (the pacing's sleeps
+            # excluded), against the control period
+            "loop_busy_per_tick_ms": None if result is None or
+            result.metadata.get("busy_per_tick_s") is None
+            else result.metadata["busy_per_tick_s"] * 1e3,
             "tick_lateness_ms": _stats_ms(late),
             "tick_lateness_after_100_ticks_ms": _stats_ms(steady),
             "max_lateness_limit_ms": config.max_lateness_s * 1e3,

@@ -68,6 +68,7 @@ from .kinematics import _as_batch, _jacobian_rows, _legs, _solve6, as_pose_array
 from .rotations import matrix_from_euler
 
 __all__ = [
+    "PoseValidator",
     "WorkspaceLimits",
     "PoseCheck",
     "check_pose",
@@ -760,6 +761,39 @@ def check_pose(design: PlatformDesign, pose: ArrayLike,
                      code=codes.reshape(batch), leg=leg.reshape(batch),
                      other_leg=other.reshape(batch), limits=lim, n_invalid=int(n_bad),
                      _margins=margins, _legs=legs, _pair=pair)
+
+
+class PoseValidator:
+    """The full pose-validity check of one pose, in one compiled call.
+
+    The same decisions as :func:`check_pose` (the same kernel) without its
+    result object: the per-tick full check of a live reference and the
+    validator of a sensor stream's knots use it, so a 1 kHz loop can afford
+    the full check (docs/safety.md, "what is checked, and when").  The limits
+    are validated once, on construction (layered: the design's ⊇ ``limits``).
+    """
+
+    __slots__ = ("design", "limits", "_args")
+
+    def __init__(self, design: PlatformDesign, limits: WorkspaceLimits | None = None) -> None:
+        self.design = design
+        self.limits = _limits_for(design, limits)
+        self._args = (design.base_joints, design.platform_joints, design.home_directions,
+                      design.home_directions_platform, self.limits._params)
+
+    def code(self, pose: Array) -> int:
+        """0 if ``pose`` [m, rad] (6,) is valid, else the code of the first
+        violated constraint (:data:`CONSTRAINTS` index + 2; 1 = non-finite)."""
+        flat = np.ascontiguousarray(pose, dtype=np.float64).reshape(1, 6)
+        codes = np.empty(1, dtype=np.int64)
+        _check_kernel(flat, *self._args, np.empty((1, _N_MARGINS)),
+                      np.empty((1, _N_MARGINS), dtype=np.int64), np.empty(1, dtype=np.int64),
+                      codes)
+        return int(codes[0])
+
+    def __call__(self, pose: Array) -> bool:
+        """True if ``pose`` [m, rad] (6,) passes every check."""
+        return self.code(pose) == 0
 
 
 def require_valid(design: PlatformDesign, pose: ArrayLike,

@@ -11,6 +11,14 @@ pyserial like a real board.
 
 It is a model of the firmware, not the firmware: the hardware-in-the-loop
 tests run the real ELF on simavr (:mod:`stewart.sensors.hil`) instead.
+
+**Isolation.**  With ``isolation="process"`` the emulator runs in a child
+process (:class:`~stewart.sensors.device.DeviceProcess`), as simavr does: a
+device is not a thread of the host.  A thread that wakes every ≤ 2 ms competes
+for the interpreter lock with a 1 kHz control loop in the same process and,
+on the slower machines of our kind, doubles a bare ``mj_step``'s median
+(docs/performance.md, "live teleoperation").  ``stewart teleop`` uses the
+process; tests of the emulator's own behaviour may use the thread.
 """
 
 from __future__ import annotations
@@ -22,6 +30,7 @@ import time
 import tty
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -36,11 +45,16 @@ from .frames import (
     encode_status,
 )
 
+if TYPE_CHECKING:
+    from .device import DeviceProcess
+
 __all__ = [
     "EMULATED_PART",
     "TiltFunction",
     "paper_tilt",
+    "cone_tilt",
     "still_tilt",
+    "Isolation",
     "firmware_timing",
     "EmulatorConfig",
     "SensorEmulator",
@@ -67,6 +81,12 @@ EMULATED_PART = Adxl335Model(offset_v=np.array([0.040, -0.025, 0.060]),
 def paper_tilt(t_s: float) -> tuple[float, float]:
     """The paper's eq. (33) as a sensor motion: roll = π/6 sin 2t, pitch 0."""
     return (math.pi / 6.0) * math.sin(2.0 * t_s), 0.0
+
+
+def cone_tilt(t_s: float) -> tuple[float, float]:
+    """A sensor tracing a cone: roll = 15° sin 2t, pitch = 15° cos 2t [rad]."""
+    a = math.radians(15.0)
+    return a * math.sin(2.0 * t_s), a * math.cos(2.0 * t_s)
 
 
 def still_tilt(t_s: float) -> tuple[float, float]:
@@ -126,16 +146,26 @@ class EmulatorConfig:
             raise InputError(f"adc_noise_counts {self.adc_noise_counts} must be >= 0")
 
 
+#: Where the emulator runs: a thread of this process, or a child process.
+Isolation = Literal["thread", "process"]
+
 class SensorEmulator:
     """The firmware's protocol on a pty, driven by the ADXL335 model.
 
-    ``start()`` opens the pty and the thread; :attr:`port` is the path to give
-    to :class:`~stewart.sensors.link.SensorLink`.  ``pause()``/``resume()``
-    stop and restart the frames (a silent link), ``inject(data)`` writes raw
-    bytes (garbage) into the stream.
+    ``start()`` opens the pty and the thread (or the child process, see the
+    module doc); :attr:`port` is the path to give to
+    :class:`~stewart.sensors.link.SensorLink`.  ``pause()``/``resume()`` stop
+    and restart the frames (a silent link), ``inject(data)`` writes raw bytes
+    (garbage) into the stream.  In a child process the tilt function must be
+    picklable (a module-level function such as :func:`paper_tilt`).
     """
 
-    def __init__(self, config: EmulatorConfig | None = None) -> None:
+    def __init__(self, config: EmulatorConfig | None = None, *,
+                 isolation: Isolation = "thread") -> None:
+        if isolation not in ("thread", "process"):
+            raise InputError(f"isolation {isolation!r} must be 'thread' or 'process'")
+        self.isolation: Isolation = isolation
+        self._device: DeviceProcess | None = None
         self.config = config or EmulatorConfig()
         self._master = -1
         self._slave = -1
@@ -150,8 +180,8 @@ class SensorEmulator:
         self._rng = np.random.default_rng(self.config.seed)
         self._t0 = 0.0
         self._tilt: TiltFunction = self.config.tilt
-        self.frames_sent = 0
-        self.bytes_dropped = 0
+        self._frames_sent = 0
+        self._bytes_dropped = 0
 
     @property
     def port(self) -> str:
@@ -163,7 +193,26 @@ class SensorEmulator:
     @property
     def rate_hz(self) -> int:
         """Current sample rate [Hz]."""
-        return self._rate
+        return int(self._device.get("rate_hz")) if self._device is not None else self._rate
+
+    @property
+    def frames_sent(self) -> int:
+        """Sample frames written so far."""
+        return int(self._device.get("frames_sent")) if self._device is not None \
+            else self._frames_sent
+
+    @property
+    def bytes_dropped(self) -> int:
+        """Bytes dropped because nobody read the pty (like USB CDC)."""
+        return int(self._device.get("bytes_dropped")) if self._device is not None \
+            else self._bytes_dropped
+
+    @property
+    def start_time_monotonic(self) -> float:
+        """``time.monotonic()`` [s] at which the tilt function's time was 0 (the
+        clock is system-wide, so this holds for a child process too)."""
+        return self._t0
+
 
     def __enter__(self) -> SensorEmulator:
         self.start()
@@ -174,6 +223,9 @@ class SensorEmulator:
 
     def start(self) -> None:
         """Open the pty and start streaming."""
+        if self.isolation == "process":
+            self._start_child()
+            return
         if self._thread is not None:
             return
         self._master, self._slave = os.openpty()
@@ -188,8 +240,27 @@ class SensorEmulator:
                                         daemon=True)
         self._thread.start()
 
+    def _start_child(self) -> None:
+        if self._device is not None:
+            return
+        from .device import DeviceProcess
+
+        device = DeviceProcess("emulator", self.config)
+        device.start()
+        self._device = device
+        self._port = device.get("port")
+        self._t0 = device.get("start_time_monotonic")
+
+    def _stop_child(self) -> None:
+        device, self._device = self._device, None
+        if device is not None:
+            device.stop()
+
     def stop(self) -> None:
-        """Stop the thread and close the pty."""
+        """Stop the thread (or the child process) and close the pty."""
+        if self.isolation == "process":
+            self._stop_child()
+            return
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
@@ -204,19 +275,31 @@ class SensorEmulator:
 
     def pause(self) -> None:
         """Stop sending frames (the link should report silence)."""
+        if self._device is not None:
+            self._device.call("pause")
+            return
         self._paused.set()
 
     def resume(self) -> None:
         """Send frames again."""
+        if self._device is not None:
+            self._device.call("resume")
+            return
         self._paused.clear()
 
     def set_tilt(self, tilt: TiltFunction) -> None:
         """Move the emulated sensor: ``tilt(t)`` from now on (t since start [s])."""
+        if self._device is not None:
+            self._device.call("set_tilt", tilt)
+            return
         with self._lock:
             self._tilt = tilt
 
     def inject(self, data: bytes) -> None:
         """Write ``data`` into the stream before the next frame."""
+        if self._device is not None:
+            self._device.call("inject", bytes(data))
+            return
         with self._lock:
             self._inject.append(bytes(data))
 
@@ -229,7 +312,7 @@ class SensorEmulator:
         except OSError:
             return
         if n < len(data):
-            self.bytes_dropped += len(data) - n  # nobody reads: drop like USB CDC
+            self._bytes_dropped += len(data) - n  # nobody reads: drop like USB CDC
 
     def _status(self, reason: StatusReason) -> bytes:
         actual, n = firmware_timing(self._rate)
@@ -292,8 +375,9 @@ class SensorEmulator:
                 period = 1.0 / actual
                 if not self._paused.is_set():
                     self._write(self._sample(next_t - self._t0))
-                    self.frames_sent += 1
+                    self._frames_sent += 1
                 next_t += period
                 if now - next_t > 0.5:  # the host stalled us: do not burst to catch up
                     next_t = now + period
             time.sleep(max(0.0, min(next_t - time.monotonic(), 0.002)))
+

@@ -29,8 +29,9 @@ from __future__ import annotations
 
 import collections
 import enum
+import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -311,6 +312,7 @@ class SensorLink:
         self._opener = opener or _default_opener
         self._clock = clock
         self._port: SerialPort | None = None
+        self._port_timeout: float | None = None  # what port.timeout was last set to [s]
         self._state = LinkState.CLOSED
         self._decoder = FrameDecoder()
         self._tracker = SequenceTracker(max_gap=config.max_gap)
@@ -326,6 +328,9 @@ class SensorLink:
         self._no_data_reported = False
         self._requested_rate: int | None = None
         self._pending: collections.deque[Sample] = collections.deque()
+        # Guards the protocol state when a reader thread does the I/O half
+        # (read_chunk) and the control thread the protocol half (ingest).
+        self._lock = threading.RLock()
         self._pending_events: list[LinkEvent] = []
         self._pending_status: list[StatusFrame] = []
         self.events: collections.deque[LinkEvent] = collections.deque(maxlen=1000)
@@ -343,7 +348,7 @@ class SensorLink:
         if self._port is not None:
             return
         self._port = self._opener(self.config)
-        self._port.timeout = self.poll_interval_s
+        self._port.timeout = self._port_timeout = self.poll_interval_s
         self._start_stream()
         self._emit("opened", f"opened {self.config.port}; waiting for "
                              f"{self.config.trust_after} consecutive valid frames")
@@ -430,7 +435,13 @@ class SensorLink:
         waiting = port.in_waiting
         if waiting == 0 and timeout_s == 0:
             return b""
-        port.timeout = self.poll_interval_s if timeout_s is None else timeout_s
+        timeout = self.poll_interval_s if timeout_s is None else timeout_s
+        # pyserial reconfigures the port (tcsetattr) on every timeout assignment,
+        # even to the same value: set it only when it changes, so a reader that
+        # blocks on the port costs one read per wake-up (docs/performance.md)
+        if timeout != self._port_timeout:
+            port.timeout = timeout
+            self._port_timeout = timeout
         return port.read(max(1, min(waiting, 4096)))
 
     def _handle_port_error(self, exc: BaseException) -> None:
@@ -446,18 +457,18 @@ class SensorLink:
                 "reconnect"
             ) from exc
 
-    def _try_reconnect(self) -> None:
+    def _try_reconnect(self) -> float:
+        """Reopen the port when it is time; returns how long to wait first [s]."""
         now = self._clock()
         if now < self._next_reconnect:
-            time.sleep(min(self.poll_interval_s, max(self._next_reconnect - now, 0.0)))
-            return
+            return min(self.poll_interval_s, max(self._next_reconnect - now, 0.0))
         try:
             port = self._opener(self.config)
         except LinkError as exc:
             self._next_reconnect = now + self.config.reconnect_interval_s
             self.events.append(LinkEvent(t_s=now, kind="reconnect-failed", message=str(exc)))
-            return
-        port.timeout = self.poll_interval_s
+            return 0.0
+        port.timeout = self._port_timeout = self.poll_interval_s
         self._port = port
         self._reconnects += 1
         self._start_stream()
@@ -465,6 +476,7 @@ class SensorLink:
                                   f"{self.config.trust_after} consecutive valid frames")
         if self._requested_rate is not None:
             self._write(rate_command(self._requested_rate))
+        return 0.0
 
     def _write(self, data: bytes) -> None:
         if self._port is None:
@@ -552,31 +564,58 @@ class SensorLink:
     def poll(self, timeout_s: float | None = None) -> PollResult:
         """Read what is available and return the trusted samples and the events
         since the last call.  Waits for data at most ``timeout_s`` [s]
-        (default :attr:`poll_interval_s`; 0 = do not wait, for a 1 kHz loop)."""
+        (default :attr:`poll_interval_s`; 0 = do not wait, for a 1 kHz loop).
+
+        The same as :meth:`ingest` of one :meth:`read_chunk`."""
+        return self.ingest((self.read_chunk(timeout_s),))
+
+    def read_chunk(self, timeout_s: float | None = None) -> tuple[float, bytes]:
+        """The I/O half of :meth:`poll`: reconnect a lost port when it is time,
+        then read the bytes that arrive within ``timeout_s`` [s].
+
+        Returns ``(arrival [s, link clock], data)``; ``data`` may be empty.  A
+        reader thread calls this and hands the chunks to the thread that calls
+        :meth:`ingest`, so the reader holds the interpreter lock only for the
+        read itself (docs/teleop.md, "reading the link")."""
         if timeout_s is not None and not 0 <= timeout_s <= 1.0:
             raise InputError(f"poll timeout_s {timeout_s} must be within 0-1 s")
-        out: list[Sample] = list(self._pending)
-        self._pending.clear()
-        if self._state == LinkState.CLOSED:
-            raise LinkError("the link is closed; call open() first")
-        if self._state == LinkState.DISCONNECTED:
-            self._try_reconnect()
-        if self._port is not None:
-            try:
-                data = self._read_bytes(timeout_s)
-            except Exception as exc:  # noqa: BLE001 - SerialException, OSError, ...
+        wait = 0.0
+        with self._lock:
+            if self._state == LinkState.CLOSED:
+                raise LinkError("the link is closed; call open() first")
+            if self._state == LinkState.DISCONNECTED:
+                wait = self._try_reconnect()
+            port = self._port
+        if port is None:
+            if wait > 0.0:
+                time.sleep(wait)
+            return self._clock(), b""
+        try:
+            data = self._read_bytes(timeout_s)
+        except Exception as exc:  # noqa: BLE001 - SerialException, OSError, ...
+            with self._lock:
                 self._handle_port_error(exc)
-                data = b""
-            if data:
-                now = self._clock()
+            data = b""
+        return self._clock(), data
+
+    def ingest(self, chunks: Iterable[tuple[float, bytes]]) -> PollResult:
+        """The protocol half of :meth:`poll`: decode ``chunks`` (from
+        :meth:`read_chunk`), update trust, sequence and silence, and return the
+        trusted samples and the events since the last call."""
+        with self._lock:
+            out: list[Sample] = list(self._pending)
+            self._pending.clear()
+            for arrival, data in chunks:
+                if not data:
+                    continue
                 for fr in self._decoder.feed(data):
                     if isinstance(fr, StatusFrame):
                         self._on_status(fr)
                     else:
-                        self._on_sample(fr, now, out)
-        self._check_silence(self._clock())
-        events, self._pending_events = self._pending_events, []
-        statuses, self._pending_status = self._pending_status, []
+                        self._on_sample(fr, arrival, out)
+            self._check_silence(self._clock())
+            events, self._pending_events = self._pending_events, []
+            statuses, self._pending_status = self._pending_status, []
         return PollResult(samples=out, events=events, statuses=statuses)
 
     def iter_samples(self, duration_s: float | None = None,

@@ -35,6 +35,7 @@ rad/s²], both in the base frame, with ``ω = E(φ, θ, ψ) [φ̇, θ̇, ψ̇]``
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -43,9 +44,9 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._jit import kernel
 from .._types import Array
 from ..errors import InputError
-from ..rotations import omega_dot_from_euler, omega_from_euler_rates
 from ..trajectory import ReferenceSample
 from .calibration import Calibration, nominal_calibration
 from .tilt import HOME_POSE, TiltToPose
@@ -159,6 +160,47 @@ def _pchip_slope(p0: Array, p1: Array, p2: Array, h0: float, h1: float) -> Array
     with np.errstate(divide="ignore", invalid="ignore"):
         m = (w1 + w2) / (w1 / d0 + w2 / d1)
     return np.where(same, m, 0.0)
+
+
+@kernel
+def _hermite_sample(p0: Array, p1: Array, m0: Array, m1: Array, h: float, s: float,
+                    out: Array) -> None:
+    """The cubic Hermite segment from knot ``p0`` (slope ``m0``) to ``p1``
+    (``m1``), of length ``h`` [s], at fraction ``s`` ∈ [0, 1]: pose, twist and
+    twist derivative into rows 0–2 of ``out`` (3, 6), in one compiled call.
+
+    The angular part maps the ZYX Euler rates to the base-frame ω = E ė and
+    ω̇ = E ë + Ė ė (the formulas of :mod:`stewart.rotations`, inlined).
+    """
+    s2 = s * s
+    s3 = s2 * s
+    d1 = np.empty(6)
+    d2 = np.empty(6)
+    for c in range(6):
+        a0, b0 = p0[c], m0[c] * h
+        a1, b1 = p1[c], m1[c] * h
+        out[0, c] = ((2 * s3 - 3 * s2 + 1) * a0 + (s3 - 2 * s2 + s) * b0
+                     + (-2 * s3 + 3 * s2) * a1 + (s3 - s2) * b1)
+        d1[c] = ((6 * s2 - 6 * s) * a0 + (3 * s2 - 4 * s + 1) * b0
+                 + (-6 * s2 + 6 * s) * a1 + (3 * s2 - 2 * s) * b1) / h
+        d2[c] = ((12 * s - 6) * a0 + (6 * s - 4) * b0 + (-12 * s + 6) * a1
+                 + (6 * s - 2) * b1) / (h * h)
+    for c in range(3):
+        out[1, c] = d1[c]
+        out[2, c] = d2[c]
+    pitch, yaw = out[0, 4], out[0, 5]
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    rd, pd, yd = d1[3], d1[4], d1[5]
+    ra, pa, ya = d2[3], d2[4], d2[5]
+    # ω = E ė with E = [[cy cp, -sy, 0], [sy cp, cy, 0], [-sp, 0, 1]]
+    out[1, 3] = cy * cp * rd - sy * pd
+    out[1, 4] = sy * cp * rd + cy * pd
+    out[1, 5] = -sp * rd + yd
+    # ω̇ = E ë + Ė ė
+    out[2, 3] = (cy * cp * ra - sy * pa) + ((-sy * yd * cp - cy * sp * pd) * rd - cy * yd * pd)
+    out[2, 4] = (sy * cp * ra + cy * pa) + ((cy * yd * cp - sy * sp * pd) * rd - sy * yd * pd)
+    out[2, 5] = (-sp * ra + ya) + (-cp * pd * rd)
 
 
 class SensorReference:
@@ -278,9 +320,7 @@ class SensorReference:
         if tt.ndim != 0 or not math.isfinite(float(tt)):
             raise InputError(f"SensorReference.sample takes one finite time [s], got {t!r}")
         tau = float(tt) - self.config.delay_s
-        pose, d1, d2 = self._evaluate(tau)
-        twist = np.concatenate([d1[:3], omega_from_euler_rates(pose[3:], d1[3:])])
-        twist_dot = np.concatenate([d2[:3], omega_dot_from_euler(pose[3:], d1[3:], d2[3:])])
+        pose, twist, twist_dot = self._evaluate(tau)
         self.last_info = ReferenceInfo(t_s=float(tt), tau_s=tau,
                                        stale=tau > self._last_real_t,
                                        age_s=tau - self._last_real_t,
@@ -288,31 +328,26 @@ class SensorReference:
         return ReferenceSample(pose=pose, twist=twist, twist_dot=twist_dot)
 
     def _evaluate(self, tau: float) -> tuple[Array, Array, Array]:
-        zeros = np.zeros(6)
+        """Pose, twist and twist derivative on the curve at ``tau`` [s]."""
+        out = np.zeros((3, 6))
         if not self._t:
-            return np.array(self.config.initial_pose), zeros, zeros.copy()
-        if tau <= self._t[0]:
-            return self._p[0].copy(), zeros, zeros.copy()
-        # make sure the segment containing tau and the knot after it exist
-        while True:
-            n = len(self._t)
-            j = int(np.searchsorted(self._t, tau, side="right")) - 1  # t[j] <= tau
-            if j + 2 < n:
-                break
-            self._append(self._t[-1] + self.config.period_s, self._p[-1].copy(), real=False)
-            self._hold_knots += 1
-        h = self._t[j + 1] - self._t[j]
-        s = (tau - self._t[j]) / h
-        p0, p1 = self._p[j], self._p[j + 1]
-        m0, m1 = self._slope(j) * h, self._slope(j + 1) * h
-        s2, s3 = s * s, s * s * s
-        pose = ((2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0
-                + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * m1)
-        d1 = ((6 * s2 - 6 * s) * p0 + (3 * s2 - 4 * s + 1) * m0
-              + (-6 * s2 + 6 * s) * p1 + (3 * s2 - 2 * s) * m1) / h
-        d2 = ((12 * s - 6) * p0 + (6 * s - 4) * m0 + (-12 * s + 6) * p1
-              + (6 * s - 2) * m1) / (h * h)
-        return pose, d1, d2
+            out[0] = self.config.initial_pose
+        elif tau <= self._t[0]:
+            out[0] = self._p[0]
+        else:
+            # make sure the segment containing tau and the knot after it exist
+            while True:
+                n = len(self._t)
+                j = bisect.bisect_right(self._t, tau) - 1  # t[j] <= tau
+                if j + 2 < n:
+                    break
+                self._append(self._t[-1] + self.config.period_s, self._p[-1].copy(), real=False)
+                self._hold_knots += 1
+            h = self._t[j + 1] - self._t[j]
+            _hermite_sample(self._p[j], self._p[j + 1], self._slope(j), self._slope(j + 1), h,
+                            (tau - self._t[j]) / h, out)
+            return out[0], out[1], out[2]
+        return out[0], out[1], out[2]
 
     @property
     def last_valid_pose(self) -> Array:
