@@ -759,6 +759,42 @@ def _state_kernel(a: Array, check_norm: bool, bound: float, out: Array) -> int:
 
 
 @kernel
+def _reference_pass(lengths: Array, rates: Array, pose: Array, twist: Array, applied: Array,
+                    ref_lengths: Array, ref_rates: Array, ref_accs: Array, ref_pose: Array,
+                    ref_twist: Array, ref_twist_dot: Array, last_pose: Array,
+                    last_lengths: Array, trusted: Array, b: Array, p: Array, par: Array,
+                    tau: float, mout: Array, sout: Array) -> int:
+    """The RUNNING tick's reference checks in one compiled pass: the measurement
+    and following-error monitor (:func:`_monitor_kernel` into ``mout``) and the
+    cheap screen of the reference (:func:`_screen_kernel` into ``sout``).
+
+    Returns -2 if the measurement is not finite, else the screen's code (0 =
+    the reference passes).  Pure: the supervisor applies the outcome.
+    """
+    leg = _monitor_kernel(lengths, rates, pose, twist, applied, ref_lengths, ref_rates, tau,
+                          mout)
+    if leg == -2:
+        return -2
+    sout[4] = leg
+    return _screen_kernel(ref_lengths, ref_rates, ref_accs, ref_pose, ref_twist,
+                          ref_twist_dot, last_pose, last_lengths, trusted, b, p, par, sout)
+
+
+@kernel
+def _forces_pass(forces: Array, limit: float, sent: Array, applied: Array, tol: float,
+                 frac: float, gains: Array, bound: float, out: Array) -> int:
+    """The RUNNING tick's force checks in one compiled pass: the controller's gains
+    (:func:`_state_kernel`: finite, row norms ≤ ``bound``) and the forces
+    (:func:`_force_kernel`).  Returns 0 when everything passes, else -1 (the
+    caller takes the general path, which names what failed)."""
+    if gains.shape[0] and _state_kernel(gains, True, bound, out) != 0:
+        return -1
+    if _force_kernel(forces, limit, sent, applied, tol, frac, True, out) != 0:
+        return -1
+    return 0
+
+
+@kernel
 def _hold_kernel(lengths_d: Array, rates_d: Array, ff: Array, lengths: Array, rates: Array,
                  kp: float, kd: float, limit: float, out: Array) -> bool:
     """``F = F_ff + K_P (l_d − l) + K_D (l̇_d − l̇)`` clipped to ±limit; without a
@@ -971,6 +1007,7 @@ class Supervisor:
         self._fout = np.zeros(3)
         self._mout = np.zeros(6)
         self._zero6 = np.zeros(6)
+        self._no_gains = np.zeros((0, 3))
 
     # ------------------------------------------------------------ configuration
 
@@ -1580,7 +1617,59 @@ class Supervisor:
         refused/clamped replacement; otherwise the hold/stop reference.
         """
         with self._lock:
-            return self._filter_reference(self._finite_time(t), measurement, reference)
+            tf = self._finite_time(t)
+            if self._state is SafetyState.RUNNING:
+                out = self._running_fast(tf, measurement, reference)
+                if out is not None:
+                    return out
+            return self._filter_reference(tf, measurement, reference)
+
+    def _running_fast(self, t: float, meas: Measurement, ref: LegReference
+                      ) -> LegReference | None:
+        """RUNNING, and every check passes: the general path's outcome with one
+        compiled pass (docs/performance.md, "safety supervisor").  Returns None —
+        before any state changes — when something does not pass, and the general
+        path then decides (and names it)."""
+        lim = self._limits
+        par = self._par
+        par[8] = float(min(max(self._since_ok, 1), 3))
+        last = self._last_ok
+        last_pose, last_len = (ref.pose, ref.lengths) if last is None else \
+            (last.pose, last.lengths)
+        try:
+            code = _reference_pass(meas.leg_lengths, meas.leg_rates, meas.pose, meas.twist,
+                                   meas.actuator_forces, ref.lengths, ref.rates,
+                                   ref.accelerations, ref.pose, ref.twist, ref.twist_dot,
+                                   last_pose, last_len, self._trusted_row(t),
+                                   self.design.base_joints, self.design.platform_joints, par,
+                                   lim.following_lookahead, self._mout, self._info)
+        except Exception:  # noqa: BLE001 - malformed arrays: the general path names them
+            return None
+        if code != 0:
+            return None
+        if self._mode == "live":
+            last_t = self._stream_last()
+            if last_t is None or t - last_t > lim.stale_periods * lim.stream_period:
+                return None
+        fresh_pose = self._info[3] != 1.0 and not bool((ref.pose == self._checked_pose).all())
+        if fresh_pose and self._validator.code(ref.pose) != 0:
+            return None
+        # everything passed: the general path's side effects, in its order
+        self._meas = meas
+        self._last_finite_meas = meas
+        self._tick_time(t)
+        if self._state is not SafetyState.RUNNING:  # the tick interval tripped
+            out = self._plan_reference(t)
+            self._out = out
+            return out
+        if fresh_pose:
+            self._checked_pose = np.array(ref.pose, dtype=np.float64)
+        self._last_ok = ref
+        self._since_ok = 1
+        self._check_following(t, int(self._info[4]))
+        out = self._plan_reference(t) if self._state in _STOPPED else ref
+        self._out = out
+        return out
 
     def _filter_reference(self, t: float, meas: Measurement, ref: LegReference) -> LegReference:
         fo = self._mout
@@ -1831,8 +1920,42 @@ class Supervisor:
         array if nothing is clipped); every other state: the hold controller's.
         """
         with self._lock:
-            return self._filter_forces(self._finite_time(t), measurement, forces,
-                                       controller_state)
+            tf = self._finite_time(t)
+            if self._state is SafetyState.RUNNING:
+                out = self._forces_fast(measurement, forces, controller_state)
+                if out is not None:
+                    return out
+            return self._filter_forces(tf, measurement, forces, controller_state)
+
+    def _forces_fast(self, meas: Measurement, forces: Array,
+                     state: Mapping[str, Any]) -> Array | None:
+        """RUNNING, and every force and controller-state check passes: the general
+        path's outcome (the forces unchanged) with one compiled pass; None, with
+        nothing changed, when something does not pass."""
+        sent = self._sent
+        applied = meas.actuator_forces
+        if sent is None or type(forces) is not np.ndarray or forces.shape != (6,) \
+                or forces.dtype != np.float64 or type(applied) is not np.ndarray \
+                or applied.dtype != np.float64:
+            return None
+        gains = self._no_gains
+        for key, value in state.items():
+            if type(value) is not np.ndarray or value.dtype != np.float64:
+                return None
+            if key == "gains" and value.size:
+                if value.ndim != 2 or value.shape[0] != 6 or not value.flags.c_contiguous:
+                    return None
+                gains = value
+            elif not _all_finite(value):
+                return None
+        lim = self._limits
+        if _forces_pass(forces, self._force, sent, applied, lim.force_tracking_tolerance,
+                        lim.force_tracking_fraction, gains, self.gain_bound, self._fout):
+            return None
+        self._sat_since = None
+        self._ft_since = None
+        self._sent = forces.copy()
+        return forces
 
     def _finite_time(self, t: float) -> float:
         """``t`` [s], or (a FAULT, and) the last good time if it is not finite."""
