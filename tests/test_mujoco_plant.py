@@ -21,6 +21,7 @@ from stewart import ActuatorLimits, Friction, PlatformDesign, cli, paper_design,
 from stewart.errors import InputError, PlantDivergenceError, UnreachablePoseError
 from stewart.kinematics import inverse_jacobian, inverse_kinematics, leg_rates
 from stewart.plants import mujoco as smj
+from stewart.plants import mujoco_model as smm
 from stewart.plants.base import MeasurementNoise
 from stewart.rotations import geodesic_angle, matrix_from_euler
 from stewart.validate import (
@@ -283,7 +284,7 @@ def test_platform_joint_friction_dissipates_the_relative_rotation(asym: Platform
         d.qvel[:] = js.qvel[k]
         mujoco.mj_forward(m, d)
         q = np.zeros(m.nv)
-        smj._platform_joint_friction_qfrc(mm, q)
+        smm.platform_joint_friction_qfrc(mm, q)
         power = 0.0
         for i in range(6):
             a, b = js.qpos[k, mm.hinge_qadr[i]]
@@ -545,7 +546,7 @@ def test_cs_adds_the_friction_the_oracle_assumes(paper: PlatformDesign) -> None:
     mm.data.qvel[:] = d.qvel
     mujoco.mj_forward(mm.model, mm.data)
     from_oracle = np.zeros(m.nv)
-    smj._platform_joint_friction_qfrc(mm, from_oracle)
+    smm.platform_joint_friction_qfrc(mm, from_oracle)
     np.testing.assert_allclose(from_xfrc, from_oracle, atol=1e-15)
     assert np.max(np.abs(from_oracle)) > 1e-3
 
@@ -563,4 +564,4 @@ def test_module_helpers_cache_one_model_per_design() -> None:
     js1 = smj.joint_state(d, d.home_pose)
     js2 = smj.joint_state(d, d.home_pose)
     np.testing.assert_array_equal(js1.qpos, js2.qpos)
-    assert smj._cached_model(d, "universal") is smj._cached_model(d, "universal")
+    assert smm.cached_model(d, "universal") is smm.cached_model(d, "universal")

@@ -27,7 +27,9 @@ def test_the_module_list_is_complete() -> None:
     # a guard on the walk itself: these must be among the modules checked below
     for name in ("stewart.design", "stewart.plants.base", "stewart.plants.mujoco",
                  "stewart.safety", "stewart.sensors.calibration", "stewart.commands.run",
-                 "stewart.cli", "stewart.experiments"):
+                 "stewart.cli", "stewart.experiments", "stewart.checks", "stewart.kernels",
+                 "stewart.plants.mjcf", "stewart.plants.mujoco_model",
+                 "stewart.plants.divergence"):
         assert name in MODULES, name
     assert not any(m.endswith("__main__") for m in MODULES)
 
@@ -43,7 +45,7 @@ def test_every_listed_name_resolves(module: str) -> None:
 
 
 def test_design_contract_names_exist() -> None:
-    # DESIGN §2: the stable kinematics/design surface
+    # docs/architecture.md: the stable kinematics/design surface
     for name in ("paper_design", "PlatformDesign", "RigidBody", "inverse_kinematics",
                  "inverse_jacobian", "forward_kinematics", "FKResult"):
         assert name in stewart.__all__ and hasattr(stewart, name)

@@ -16,7 +16,7 @@ Frames (docs/conventions.md):
   the universal joint's first hinge is about that x axis, the second about y.
 
 :func:`paper_design` returns the paper's Table I with a joint layout that
-reaches the paper's trajectory (DESIGN §4, docs/conventions.md).
+reaches the paper's trajectory (docs/conventions.md).
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._types import Array
+from .checks import check_finite
 from .errors import DesignError
 from .rotations import matrix_from_euler, rotation_z_to
 
@@ -51,7 +52,7 @@ __all__ = [
 ]
 
 #: Gravitational acceleration used by the default design [m/s^2] (the value the
-#: static-force checks of DESIGN §3 assume).
+#: static-force checks of docs/conventions.md assume).
 STANDARD_GRAVITY = 9.81
 
 #: The paper's home pose [x, y, z, roll, pitch, yaw] in [m] and [rad].
@@ -70,16 +71,6 @@ def _frozen_array(value: ArrayLike, name: str, shape: tuple[int, ...]) -> Array:
         raise DesignError(f"{name} must be finite, got {arr.tolist()}")
     arr.setflags(write=False)
     return arr
-
-
-def _finite_scalar(value: Any, name: str, unit: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as exc:
-        raise DesignError(f"{name} must be a number [{unit}], got {value!r}") from exc
-    if not math.isfinite(x):
-        raise DesignError(f"{name} must be finite [{unit}], got {x}")
-    return x
 
 
 def _fields_equal(a: Any, b: Any) -> bool:
@@ -118,7 +109,7 @@ class RigidBody:
     inertia: Array = field(default_factory=lambda: np.eye(3) * 1e-6)
 
     def __post_init__(self) -> None:
-        mass = _finite_scalar(self.mass, "mass", "kg")
+        mass = check_finite(self.mass, "mass", "kg", error=DesignError)
         if mass <= 0.0:
             raise DesignError(f"mass must be > 0 kg, got {mass} kg (use 1e-9 for 'massless')")
         object.__setattr__(self, "mass", mass)
@@ -171,7 +162,7 @@ class Friction:
     def __post_init__(self) -> None:
         for name, unit in (("prismatic", "N s/m"), ("base_joint", "N m s/rad"),
                            ("platform_joint", "N m s/rad")):
-            value = _finite_scalar(getattr(self, name), f"friction.{name}", unit)
+            value = check_finite(getattr(self, name), f"friction.{name}", unit, error=DesignError)
             if value < 0.0:
                 raise DesignError(f"friction.{name} must be >= 0 {unit}, got {value}")
             object.__setattr__(self, name, value)
@@ -187,7 +178,7 @@ class ActuatorLimits:
     Attributes
     ----------
     force:
-        Maximum |force| [N], > 0 (DESIGN §4 default: 300 N).
+        Maximum |force| [N], > 0 (docs/conventions.md default: 300 N).
     speed:
         Maximum |leg rate| [m/s], > 0 (default 0.5 m/s).
     """
@@ -197,7 +188,7 @@ class ActuatorLimits:
 
     def __post_init__(self) -> None:
         for name, unit in (("force", "N"), ("speed", "m/s")):
-            value = _finite_scalar(getattr(self, name), f"actuator.{name}", unit)
+            value = check_finite(getattr(self, name), f"actuator.{name}", unit, error=DesignError)
             if value <= 0.0:
                 raise DesignError(f"actuator.{name} must be > 0 {unit}, got {value}")
             object.__setattr__(self, name, value)
@@ -225,7 +216,8 @@ class JointLimits:
 
     def __post_init__(self) -> None:
         for name in ("base_cone", "platform_cone"):
-            value = _finite_scalar(getattr(self, name), f"joint_limits.{name}", "rad")
+            value = check_finite(getattr(self, name), f"joint_limits.{name}", "rad",
+                                 error=DesignError)
             if not 0.0 < value <= math.pi / 2:
                 raise DesignError(
                     f"joint_limits.{name} must be in (0, pi/2] rad, got {value} rad "
@@ -355,7 +347,7 @@ class PlatformDesign:
                     f"{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}"
                 )
 
-        dia = _finite_scalar(self.leg_diameter, "leg_diameter", "m")
+        dia = check_finite(self.leg_diameter, "leg_diameter", "m", error=DesignError)
         if dia < 0.0:
             raise DesignError(f"leg_diameter must be >= 0 m, got {dia}")
         object.__setattr__(self, "leg_diameter", dia)
@@ -437,7 +429,7 @@ class PlatformDesign:
         return "\n".join(lines)
 
 
-# Joint layout that reaches the paper's trajectory (DESIGN §4): angles in degrees.
+# Joint layout that reaches the paper's trajectory (docs/conventions.md): angles in degrees.
 _PAPER_BASE_ANGLES_DEG = (-12.5, 12.5, 107.5, 132.5, 227.5, 252.5)
 _PAPER_PLATFORM_ANGLES_DEG = (-47.5, 47.5, 72.5, 167.5, 192.5, 287.5)
 _PAPER_BASE_RADIUS = 0.15
@@ -461,7 +453,7 @@ def paper_design() -> PlatformDesign:
         base_joints=_circle_points(_PAPER_BASE_RADIUS, _PAPER_BASE_ANGLES_DEG,
                                    _PAPER_BASE_JOINT_Z),
         platform_joints=_circle_points(_PAPER_PLATFORM_RADIUS, _PAPER_PLATFORM_ANGLES_DEG, 0.0),
-        name="paper (Table I, DESIGN §4 layout)",
+        name="paper (Table I, default joint layout)",
     )
 
 

@@ -9,7 +9,7 @@ The model (derived term by term in docs/derivations.md, Part A):
   angles (first about the leg frame's x, then about the rotated y);
 * the leg's angular velocity is ``ω_leg = α̇ a₁ + β̇ a₂`` (``a₁ = F_i e_x``,
   ``a₂ = F_i Rx(α) e_y``) — it includes the spin ``α̇ sin β`` about the leg
-  axis that the universal joint imposes (DESIGN §7);
+  axis that the universal joint imposes (docs/plants.md);
 * the platform: mass, COM (possibly away from the platform origin) and
   inertia; gravity ``design.gravity``; an external wrench ``W = [f; m]`` (base
   frame, moment about the platform origin);
@@ -18,7 +18,7 @@ The model (derived term by term in docs/derivations.md, Part A):
   ``∓Cs (ω_leg − ω_p)`` as equal and opposite torques on the upper part and
   the platform.
 
-Conventions (DESIGN §2–3): pose ``[x, y, z, roll, pitch, yaw]`` [m, rad];
+Conventions (docs/conventions.md): pose ``[x, y, z, roll, pitch, yaw]`` [m, rad];
 twist ``[v; ω]`` of the platform origin in the base frame [m/s, rad/s];
 ``twist_dot = [v̇; ω̇]`` [m/s², rad/s²]; forces [N], positive extends.
 
@@ -29,7 +29,7 @@ Task-space form (the paper's eq. 6 with its transpose restored)::
 ``M`` [kg, kg m, kg m²] is symmetric positive definite; ``η`` [N, N m] holds
 gravity, the velocity (Coriolis, centripetal, gyroscopic) terms and friction.
 
-All per-sample work runs in numba kernels (DESIGN §9), one implementation each;
+All per-sample work runs in numba kernels (docs/performance.md), one implementation each;
 the public functions validate their inputs (shape, finiteness) and broadcast
 over leading batch dimensions.
 """
@@ -44,9 +44,10 @@ from numpy.typing import ArrayLike
 
 from ._jit import kernel
 from ._types import Array
+from .checks import as_batch, check_six, raise_non_finite
 from .design import PlatformDesign
 from .errors import InputError, SingularityError
-from .kinematics import _as_batch, _body_accel, _check_six, _raise_non_finite, _rotation, _solve6
+from .kernels import body_accel_into, rotation_into, solve6
 
 __all__ = [
     "inverse_dynamics",
@@ -64,6 +65,8 @@ __all__ = [
     "TaskSpaceDynamics",
     "DynamicsParameters",
     "dynamics_parameters",
+    "forward_one_kernel",
+    "scratch_arrays",
 ]
 
 #: |cos β| of a universal joint below this is its singularity (the leg lies
@@ -161,7 +164,7 @@ def _leg_motion(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: Array, w:
     for k in range(3):
         nd[k] = (u[k] - ld * n[k]) / length
     # tip acceleration v̇ + ω̇ × r + ω × (ω × r)
-    _body_accel(w, wd, r, a, acc)
+    body_accel_into(w, wd, r, a, acc)
     uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
     ldd = n[0] * acc[0] + n[1] * acc[1] + n[2] * acc[2] + (uu - ld * ld) / length
     # n̈ from L̈ = l̈ n + 2 l̇ ṅ + l n̈
@@ -310,10 +313,10 @@ def _task_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b:
         Jinv[i, 5] = r[0] * n[1] - r[1] * n[0]
         # lower part: COM at ρ_d = Rl c_d from the (fixed) base joint
         _rotate(Rl, coms[0], rho_d)
-        _body_accel(wl, wld, rho_d, zero3, acc_d)
+        body_accel_into(wl, wld, rho_d, zero3, acc_d)
         # upper part: COM at l n + Rl c_u; its origin moves with the tip
         _rotate(Rl, coms[1], rho_cu)
-        _body_accel(wl, wld, rho_cu, acc, acc_u)
+        body_accel_into(wl, wld, rho_cu, acc, acc_u)
         # whole-leg moment about the base joint: Σ ρ × m (a − g) + I ω̇ + ω × I ω
         for k in range(3):
             tmp[k] = md * (acc_d[k] - grav[k])
@@ -364,7 +367,7 @@ def _task_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b:
         out[5] += r[0] * ph1 - r[1] * ph0 + ts2
     # platform: m_p (a_c − g) and ρ_p × m_p (a_c − g) + I_p ω̇ + ω × I_p ω about the origin
     _rotate(R, coms[2], rho_d)
-    _body_accel(w, wd, rho_d, a, acc_d)
+    body_accel_into(w, wd, rho_d, a, acc_d)
     for k in range(3):
         tmp[k] = mp * (acc_d[k] - grav[k])
         out[k] += tmp[k]
@@ -377,8 +380,9 @@ def _task_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b:
 
 
 @kernel
-def _scratch() -> tuple[Array, Array, Array, Array]:
-    """Work arrays for :func:`_task_wrench` and :func:`_task_space_one`."""
+def scratch_arrays() -> tuple[Array, Array, Array, Array]:
+    """Work arrays for :func:`_task_wrench` and :func:`_task_space_one` (also what
+    :func:`forward_one_kernel` needs), allocated by the calling kernel."""
     return np.zeros((20, 3)), np.zeros((1, 4)), np.zeros((2, 3, 3)), np.zeros((4, 6))
 
 
@@ -406,11 +410,19 @@ def _task_space_one(x: Array, R: Array, twist: Array, b: Array, p: Array, F: Arr
 
 
 @kernel
-def _forward_one(x: Array, R: Array, twist: Array, forces: Array, wrench: Array, b: Array,
-                 p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
-                 grav: Array, fric: Array, out: Array, M: Array, Jinv: Array, ws: Array,
-                 ws4: Array, ws33: Array, ws6: Array) -> bool:
-    """twist_dot = M⁻¹ ((J⁻¹)ᵀ F + W − η) at one state (M, Jinv: 6×6 work arrays)."""
+def forward_one_kernel(x: Array, R: Array, twist: Array, forces: Array, wrench: Array,
+                       b: Array, p: Array, F: Array, masses: Array, coms: Array,
+                       inertias: Array, grav: Array, fric: Array, out: Array, M: Array,
+                       Jinv: Array, ws: Array, ws4: Array, ws33: Array, ws6: Array) -> bool:
+    """twist_dot = M⁻¹ ((J⁻¹)ᵀ F + W − η) [m/s², rad/s²] into ``out`` at one state.
+
+    The compiled forward dynamics of one sample, for kernels that integrate
+    the model (:class:`~stewart.plants.model.ModelPlant`): ``x`` [m], ``R``,
+    ``twist`` [m/s, rad/s], leg ``forces`` [N], platform ``wrench`` [N, N m],
+    the design arrays of :func:`dynamics_parameters` (``b`` … ``fric``), ``M``
+    and ``Jinv`` 6×6 work arrays and ``ws`` … ``ws6`` from
+    :func:`scratch_arrays`.  Returns False at a singular state.
+    """
     eta = ws6[3]
     rhs = ws6[1]  # free again once M is built
     if not _task_space_one(x, R, twist, b, p, F, masses, coms, inertias, grav, fric, M, eta,
@@ -421,7 +433,7 @@ def _forward_one(x: Array, R: Array, twist: Array, forces: Array, wrench: Array,
         for i in range(6):
             s += Jinv[i, j] * forces[i]
         rhs[j] = s
-    return _solve6(M, rhs, out)
+    return solve6(M, rhs, out)
 
 
 #: Modes of :func:`_batch_kernel`.
@@ -446,7 +458,7 @@ def _batch_kernel(mode: int, pos: Array, Rs: Array, tw: Array, X: Array, wr: Arr
     M = np.empty((6, 6))
     rhs = np.empty(6)
     sol = np.empty(6)
-    ws, ws4, ws33, ws6 = _scratch()
+    ws, ws4, ws33, ws6 = scratch_arrays()
     for k in range(pos.shape[0]):
         if mode == _INVERSE:
             if not _task_wrench(pos[k], Rs[k], tw[k, :3], tw[k, 3:], X[k, :3], X[k, 3:], b,
@@ -457,7 +469,7 @@ def _batch_kernel(mode: int, pos: Array, Rs: Array, tw: Array, X: Array, wr: Arr
                 rhs[i] -= wr[k, i]
                 for j in range(6):
                     JT[i, j] = Jinv[j, i]
-            if not _solve6(JT, rhs, sol):
+            if not solve6(JT, rhs, sol):
                 return k
             for i in range(6):
                 out[k, i] = sol[i]
@@ -466,7 +478,7 @@ def _batch_kernel(mode: int, pos: Array, Rs: Array, tw: Array, X: Array, wr: Arr
                                    fric, Ms[k], out[k], Jinvs[k], ws, ws4, ws33, ws6):
                 return k
         else:
-            if not _forward_one(pos[k], Rs[k], tw[k], X[k], wr[k], b, p, F, masses, coms,
+            if not forward_one_kernel(pos[k], Rs[k], tw[k], X[k], wr[k], b, p, F, masses, coms,
                                 inertias, grav, fric, out[k], M, Jinv, ws, ws4, ws33, ws6):
                 return k
     return -1
@@ -580,7 +592,7 @@ def _leg_motion_kernel(pos: Array, Rs: Array, tw: Array, twd: Array, b: Array, p
 @kernel
 def _rotations_kernel(poses: Array, out: Array) -> None:
     for k in range(poses.shape[0]):
-        _rotation(poses[k, 3], poses[k, 4], poses[k, 5], out[k])
+        rotation_into(poses[k, 3], poses[k, 4], poses[k, 5], out[k])
 
 
 # ====================================================================== validation
@@ -593,7 +605,7 @@ def _broadcast_states(design: PlatformDesign, named: list[tuple[str, ArrayLike |
               for _, val, _ in named]
     for (name, _, unit), arr in zip(named, arrays, strict=True):
         if arr is not None:
-            _check_six(arr, name, unit)
+            check_six(arr, name, unit)
     shapes = [arr.shape for arr in arrays if arr is not None]
     try:
         shape = np.broadcast_shapes(*shapes)
@@ -607,9 +619,9 @@ def _broadcast_states(design: PlatformDesign, named: list[tuple[str, ArrayLike |
         if arr is None:
             flats.append(np.zeros((int(np.prod(batch, dtype=np.int64)), 6)))
             continue
-        flat, batch = _as_batch(np.broadcast_to(arr, shape), name, unit)
+        flat, batch = as_batch(np.broadcast_to(arr, shape), name, unit)
         if not np.all(np.isfinite(flat)):
-            _raise_non_finite(flat, name, unit)
+            raise_non_finite(flat, name, unit)
         # numba types read-only arrays separately: always hand the kernels
         # writable ones so each kernel compiles once
         flats.append(flat if flat.flags.writeable else flat.copy())

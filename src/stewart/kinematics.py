@@ -12,7 +12,7 @@ Conventions (docs/conventions.md):
   to the leg rates: ``l̇ = J⁻¹ [v; ω]``.  By virtual work the leg forces give
   the platform wrench ``W = (J⁻¹)ᵀ F`` (the paper's eq. 6 drops the transpose).
 
-The per-pose kernels are compiled with numba (DESIGN §9): numpy's per-call
+The per-pose kernels are compiled with numba (docs/performance.md): numpy's per-call
 overhead alone is ≈ 30 µs for one small IK, the single-pose targets are a few
 µs.  There is one implementation per kernel; the public functions validate
 their inputs (shape, finiteness) and call it for any batch size.
@@ -28,8 +28,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._jit import kernel
 from ._types import Array
+from .checks import as_batch, raise_non_finite
 from .design import PlatformDesign
 from .errors import ConvergenceError, InputError
+from .kernels import (
+    all_finite,
+    body_accel_into,
+    jacobian_rows_into,
+    legs_into,
+    rotation_into,
+    solve6,
+)
 
 __all__ = [
     "inverse_kinematics",
@@ -45,95 +54,15 @@ __all__ = [
 ]
 
 
-
 # ------------------------------------------------------------------ helpers
-
-def _check_six(arr: Array, name: str, unit: str) -> None:
-    """Raise :class:`InputError` unless ``arr`` has shape (..., 6)."""
-    if arr.ndim == 0 or arr.shape[-1] != 6:
-        raise InputError(f"{name} must have shape (..., 6) {unit}, got shape {arr.shape}")
-
-
-def _as_batch(value: ArrayLike, name: str, unit: str) -> tuple[Array, tuple[int, ...]]:
-    """Coerce to contiguous float64 (N, 6) plus the batch shape (no copy if possible)."""
-    arr = np.asarray(value, dtype=np.float64)
-    _check_six(arr, name, unit)
-    batch = arr.shape[:-1]
-    flat = np.ascontiguousarray(arr.reshape(-1, 6))
-    return flat, batch
-
-
-def _raise_non_finite(flat: Array, name: str, unit: str) -> None:
-    bad = np.argwhere(~np.isfinite(flat))
-    k, j = (int(v) for v in bad[0])
-    raise InputError(
-        f"{name} must be finite: sample {k}, component {j} is {flat[k, j]} {unit} "
-        f"({len(bad)} non-finite value(s) in all)"
-    )
 
 
 def as_pose_array(pose: ArrayLike, name: str = "pose") -> Array:
     """Validate a pose (or batch): float64, shape (..., 6), finite. Returns the array."""
-    flat, batch = _as_batch(pose, name, "[m, m, m, rad, rad, rad]")
-    if not _all_finite(flat):
-        _raise_non_finite(flat, name, "")
+    flat, batch = as_batch(pose, name, "[m, m, m, rad, rad, rad]")
+    if not all_finite(flat):
+        raise_non_finite(flat, name, "")
     return flat.reshape(batch + (6,))
-
-
-@kernel
-def _all_finite(a: Array) -> bool:
-    for v in a.flat:
-        if not math.isfinite(v):
-            return False
-    return True
-
-
-@kernel
-def _rotation(roll: float, pitch: float, yaw: float, R: Array) -> None:
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    R[0, 0] = cy * cp
-    R[0, 1] = -sy * cr + cy * sp * sr
-    R[0, 2] = sy * sr + cy * sp * cr
-    R[1, 0] = sy * cp
-    R[1, 1] = cy * cr + sy * sp * sr
-    R[1, 2] = -cy * sr + sy * sp * cr
-    R[2, 0] = -sp
-    R[2, 1] = cp * sr
-    R[2, 2] = cp * cr
-
-
-@kernel
-def _legs(pose: Array, b: Array, p: Array, R: Array, r: Array, n: Array,
-          lengths: Array) -> None:
-    """For one pose: R, r_i = R p_i, n_i and l_i (outputs written in place)."""
-    _rotation(pose[3], pose[4], pose[5], R)
-    for i in range(6):
-        sq = 0.0
-        for a in range(3):
-            ra = R[a, 0] * p[i, 0] + R[a, 1] * p[i, 1] + R[a, 2] * p[i, 2]
-            r[i, a] = ra
-            la = pose[a] + ra - b[i, a]
-            n[i, a] = la
-            sq += la * la
-        length = math.sqrt(sq)
-        lengths[i] = length
-        for a in range(3):
-            n[i, a] /= length
-
-
-@kernel
-def _body_accel(w: Array, wd: Array, rho: Array, base: Array, out: Array) -> None:
-    """out = base + ω̇ × ρ + ω × (ω × ρ): the acceleration [m/s²] of a point at
-    ρ [m] from a reference point accelerating at ``base`` [m/s²] on a body
-    turning at ω [rad/s] with ω̇ [rad/s²] (all in the base frame)."""
-    c0 = w[1] * rho[2] - w[2] * rho[1]
-    c1 = w[2] * rho[0] - w[0] * rho[2]
-    c2 = w[0] * rho[1] - w[1] * rho[0]
-    out[0] = base[0] + wd[1] * rho[2] - wd[2] * rho[1] + w[1] * c2 - w[2] * c1
-    out[1] = base[1] + wd[2] * rho[0] - wd[0] * rho[2] + w[2] * c0 - w[0] * c2
-    out[2] = base[2] + wd[0] * rho[1] - wd[1] * rho[0] + w[0] * c1 - w[1] * c0
 
 
 @kernel
@@ -145,7 +74,7 @@ def _ik_kernel(poses: Array, b: Array, p: Array, out: Array) -> bool:
         for j in range(6):
             if not math.isfinite(pose[j]):
                 finite = False
-        _rotation(pose[3], pose[4], pose[5], R)
+        rotation_into(pose[3], pose[4], pose[5], R)
         for i in range(6):
             sq = 0.0
             for a in range(3):
@@ -154,17 +83,6 @@ def _ik_kernel(poses: Array, b: Array, p: Array, out: Array) -> bool:
                 sq += la * la
             out[k, i] = math.sqrt(sq)
     return finite
-
-
-@kernel
-def _jacobian_rows(r: Array, n: Array, J: Array) -> None:
-    for i in range(6):
-        J[i, 0] = n[i, 0]
-        J[i, 1] = n[i, 1]
-        J[i, 2] = n[i, 2]
-        J[i, 3] = r[i, 1] * n[i, 2] - r[i, 2] * n[i, 1]
-        J[i, 4] = r[i, 2] * n[i, 0] - r[i, 0] * n[i, 2]
-        J[i, 5] = r[i, 0] * n[i, 1] - r[i, 1] * n[i, 0]
 
 
 @kernel
@@ -178,8 +96,8 @@ def _jinv_kernel(poses: Array, b: Array, p: Array, out: Array) -> bool:
         for j in range(6):
             if not math.isfinite(poses[k, j]):
                 finite = False
-        _legs(poses[k], b, p, R, r, n, lengths)
-        _jacobian_rows(r, n, out[k])
+        legs_into(poses[k], b, p, R, r, n, lengths)
+        jacobian_rows_into(r, n, out[k])
     return finite
 
 
@@ -197,7 +115,7 @@ def _rates_kernel(poses: Array, twists: Array, twist_dots: Array, b: Array, p: A
             if not (math.isfinite(poses[k, j]) and math.isfinite(twists[k, j])
                     and math.isfinite(twist_dots[k, j])):
                 finite = False
-        _legs(poses[k], b, p, R, r, n, lengths)
+        legs_into(poses[k], b, p, R, r, n, lengths)
         v = twists[k, :3]
         w = twists[k, 3:]
         for i in range(6):
@@ -209,7 +127,7 @@ def _rates_kernel(poses: Array, twists: Array, twist_dots: Array, b: Array, p: A
             rates[k, i] = ld
             if want_acc:
                 # joint acceleration: a + α × r + ω × (ω × r)
-                _body_accel(w, twist_dots[k, 3:], r[i], twist_dots[k, :3], acc)
+                body_accel_into(w, twist_dots[k, 3:], r[i], twist_dots[k, :3], acc)
                 sq = ux * ux + uy * uy + uz * uz
                 accs[k, i] = (n[i, 0] * acc[0] + n[i, 1] * acc[1] + n[i, 2] * acc[2]
                               + (sq - ld * ld) / lengths[i])
@@ -230,7 +148,7 @@ def _leg_reference_kernel(pose: Array, twist: Array, twist_dot: Array, b: Array,
     r = np.empty((6, 3))
     n = np.empty((6, 3))
     acc = np.empty(3)
-    _legs(pose, b, p, R, r, n, out[0])
+    legs_into(pose, b, p, R, r, n, out[0])
     v = twist[:3]
     w = twist[3:]
     for i in range(6):
@@ -239,7 +157,7 @@ def _leg_reference_kernel(pose: Array, twist: Array, twist_dot: Array, b: Array,
         uz = v[2] + w[0] * r[i, 1] - w[1] * r[i, 0]
         ld = n[i, 0] * ux + n[i, 1] * uy + n[i, 2] * uz
         out[1, i] = ld
-        _body_accel(w, twist_dot[3:], r[i], twist_dot[:3], acc)
+        body_accel_into(w, twist_dot[3:], r[i], twist_dot[:3], acc)
         sq = ux * ux + uy * uy + uz * uz
         out[2, i] = (n[i, 0] * acc[0] + n[i, 1] * acc[1] + n[i, 2] * acc[2]
                      + (sq - ld * ld) / out[0, i])
@@ -263,10 +181,10 @@ def inverse_kinematics(design: PlatformDesign, pose: ArrayLike) -> Array:
     lengths ``l_i = ‖x + R p_i − b_i‖`` [m], shape (..., 6).  No limit is
     checked here: use :func:`stewart.workspace.check_pose` for that.
     """
-    flat, batch = _as_batch(pose, "pose", "[m, rad]")
+    flat, batch = as_batch(pose, "pose", "[m, rad]")
     out = np.empty_like(flat)
     if not _ik_kernel(flat, design.base_joints, design.platform_joints, out):
-        _raise_non_finite(flat, "pose", "")
+        raise_non_finite(flat, "pose", "")
     return out.reshape(batch + (6,))
 
 
@@ -276,10 +194,10 @@ def inverse_jacobian(design: PlatformDesign, pose: ArrayLike) -> Array:
     Row i is ``[n_iᵀ, (R p_i × n_i)ᵀ]``; ``l̇ = J⁻¹ @ [v; ω]`` with ``v`` the
     platform origin's velocity [m/s] and ``ω`` [rad/s], both in the base frame.
     """
-    flat, batch = _as_batch(pose, "pose", "[m, rad]")
+    flat, batch = as_batch(pose, "pose", "[m, rad]")
     out = np.empty((flat.shape[0], 6, 6))
     if not _jinv_kernel(flat, design.base_joints, design.platform_joints, out):
-        _raise_non_finite(flat, "pose", "")
+        raise_non_finite(flat, "pose", "")
     return out.reshape(batch + (6, 6))
 
 
@@ -295,16 +213,16 @@ def _rates(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike,
             f"pose {pose_a.shape}, twist {twist_a.shape} and twist_dot {dot_a.shape} "
             "do not broadcast"
         ) from exc
-    P, batch = _as_batch(np.broadcast_to(pose_a, shape), "pose", "[m, rad]")
-    T, _ = _as_batch(np.broadcast_to(twist_a, shape), "twist", "[m/s, rad/s]")
-    D, _ = _as_batch(np.broadcast_to(dot_a, shape), "twist_dot", "[m/s^2, rad/s^2]")
+    P, batch = as_batch(np.broadcast_to(pose_a, shape), "pose", "[m, rad]")
+    T, _ = as_batch(np.broadcast_to(twist_a, shape), "twist", "[m/s, rad/s]")
+    D, _ = as_batch(np.broadcast_to(dot_a, shape), "twist_dot", "[m/s^2, rad/s^2]")
     rates = np.empty_like(P)
     accs = np.empty_like(P)
     if not _rates_kernel(P, T, D, design.base_joints, design.platform_joints,
                          twist_dot is not None, rates, accs):
         for arr, name in ((P, "pose"), (T, "twist"), (D, "twist_dot")):
             if not np.all(np.isfinite(arr)):
-                _raise_non_finite(arr, name, "")
+                raise_non_finite(arr, name, "")
     return rates, accs, batch
 
 
@@ -342,7 +260,7 @@ def leg_reference(design: PlatformDesign, pose: Array, twist: Array,
                                  design.platform_joints, out):
         for arr, name in ((pose, "pose"), (twist, "twist"), (twist_dot, "twist_dot")):
             if not np.all(np.isfinite(arr)):
-                _raise_non_finite(np.asarray(arr).reshape(1, 6), name, "")
+                raise_non_finite(np.asarray(arr).reshape(1, 6), name, "")
     return out[0], out[1], out[2]
 
 
@@ -426,51 +344,9 @@ class FKResult:
 
 
 @kernel
-def _solve6(A: Array, rhs: Array, x: Array) -> bool:
-    """Gaussian elimination with partial pivoting on a 6×6 copy; False if singular."""
-    M = A.copy()
-    y = rhs.copy()
-    scale = 0.0
-    for i in range(6):
-        for j in range(6):
-            scale = max(scale, abs(M[i, j]))
-    if scale == 0.0:
-        return False
-    for c in range(6):
-        piv = c
-        best = abs(M[c, c])
-        for rr in range(c + 1, 6):
-            if abs(M[rr, c]) > best:
-                best = abs(M[rr, c])
-                piv = rr
-        if best <= 1e-13 * scale:
-            return False
-        if piv != c:
-            for j in range(6):
-                t = M[c, j]
-                M[c, j] = M[piv, j]
-                M[piv, j] = t
-            t = y[c]
-            y[c] = y[piv]
-            y[piv] = t
-        for rr in range(c + 1, 6):
-            f = M[rr, c] / M[c, c]
-            if f != 0.0:
-                for j in range(c, 6):
-                    M[rr, j] -= f * M[c, j]
-                y[rr] -= f * y[c]
-    for c in range(5, -1, -1):
-        s = y[c]
-        for j in range(c + 1, 6):
-            s -= M[c, j] * x[j]
-        x[c] = s / M[c, c]
-    return True
-
-
-@kernel
 def _fk_residual(pose: Array, b: Array, p: Array, target: Array, R: Array, r: Array,
                  n: Array, lengths: Array, f: Array) -> float:
-    _legs(pose, b, p, R, r, n, lengths)
+    legs_into(pose, b, p, R, r, n, lengths)
     worst = 0.0
     for i in range(6):
         f[i] = lengths[i] - target[i]
@@ -527,7 +403,7 @@ def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
             it += 1
             # Jacobian of l(pose) w.r.t. [x, y, z, roll, pitch, yaw]:
             # d l / d euler = (R p_i × n_i)ᵀ E(euler), E the Euler-rate matrix.
-            _jacobian_rows(r, n, A)
+            jacobian_rows_into(r, n, A)
             cp, sp = math.cos(x[4]), math.sin(x[4])
             cy, sy = math.cos(x[5]), math.sin(x[5])
             for i in range(6):
@@ -537,7 +413,7 @@ def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
                 A[i, 5] = w2
             for i in range(6):
                 f[i] = -f[i]
-            if not _solve6(A, f, step):
+            if not solve6(A, f, step):
                 st = 2
                 break
             # Safeguard 1: cap the step so one iteration cannot jump to another
@@ -571,8 +447,8 @@ def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
         status[k] = st
         dist[k] = math.sqrt((x[0] - g[0]) ** 2 + (x[1] - g[1]) ** 2 + (x[2] - g[2]) ** 2)
         # rotation angle of Rgᵀ R: atan2(|skew part|, (trace − 1) / 2), accurate near 0
-        _rotation(g[3], g[4], g[5], Rg)
-        _rotation(x[3], x[4], x[5], R)
+        rotation_into(g[3], g[4], g[5], Rg)
+        rotation_into(x[3], x[4], x[5], R)
         tr = 0.0
         for i in range(3):
             for m in range(3):
@@ -614,10 +490,10 @@ def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
     ``distance_from_guess`` [m], ``rotation_from_guess`` [rad], ``status``.
     A non-converged sample keeps its last iterate and says so.
     """
-    targets, batch = _as_batch(lengths, "lengths", "[m]")
+    targets, batch = as_batch(lengths, "lengths", "[m]")
     bad = _lengths_status(targets)
     if bad == 1:
-        _raise_non_finite(targets, "lengths", "m")
+        raise_non_finite(targets, "lengths", "m")
     if bad == 2:
         k, i = (int(v) for v in np.argwhere(targets <= 0.0)[0])
         raise InputError(f"leg {i} length {targets[k, i]} m (sample {k}) must be > 0")
@@ -636,8 +512,8 @@ def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
             raise InputError(f"guess of shape {g.shape} does not broadcast to the lengths' "
                              f"batch {batch + (6,)}") from exc
         guesses = np.ascontiguousarray(g_full.reshape(-1, 6))
-    if not _all_finite(guesses):
-        _raise_non_finite(guesses, "guess", "")
+    if not all_finite(guesses):
+        raise_non_finite(guesses, "guess", "")
     n = targets.shape[0]
     poses = np.empty((n, 6))
     iters = np.empty(n, dtype=np.int64)

@@ -1,7 +1,7 @@
 """Pose validity and the workspace of states and forces.
 
 One check serves everything that asks "may the platform be here?": the
-workspace maps below, the CLI, and the safety supervisor (DESIGN §10).
+workspace maps below, the CLI, and the safety supervisor (docs/safety.md).
 
 * :class:`WorkspaceLimits` — the limits a pose is checked against.  They are
   *layered*: a design's limits (stroke, joint cones, leg diameter) are the
@@ -18,7 +18,7 @@ workspace maps below, the CLI, and the safety supervisor (DESIGN §10).
   and :func:`force_envelope` (per-leg force range along a trajectory; statics
   by default, any ``forces_fn`` — e.g. the full inverse dynamics — on request).
 * :func:`static_leg_forces` — the statics ``(J⁻¹)ᵀ F = W`` (paper eq. 7 with
-  the transpose its eq. 6 drops, DESIGN §3), optionally with the legs' weight.
+  the transpose its eq. 6 drops, docs/conventions.md), optionally with the legs' weight.
 
 The constraints, in the order in which the *first* violated one is reported:
 
@@ -62,9 +62,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._jit import kernel
 from ._types import Array
+from .checks import as_batch, check_finite
 from .design import PlatformDesign
 from .errors import InputError, UnreachablePoseError
-from .kinematics import _as_batch, _jacobian_rows, _legs, _solve6, as_pose_array
+from .kernels import jacobian_rows_into, legs_into, solve6
+from .kinematics import as_pose_array
 from .rotations import matrix_from_euler
 
 __all__ = [
@@ -130,17 +132,6 @@ _AXES = ("x", "y", "z")
 
 # ====================================================================== limits
 
-def _finite(value: Any, name: str, unit: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"WorkspaceLimits.{name} must be a number [{unit}], got {value!r}") \
-            from exc
-    if not math.isfinite(x):
-        raise InputError(f"WorkspaceLimits.{name} must be finite [{unit}], got {x}")
-    return x
-
-
 @dataclass(frozen=True, kw_only=True)
 class WorkspaceLimits:
     """Limits a pose is checked against (SI units).
@@ -198,15 +189,16 @@ class WorkspaceLimits:
             )
         object.__setattr__(self, "stroke", (lo, hi))
         for name in ("base_cone", "platform_cone"):
-            v = _finite(getattr(self, name), name, "rad")
+            v = check_finite(getattr(self, name), f"WorkspaceLimits.{name}", "rad")
             if not 0.0 < v <= math.pi / 2:
                 raise InputError(f"WorkspaceLimits.{name} must be in (0, pi/2] rad, got {v} rad")
             object.__setattr__(self, name, v)
-        c = _finite(self.min_clearance, "min_clearance", "m")
+        c = check_finite(self.min_clearance, "WorkspaceLimits.min_clearance", "m")
         if c < 0.0:
             raise InputError(f"WorkspaceLimits.min_clearance must be >= 0 m, got {c} m")
         object.__setattr__(self, "min_clearance", c)
-        q = _finite(self.singularity_threshold, "singularity_threshold", "1")
+        q = check_finite(self.singularity_threshold, "WorkspaceLimits.singularity_threshold",
+                         "1")
         if not SINGULARITY_FLOOR <= q < 1.0:
             raise InputError(
                 f"WorkspaceLimits.singularity_threshold must be in [{SINGULARITY_FLOOR}, 1), "
@@ -234,7 +226,7 @@ class WorkspaceLimits:
             box_params = [v for pair in box for v in pair]
         tilt = np.inf
         if self.max_tilt is not None:
-            tilt = _finite(self.max_tilt, "max_tilt", "rad")
+            tilt = check_finite(self.max_tilt, "WorkspaceLimits.max_tilt", "rad")
             if not 0.0 < tilt <= math.pi:
                 raise InputError(f"WorkspaceLimits.max_tilt must be in (0, pi] rad, got {tilt}")
             object.__setattr__(self, "max_tilt", tilt)
@@ -477,7 +469,7 @@ def _check_kernel(poses: Array, b: Array, p: Array, hb: Array, hp: Array, params
             codes[k] = 1
             n_bad += 1
             continue
-        _legs(pose, b, p, R, r, n, lengths)
+        legs_into(pose, b, p, R, r, n, lengths)
         # Minima over legs keep a NaN once seen (`v < m or v != v`), so a
         # degenerate leg can never hide behind a finite margin.
         # stroke (min and max) ------------------------------------------------
@@ -524,7 +516,7 @@ def _check_kernel(poses: Array, b: Array, p: Array, hb: Array, hp: Array, params
         margins[k, 4], legs[k, 4] = cm - params[4], ci
         pair[k] = cj
         # singularity: scaled J⁻¹ ------------------------------------------------
-        _jacobian_rows(r, n, A)
+        jacobian_rows_into(r, n, A)
         for i in range(6):
             for a in range(3, 6):
                 A[i, a] /= char_len
@@ -739,7 +731,7 @@ def check_pose(design: PlatformDesign, pose: ArrayLike,
     :meth:`PoseCheck.reason`.
     """
     lim = _limits_for(design, limits)
-    flat, batch = _as_batch(pose, "pose", "[m, rad]")
+    flat, batch = as_batch(pose, "pose", "[m, rad]")
     n = flat.shape[0]
     margins = np.empty((n, _N_MARGINS))
     legs = np.empty((n, _N_MARGINS), dtype=np.int64)
@@ -823,7 +815,7 @@ def bisect_to_valid(design: PlatformDesign, start: ArrayLike, target: ArrayLike,
     :func:`characteristic_length`), so an invalid stretch longer than that is
     never jumped over; the first invalid sample is then bracketed by bisection
     down to ``tol`` [m].  The result is checked valid before it is returned
-    (DESIGN §10: the replacement reference is itself checked).
+    (docs/safety.md: the replacement reference is itself checked).
 
     Parameters
     ----------
@@ -1044,7 +1036,7 @@ def _statics_kernel(poses: Array, b: Array, p: Array, frames: Array, g: Array,
     m = load[0]
     for k in range(poses.shape[0]):
         pose = poses[k]
-        _legs(pose, b, p, R, r, n, lengths)
+        legs_into(pose, b, p, R, r, n, lengths)
         # Applied load on the platform: weight of platform + payload at their
         # COM, plus the external wrench.  The legs must supply its negative.
         cx = R[0, 0] * load[1] + R[0, 1] * load[2] + R[0, 2] * load[3]
@@ -1061,7 +1053,7 @@ def _statics_kernel(poses: Array, b: Array, p: Array, frames: Array, g: Array,
             for i in range(6):
                 # Leg orientation through the universal joint: hinge α about the
                 # home leg frame's x, then β about the new y, so that
-                # z_leg = F_i Rx(α) Ry(β) e_z = n_i (DESIGN §4, §7).
+                # z_leg = F_i Rx(α) Ry(β) e_z = n_i (docs/conventions.md, §7).
                 dx = frames[i, 0, 0] * n[i, 0] + frames[i, 1, 0] * n[i, 1] \
                     + frames[i, 2, 0] * n[i, 2]
                 dy = frames[i, 0, 1] * n[i, 0] + frames[i, 1, 1] * n[i, 1] \
@@ -1121,11 +1113,11 @@ def _statics_kernel(poses: Array, b: Array, p: Array, frames: Array, g: Array,
                 rhs[3] += r[i, 1] * pz - r[i, 2] * py
                 rhs[4] += r[i, 2] * px - r[i, 0] * pz
                 rhs[5] += r[i, 0] * py - r[i, 1] * px
-        _jacobian_rows(r, n, A)
+        jacobian_rows_into(r, n, A)
         for i in range(6):
             for j in range(6):
                 At[i, j] = A[j, i]
-        if _solve6(At, rhs, F):
+        if solve6(At, rhs, F):
             for i in range(6):
                 out[k, i] = F[i]
                 if include_legs:
@@ -1152,7 +1144,7 @@ def static_leg_forces(design: PlatformDesign, pose: ArrayLike, payload: Payload 
                       *, include_legs: bool = True) -> Array:
     """Actuator forces [N] that hold pose(s) at rest, shape (..., 6); > 0 extends.
 
-    Solves the statics ``(J⁻¹)ᵀ F = W`` (eq. 7; DESIGN §3) where ``W`` is the
+    Solves the statics ``(J⁻¹)ᵀ F = W`` (eq. 7; docs/conventions.md) where ``W`` is the
     wrench the legs must supply: minus the weight of the platform and the
     payload (at their COM, :attr:`PlatformDesign.gravity`) and minus
     ``payload.wrench``.  With ``include_legs`` the legs' own weight is added:
@@ -1161,7 +1153,7 @@ def static_leg_forces(design: PlatformDesign, pose: ArrayLike, payload: Payload 
     constraint torque (about the cross's normal, which leaves the leg axis when
     the second hinge turns), and each actuator also holds its upper part's
     weight along the leg.  Leg orientations follow the universal joint (hinge
-    about the home leg frame's x, then y; DESIGN §4, §7).  Checked against
+    about the home leg frame's x, then y; docs/conventions.md, §7).  Checked against
     virtual work (the gradient of the potential energy) to 1e-8 N in the tests.
 
     On the default design at home: 5.061 N per leg for the platform alone

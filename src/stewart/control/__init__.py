@@ -6,7 +6,7 @@ experiment is a pure function of its configuration):
 ========================  ===============================  ==========================
 name                      parameters                       controller
 ========================  ===============================  ==========================
-``paper-adaptive``        :class:`PaperAdaptivePIDParams`  DESIGN §6, the default
+``paper-adaptive``        :class:`PaperAdaptivePIDParams`  docs/derivations_control.md, the default
 ``paper-as-printed``      :class:`PaperAsPrintedParams`    eqs. (8)–(9) as printed
 ``robust-adaptive``       :class:`RobustAdaptivePIDParams` σ-mod., projection, FF
 ``pid``                   :class:`PIDParams`               fixed gains

@@ -1,4 +1,4 @@
-"""The paper's adaptive PID law (read correctly, DESIGN §6), the law as printed,
+"""The paper's adaptive PID law (read correctly, docs/derivations_control.md), the law as printed,
 and a robust variant.
 
 All three adapt gains with the same gradient step (:func:`gradient_law_step`,
@@ -11,7 +11,7 @@ with ``s`` the (filtered) error that drives adaptation, ``ξ`` the regressor,
 ``σ`` a leakage rate (σ-modification), ``ν`` the e-modification weight, an
 optional dead zone on ``s`` and ``P`` the projection onto the set of allowed
 gains.  :class:`PaperAdaptivePID` is the bare law (σ = ν = 0, no dead zone, no
-projection), exactly DESIGN §6: per leg ``ξ = [e, ė, ∫e]``, ``s = e + ė/λ``,
+projection), exactly docs/derivations_control.md: per leg ``ξ = [e, ė, ∫e]``, ``s = e + ė/λ``,
 ``u = kᵀ ξ`` computed before the gains are updated.
 
 Units: the paper's numbers (``γ = 0.1``, ``k₀ = −0.3``) behave as published
@@ -22,7 +22,7 @@ scales by 10³ and every product ``s ξ`` by 10⁻⁶, so ``γ`` scales by 10⁹
 ``in_units("si")`` converts a parameter set exactly (the forces are identical,
 tests/test_control_laws.py).
 
-The per-tick arithmetic is one numba kernel per law (DESIGN §7: a naive Python
+The per-tick arithmetic is one numba kernel per law (docs/plants.md: a naive Python
 controller at 1 kHz cost ≈ 95 µs per tick); the kernels are also the pure
 functions the unit tests call.
 """
@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike
 
 from .._jit import kernel
 from .._types import Array
+from ..checks import check_non_negative, check_positive
 from ..errors import InputError
 from .base import Controller, ControllerParams, LegReference
 
@@ -67,7 +68,7 @@ UNIT_SCALE: dict[str, float] = {"mm": 1e3, "si": 1.0}
 
 #: Gains scale by this from the "mm" to the "si" system (N/mm -> N/m, ...).
 _GAIN_FACTOR = 1e3
-#: γ scales by this from "mm" to "si": k ×10³ and s·ξ ×10⁻⁶ (DESIGN §6).
+#: γ scales by this from "mm" to "si": k ×10³ and s·ξ ×10⁻⁶ (docs/derivations_control.md).
 _GAMMA_FACTOR = 1e9
 
 _GAIN_NAMES = ("kP", "kD", "kI")
@@ -81,21 +82,6 @@ def _gain_units(units: str) -> tuple[str, str, str]:
 def _check_units(units: str) -> None:
     if units not in UNIT_SCALE:
         raise InputError(f"units must be 'mm' or 'si', got {units!r}")
-
-
-def _positive(value: float, name: str, unit: str, *, allow_inf: bool = False) -> float:
-    v = float(value)
-    if math.isnan(v) or v <= 0.0 or (math.isinf(v) and not allow_inf):
-        raise InputError(f"{name} must be a positive {'number' if allow_inf else 'finite number'}"
-                         f" [{unit}], got {value}")
-    return v
-
-
-def _non_negative(value: float, name: str, unit: str) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and v >= 0.0):
-        raise InputError(f"{name} must be finite and >= 0 [{unit}], got {value}")
-    return v
 
 
 def _gain_triple(value: float | tuple[float, ...] | ArrayLike, name: str) -> tuple[float, ...]:
@@ -174,7 +160,7 @@ def _adaptive_pid_kernel(lengths: Array, rates: Array, lengths_d: Array, rates_d
         xi[i, 0] = e
         xi[i, 1] = ed
         xi[i, 2] = ie
-        # u = kᵀ ξ with the gains of this tick (DESIGN §6: update after computing u).
+        # u = kᵀ ξ with the gains of this tick (docs/derivations_control.md: update after computing u).
         ui = k[i, 0] * e + k[i, 1] * ed + k[i, 2] * ie + ff[i]
         u[i] = ui
         if not math.isfinite(ui):
@@ -257,12 +243,12 @@ def gradient_law_step(k: ArrayLike, s: ArrayLike, xi: ArrayLike, *, gamma: float
         np.broadcast_to(np.asarray(k_ref, dtype=np.float64), (n, m)))
     box = np.full(m, np.inf) if k_box is None else np.ascontiguousarray(
         np.broadcast_to(np.asarray(k_box, dtype=np.float64), (m,)))
-    _positive(gamma, "gamma", "gain units")
-    _positive(dt, "dt", "s")
-    _non_negative(sigma, "sigma", "1/s")
-    _non_negative(nu, "nu", "-")
-    _non_negative(dead_zone, "dead_zone", "units of s")
-    _positive(k_max, "k_max", "gain units", allow_inf=True)
+    check_positive(gamma, "gamma", "gain units")
+    check_positive(dt, "dt", "s")
+    check_non_negative(sigma, "sigma", "1/s")
+    check_non_negative(nu, "nu", "-")
+    check_non_negative(dead_zone, "dead_zone", "units of s")
+    check_positive(k_max, "k_max", "gain units", allow_inf=True)
     if np.any(box <= 0) or np.any(np.isnan(box)):
         raise InputError(f"k_box must be > 0 per component, got {box.tolist()}")
     _gradient_kernel(K, S, X, ref, float(gamma), float(dt), float(sigma), float(nu),
@@ -274,7 +260,7 @@ def adaptive_pid_law(k: Array, integrator: Array, lengths: Array, rates: Array,
                      lengths_d: Array, rates_d: Array, *, dt: float, gamma: float,
                      lam: float, units: Units = "mm", integrator_limit: float = math.inf,
                      feedforward: Array | None = None) -> tuple[Array, Array, Array]:
-    """The bare adaptive PID of DESIGN §6 as a pure function (no state kept).
+    """The bare adaptive PID of docs/derivations_control.md as a pure function (no state kept).
 
     Returns ``(u [N], k_new, integrator_new)``; inputs in SI ([m], [m/s]),
     ``k`` (6, 3) and ``integrator`` (6,) in ``units``.  The same kernel as
@@ -299,7 +285,7 @@ def adaptive_pid_law(k: Array, integrator: Array, lengths: Array, rates: Array,
 
 @dataclass(frozen=True, kw_only=True)
 class PaperAdaptivePIDParams(ControllerParams):
-    """The paper-faithful adaptive PID (DESIGN §6); values in ``units``.
+    """The paper-faithful adaptive PID (docs/derivations_control.md); values in ``units``.
 
     Attributes
     ----------
@@ -329,12 +315,12 @@ class PaperAdaptivePIDParams(ControllerParams):
 
     def __post_init__(self) -> None:
         _check_units(self.units)
-        _positive(self.gamma, "gamma", "gain units / (s · s ξ units)")
-        _positive(self.lam, "lam", "1/s")
+        check_positive(self.gamma, "gamma", "gain units / (s · s ξ units)")
+        check_positive(self.lam, "lam", "1/s")
         object.__setattr__(self, "k0", _gain_triple(self.k0, "k0"))
-        _positive(self.integrator_limit, "integrator_limit",
-                  "mm s" if self.units == "mm" else "m s", allow_inf=True)
-        _positive(self.gain_bound, "gain_bound", "gain units", allow_inf=True)
+        check_positive(self.integrator_limit, "integrator_limit",
+                       "mm s" if self.units == "mm" else "m s", allow_inf=True)
+        check_positive(self.gain_bound, "gain_bound", "gain units", allow_inf=True)
 
     def _unit_changes(self, units: Units) -> dict[str, Any]:
         """Field values of this law in ``units`` (gains ×10³, γ ×10⁹, lengths ×10⁻³ to SI)."""
@@ -395,14 +381,14 @@ class RobustAdaptivePIDParams(PaperAdaptivePIDParams):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _non_negative(self.sigma, "sigma", "1/s")
+        check_non_negative(self.sigma, "sigma", "1/s")
         if self.k_ref is not None:
             object.__setattr__(self, "k_ref", _gain_triple(self.k_ref, "k_ref"))
-        _non_negative(self.nu, "nu", "-")
-        _non_negative(self.dead_zone, "dead_zone", "mm" if self.units == "mm" else "m")
-        _positive(self.k_max, "k_max", "gain units", allow_inf=True)
-        _positive(self.kd_max, "kd_max", "N s/mm" if self.units == "mm" else "N s/m",
-                  allow_inf=True)
+        check_non_negative(self.nu, "nu", "-")
+        check_non_negative(self.dead_zone, "dead_zone", "mm" if self.units == "mm" else "m")
+        check_positive(self.k_max, "k_max", "gain units", allow_inf=True)
+        check_positive(self.kd_max, "kd_max", "N s/mm" if self.units == "mm" else "N s/m",
+                       allow_inf=True)
         if self.feedforward not in ("none", "gravity", "inverse-dynamics"):
             raise InputError(f"feedforward must be 'none', 'gravity' or 'inverse-dynamics', "
                              f"got {self.feedforward!r}")
@@ -446,10 +432,10 @@ class PaperAsPrintedParams(ControllerParams):
 
     def __post_init__(self) -> None:
         _check_units(self.units)
-        _positive(self.gamma, "gamma", "gain units")
+        check_positive(self.gamma, "gamma", "gain units")
         if not math.isfinite(self.p0):
             raise InputError(f"p0 must be finite, got {self.p0}")
-        _positive(self.gain_bound, "gain_bound", "gain units", allow_inf=True)
+        check_positive(self.gain_bound, "gain_bound", "gain units", allow_inf=True)
 
     def build(self, design: PlatformDesign, *, dt: float) -> PaperAsPrintedAdaptive:
         return PaperAsPrintedAdaptive(self, dt=dt)
@@ -459,7 +445,7 @@ class PaperAsPrintedParams(ControllerParams):
 
 
 class PaperAdaptivePID(Controller):
-    """Paper-faithful adaptive PID, per leg (DESIGN §6; paper eqs. 8–9, 15, 26–27).
+    """Paper-faithful adaptive PID, per leg (docs/derivations_control.md; paper eqs. 8–9, 15, 26–27).
 
     ``e = l − l_d``, ``ė = l̇ − l̇_d``, ``ξ = [e, ė, ∫e]``, ``u = kᵀ ξ``,
     ``s = e + ė/λ``, then ``k ← k − Δt γ s ξ``; ``∫e`` by forward Euler from 0,
@@ -472,7 +458,7 @@ class PaperAdaptivePID(Controller):
 
     def __init__(self, params: PaperAdaptivePIDParams | None = None, *, dt: float) -> None:
         self.params = params if params is not None else PaperAdaptivePIDParams()
-        self.dt = _positive(dt, "dt", "s")
+        self.dt = check_positive(dt, "dt", "s")
         p = self.params
         self.gain_bound = p.gain_bound
         self._k0 = np.tile(np.asarray(p.k0, dtype=np.float64), (6, 1))
@@ -544,7 +530,7 @@ class RobustAdaptivePID(PaperAdaptivePID):
     ``‖k_i‖ ≤ k_max``; ``u = kᵀ ξ + F_ff`` with ``F_ff`` the leg forces of the
     model at the desired state (gravity only, or the full inverse dynamics).
     The leakage keeps the gains bounded under measurement noise and bounded
-    disturbances, where the bare law's gains drift without bound (DESIGN §6).
+    disturbances, where the bare law's gains drift without bound (docs/derivations_control.md).
     """
 
     name: ClassVar[str] = "robust-adaptive"
@@ -609,7 +595,7 @@ class PaperAsPrintedAdaptive(Controller):
     forces, so ``P`` is 6×12 and row i adapts as ``Ṗ_i = −γ ė_i Vᵀ``.  The
     regressor is the *state* (≈ 360 mm of leg length), not the error, so the
     gains never stop moving: kept to show that the printed law diverges
-    (DESIGN §6).
+    (docs/derivations_control.md).
     """
 
     name: ClassVar[str] = "paper-as-printed"
@@ -617,7 +603,7 @@ class PaperAsPrintedAdaptive(Controller):
 
     def __init__(self, params: PaperAsPrintedParams | None = None, *, dt: float) -> None:
         self.params = params if params is not None else PaperAsPrintedParams()
-        self.dt = _positive(dt, "dt", "s")
+        self.dt = check_positive(dt, "dt", "s")
         p = self.params
         self.gain_bound = p.gain_bound
         self._P0 = np.zeros((6, 12))

@@ -9,7 +9,7 @@ to its initial value with :meth:`Controller.reset`.
 
 Every controller is built from a frozen parameter object (``...Params``) with a
 ``build(design)`` method, so an experiment stays a pure function of a frozen,
-picklable configuration (DESIGN §1).
+picklable configuration (docs/architecture.md).
 """
 
 from __future__ import annotations

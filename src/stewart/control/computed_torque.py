@@ -21,9 +21,9 @@ import numpy as np
 
 from .._jit import kernel
 from .._types import Array
+from ..checks import check_non_negative, check_positive
 from ..errors import InputError
-from ..kinematics import _rotation
-from .adaptive import _non_negative, _positive
+from ..kernels import rotation_into
 from .base import Controller, ControllerParams, LegReference
 
 if TYPE_CHECKING:
@@ -36,8 +36,8 @@ __all__ = ["ComputedTorqueParams", "ComputedTorque", "pose_error", "wrong_model"
 @kernel
 def _pose_error_kernel(pose: Array, pose_d: Array, R: Array, Rd: Array, out: Array) -> None:
     """``out = [p_d − p; log(R_d Rᵀ)^∨]`` (rotation vector, base frame)."""
-    _rotation(pose[3], pose[4], pose[5], R)
-    _rotation(pose_d[3], pose_d[4], pose_d[5], Rd)
+    rotation_into(pose[3], pose[4], pose[5], R)
+    rotation_into(pose_d[3], pose_d[4], pose_d[5], Rd)
     # Q = R_d Rᵀ
     q = np.empty((3, 3))
     for i in range(3):
@@ -115,10 +115,10 @@ class ComputedTorqueParams(ControllerParams):
     model_design: PlatformDesign | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
-        _positive(self.omega, "omega", "rad/s")
-        _positive(self.zeta, "zeta", "-")
-        _non_negative(self.ki, "ki", "1/s^3")
-        _positive(self.integrator_limit, "integrator_limit", "m s", allow_inf=True)
+        check_positive(self.omega, "omega", "rad/s")
+        check_positive(self.zeta, "zeta", "-")
+        check_non_negative(self.ki, "ki", "1/s^3")
+        check_positive(self.integrator_limit, "integrator_limit", "m s", allow_inf=True)
 
     def build(self, design: PlatformDesign, *, dt: float) -> ComputedTorque:
         return ComputedTorque(self, design, dt=dt)
@@ -139,7 +139,7 @@ class ComputedTorque(Controller):
         if model is None:
             raise InputError("ComputedTorque needs a design (the plant's or params.model_design)")
         self.model = model
-        self.dt = _positive(dt, "dt", "s")
+        self.dt = check_positive(dt, "dt", "s")
         self._inverse_dynamics = inverse_dynamics
         p = self.params
         self.kp = p.omega ** 2

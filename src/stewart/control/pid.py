@@ -24,13 +24,12 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from .._types import Array
+from ..checks import check_non_negative, check_positive
 from ..errors import InputError
 from .adaptive import (
     UNIT_SCALE,
     PaperAdaptivePID,
     PaperAdaptivePIDParams,
-    _non_negative,
-    _positive,
 )
 from .base import ControllerParams, LegReference
 
@@ -65,10 +64,10 @@ class PIDParams(ControllerParams):
     model_design: PlatformDesign | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
-        _non_negative(self.kp, "kp", "N/m")
-        _non_negative(self.kd, "kd", "N s/m")
-        _non_negative(self.ki, "ki", "N/(m s)")
-        _positive(self.integrator_limit, "integrator_limit", "m s", allow_inf=True)
+        check_non_negative(self.kp, "kp", "N/m")
+        check_non_negative(self.kd, "kd", "N s/m")
+        check_non_negative(self.ki, "ki", "N/(m s)")
+        check_positive(self.integrator_limit, "integrator_limit", "m s", allow_inf=True)
 
     def build(self, design: PlatformDesign, *, dt: float) -> PID:
         return PID(self, design, dt=dt)

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._types import Array
+from ..checks import check_int
 from ..design import PlatformDesign
 from ..errors import InputError
 
@@ -83,9 +84,7 @@ class MeasurementNoise:
 
 def check_noise_seed(seed: object) -> int:
     """Validate a noise generator seed: an integer ≥ 0 (what numpy accepts)."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or int(seed) < 0:
-        raise InputError(f"noise_seed must be an integer >= 0, got {seed!r}")
-    return int(seed)
+    return check_int(seed, "noise_seed", minimum=0)
 
 
 class SeededNoise:

@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike
 from .._jit import kernel
 from .._types import Array
 from ..design import PlatformDesign
-from ..dynamics import _forward_one, _scratch, dynamics_parameters
+from ..dynamics import dynamics_parameters, forward_one_kernel, scratch_arrays
 from ..errors import InputError, PlantDivergenceError
 from ..kinematics import as_pose_array
 from ..rotations import GIMBAL_LOCK_TOLERANCE, matrix_from_euler
@@ -107,8 +107,8 @@ def _derivative(s: Array, forces: Array, wrench: Array, b: Array, p: Array, F: A
         elif length < lo:
             f += max(0.0, k_stop * (lo - length) - c_stop * ld)
         legF[i] = f
-    if not _forward_one(x, R, twist, legF, wrench, b, p, F, masses, coms, inertias, grav, fric,
-                        acc, M, Jinv, ws, ws4, ws33, ws6):
+    if not forward_one_kernel(x, R, twist, legF, wrench, b, p, F, masses, coms, inertias, grav,
+                              fric, acc, M, Jinv, ws, ws4, ws33, ws6):
         return False
     for k in range(3):
         out[k] = v[k]
@@ -136,7 +136,7 @@ def _rk4_run(state: Array, forces: Array, wrench: Array, h: float, nsub: int, b:
     acc = np.empty(6)
     M = np.empty((6, 6))
     Jinv = np.empty((6, 6))
-    ws, ws4, ws33, ws6 = _scratch()
+    ws, ws4, ws33, ws6 = scratch_arrays()
     k1 = np.empty(13)
     k2 = np.empty(13)
     k3 = np.empty(13)

@@ -1,0 +1,138 @@
+"""Compiled building blocks shared by the kinematics, dynamics, workspace,
+control and safety kernels (numba, ``stewart._jit.kernel``).
+
+They work on one pose at a time and write into caller-owned arrays (the
+``_into`` suffix) so the kernels that call them allocate nothing per sample.
+Conventions (docs/conventions.md): ``R = Rz(yaw) Ry(pitch) Rx(roll)``, leg i
+joins base joint ``b_i`` to platform joint ``p_i``, ``L_i = x + R p_i − b_i``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ._jit import kernel
+from ._types import Array
+
+__all__ = [
+    "all_finite",
+    "rotation_into",
+    "legs_into",
+    "body_accel_into",
+    "jacobian_rows_into",
+    "solve6",
+]
+
+
+@kernel
+def all_finite(a: Array) -> bool:
+    """True if every entry of ``a`` (any shape) is finite."""
+    for v in a.flat:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@kernel
+def rotation_into(roll: float, pitch: float, yaw: float, R: Array) -> None:
+    """Write ``Rz(yaw) Ry(pitch) Rx(roll)`` (angles [rad]) into ``R`` (3, 3)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    R[0, 0] = cy * cp
+    R[0, 1] = -sy * cr + cy * sp * sr
+    R[0, 2] = sy * sr + cy * sp * cr
+    R[1, 0] = sy * cp
+    R[1, 1] = cy * cr + sy * sp * sr
+    R[1, 2] = -cy * sr + sy * sp * cr
+    R[2, 0] = -sp
+    R[2, 1] = cp * sr
+    R[2, 2] = cp * cr
+
+
+@kernel
+def legs_into(pose: Array, b: Array, p: Array, R: Array, r: Array, n: Array,
+              lengths: Array) -> None:
+    """For one pose [m, rad]: R (3, 3), r_i = R p_i [m] (6, 3), the unit leg
+    directions n_i (6, 3) and the lengths l_i [m] (6) (outputs written in place)."""
+    rotation_into(pose[3], pose[4], pose[5], R)
+    for i in range(6):
+        sq = 0.0
+        for a in range(3):
+            ra = R[a, 0] * p[i, 0] + R[a, 1] * p[i, 1] + R[a, 2] * p[i, 2]
+            r[i, a] = ra
+            la = pose[a] + ra - b[i, a]
+            n[i, a] = la
+            sq += la * la
+        length = math.sqrt(sq)
+        lengths[i] = length
+        for a in range(3):
+            n[i, a] /= length
+
+
+@kernel
+def body_accel_into(w: Array, wd: Array, rho: Array, base: Array, out: Array) -> None:
+    """out = base + ω̇ × ρ + ω × (ω × ρ): the acceleration [m/s²] of a point at
+    ρ [m] from a reference point accelerating at ``base`` [m/s²] on a body
+    turning at ω [rad/s] with ω̇ [rad/s²] (all in the base frame)."""
+    c0 = w[1] * rho[2] - w[2] * rho[1]
+    c1 = w[2] * rho[0] - w[0] * rho[2]
+    c2 = w[0] * rho[1] - w[1] * rho[0]
+    out[0] = base[0] + wd[1] * rho[2] - wd[2] * rho[1] + w[1] * c2 - w[2] * c1
+    out[1] = base[1] + wd[2] * rho[0] - wd[0] * rho[2] + w[2] * c0 - w[0] * c2
+    out[2] = base[2] + wd[0] * rho[1] - wd[1] * rho[0] + w[0] * c1 - w[1] * c0
+
+
+@kernel
+def jacobian_rows_into(r: Array, n: Array, J: Array) -> None:
+    """Inverse-Jacobian rows ``[n_iᵀ, (r_i × n_i)ᵀ]`` into ``J`` (6, 6) from
+    ``r`` (6, 3) [m] and ``n`` (6, 3) of :func:`legs_into`."""
+    for i in range(6):
+        J[i, 0] = n[i, 0]
+        J[i, 1] = n[i, 1]
+        J[i, 2] = n[i, 2]
+        J[i, 3] = r[i, 1] * n[i, 2] - r[i, 2] * n[i, 1]
+        J[i, 4] = r[i, 2] * n[i, 0] - r[i, 0] * n[i, 2]
+        J[i, 5] = r[i, 0] * n[i, 1] - r[i, 1] * n[i, 0]
+
+
+@kernel
+def solve6(A: Array, rhs: Array, x: Array) -> bool:
+    """Gaussian elimination with partial pivoting on a 6×6 copy; False if singular."""
+    M = A.copy()
+    y = rhs.copy()
+    scale = 0.0
+    for i in range(6):
+        for j in range(6):
+            scale = max(scale, abs(M[i, j]))
+    if scale == 0.0:
+        return False
+    for c in range(6):
+        piv = c
+        best = abs(M[c, c])
+        for rr in range(c + 1, 6):
+            if abs(M[rr, c]) > best:
+                best = abs(M[rr, c])
+                piv = rr
+        if best <= 1e-13 * scale:
+            return False
+        if piv != c:
+            for j in range(6):
+                t = M[c, j]
+                M[c, j] = M[piv, j]
+                M[piv, j] = t
+            t = y[c]
+            y[c] = y[piv]
+            y[piv] = t
+        for rr in range(c + 1, 6):
+            f = M[rr, c] / M[c, c]
+            if f != 0.0:
+                for j in range(c, 6):
+                    M[rr, j] -= f * M[c, j]
+                y[rr] -= f * y[c]
+    for c in range(5, -1, -1):
+        s = y[c]
+        for j in range(c + 1, 6):
+            s -= M[c, j] * x[j]
+        x[c] = s / M[c, c]
+    return True
