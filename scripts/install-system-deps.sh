@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Install the Debian packages the hardware-in-the-loop tests need (DESIGN §8):
+# Install the Debian packages the hardware-in-the-loop tests need (docs/protocol.md):
 # the AVR toolchain that builds the firmware, simavr that runs it, and the
 # Arduino AVR core (arduino-core-avr) with which `make -C firmware/adxl335_stream
 # arduino` builds the sketch as the Arduino IDE does.

@@ -38,7 +38,7 @@ def make_general_design() -> PlatformDesign:
 
 @pytest.fixture(scope="session")
 def paper() -> PlatformDesign:
-    """The default design (paper Table I with the DESIGN §4 layout)."""
+    """The default design (paper Table I with the docs/conventions.md layout)."""
     return paper_design()
 
 

@@ -98,6 +98,25 @@ class RecordingSupervisor:
             raise SafetyError("refused by the recording supervisor")
         self.events.append(_Event("armed", t0))
 
+    # the rest of the loop's Supervisor protocol: pass-through, not recorded
+    state = "RUNNING"
+    controller_active = True
+
+    def watch_controller(self, controller: Any) -> None:
+        pass
+
+    def screen_reference(self, t: Any, sample: Any) -> Any:
+        return sample
+
+    def controller_failed(self, t: float, exc: BaseException) -> None:
+        raise exc
+
+    def record_exception(self, t: float, exc: BaseException) -> None:
+        self.calls.append(("record_exception", t))
+
+    def estop(self, message: str = "") -> None:
+        pass
+
     def filter_reference(self, t: float, measurement: Measurement, reference: Any) -> Any:
         self.calls.append(("filter_reference", t))
         return reference

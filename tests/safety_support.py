@@ -83,13 +83,14 @@ class Rig:
     """
 
     def __init__(self, design: PlatformDesign, limits: SafetyLimits | None = None, *,
-                 live: bool = True, pose: ArrayLike | None = None) -> None:
+                 live: bool = True, pose: ArrayLike | None = None,
+                 clock: Callable[[], float] | None = None) -> None:
         self.design = design
         self.pose = np.array(design.home_pose if pose is None else pose, dtype=np.float64)
         self.t = 0.0
         self.last_sample = -np.inf
         self.live = live
-        self.sup = Supervisor(design, limits, stream=self._last if live else None)
+        self.sup = Supervisor(design, limits, stream=self._last if live else None, clock=clock)
         self.outputs: list[LegReference] = []
         self.forces: list[np.ndarray] = []
 

@@ -20,10 +20,10 @@ def test_design_show_default(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["design", "show"]) == 0
     out = capsys.readouterr().out
     assert "design: paper" in out
-    assert "static force, platform only       5.061 N per leg" in out  # DESIGN §3
+    assert "static force, platform only       5.061 N per leg" in out  # docs/conventions.md
     assert "static force, platform + legs     12.706 N per leg" in out
     assert "paper trajectory (eqs. 33-34, ramped in from home, 10 s): VALID" in out
-    assert "leg length used      270.1 … 458.0 mm" in out  # DESIGN §4
+    assert "leg length used      270.1 … 458.0 mm" in out  # docs/conventions.md
 
 
 def test_design_export_round_trip(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -32,7 +32,9 @@ def test_run_writes_figure_timeseries_and_summary(tmp_path, capsys):
     assert header[0] == "t_s" and "leg0_force_applied_N" in header
     data = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
     assert data.shape[0] == 2000
-    assert doc["metadata"]["supervised"] is False and not (out / "events.json").exists()
+    # supervised by default (issue 9): the supervisor's events and summary are saved
+    assert doc["metadata"]["supervised"] is True and (out / "events.json").exists()
+    assert doc["supervisor"]["state"] == "RUNNING"
 
 
 def test_run_options_reach_the_configuration(tmp_path):
@@ -60,21 +62,23 @@ def test_run_with_a_reference_file(tmp_path):
 
 
 def test_diverged_run_exits_non_zero(tmp_path, capsys):
-    """Bare loop (the default): the as-printed law runs away and the run says so."""
+    """Bare loop (--no-supervise): the as-printed law runs away and the run says so."""
     out = tmp_path / "bad"
     code = main(["run", "--controller", "paper-as-printed", "--duration", "1", "--out",
-                 str(out), "--no-progress"])
+                 str(out), "--no-progress", "--no-supervise"])
     assert code == 1
     assert "DIVERGED" in capsys.readouterr().err
     assert not (out / "events.json").exists()
     assert json.loads((out / "summary.json").read_text())["metadata"]["supervised"] is False
 
 
-def test_the_supervisor_stops_a_diverging_law(tmp_path, capsys):
-    """--supervise: the same law is stopped on its gain bound, exit code 3."""
+@pytest.mark.parametrize("flags", [[], ["--supervise"]], ids=["default", "alias"])
+def test_the_supervisor_stops_a_diverging_law(tmp_path, capsys, flags):
+    """Supervised (the default; --supervise is an alias): the same law is stopped
+    on its gain bound, exit code 3."""
     out = tmp_path / "stopped"
     code = main(["run", "--controller", "paper-as-printed", "--duration", "1", "--out",
-                 str(out), "--no-progress", "--supervise"])
+                 str(out), "--no-progress", *flags])
     assert code == 3
     captured = capsys.readouterr()
     assert "supervisor STOPPED the platform" in captured.err
@@ -131,3 +135,10 @@ def test_compare_writes_the_table_figure_and_sensitivity(tmp_path, capsys):
     md = sens.read_text()
     assert md.count("\n| 0.") == 9  # one row per (γ, λ)
     assert "| 0.030 | 5.000 |" in md and "| 0.300 | 20.000 |" in md
+
+
+def test_inject_needs_the_supervisor(tmp_path, capsys):
+    code = main(["run", "--inject", "stuck-leg@0.5", "--no-supervise", "--duration", "1",
+                 "--out", str(tmp_path / "x"), "--no-progress"])
+    assert code == 1  # a known error: one message, exit 1
+    assert "--inject needs the supervisor" in capsys.readouterr().err

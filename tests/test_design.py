@@ -192,7 +192,7 @@ def test_derived_home_geometry(general_design: PlatformDesign) -> None:
 
 
 def test_paper_design_matches_table_one_and_design_notes(paper: PlatformDesign) -> None:
-    # Table I with the inertia-axis remap (x was the symmetry axis), DESIGN §4 layout
+    # Table I with the inertia-axis remap (x was the symmetry axis), docs/conventions.md layout
     assert paper.platform.mass == 3.0 and paper.base.mass == 6.5
     np.testing.assert_array_equal(paper.platform.inertia, np.diag([0.062, 0.062, 0.012]))
     np.testing.assert_array_equal(paper.base.inertia, np.diag([0.027, 0.027, 0.054]))
@@ -212,7 +212,7 @@ def test_paper_design_matches_table_one_and_design_notes(paper: PlatformDesign) 
                                np.mod([-12.5, 12.5, 107.5, 132.5, 227.5, 252.5], 360), atol=1e-9)
     np.testing.assert_allclose(np.mod(plat_deg, 360),
                                np.mod([-47.5, 47.5, 72.5, 167.5, 192.5, 287.5], 360), atol=1e-9)
-    # DESIGN §3/§4 defaults the paper does not give
+    # docs/conventions.md/§4 defaults the paper does not give
     assert paper.leg_diameter == 0.03
     assert paper.actuator.force == 300.0 and paper.actuator.speed == 0.5
     assert math.degrees(paper.joint_limits.base_cone) == pytest.approx(25.0)

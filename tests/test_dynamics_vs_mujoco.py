@@ -1,6 +1,6 @@
 """The key acceptance check: our Newton–Euler inverse dynamics against an
 independent engine — the rigid inverse dynamics of the MuJoCo model
-(DESIGN §7: ``[B J_cᵀ][F; λ] = M q̈ + bias − passive``), ≤ 1e-6 N.
+(docs/plants.md: ``[B J_cᵀ][F; λ] = M q̈ + bias − passive``), ≤ 1e-6 N.
 
 Both sides get exact velocities and accelerations.  Trajectories: the paper's
 (roll and heave only) and random smooth ones in which all six coordinates move;

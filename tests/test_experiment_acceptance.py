@@ -1,7 +1,7 @@
 """Issue 4 acceptance on the real plants (MuJoCo and the analytic model).
 
 The default experiment: paper design, eqs. 33–34 ramped in from home over
-0.5 s, plant at rest at home, 10 s at 1 kHz (DESIGN §5).
+0.5 s, plant at rest at home, 10 s at 1 kHz (docs/experiment.md).
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ def test_lambda_5_crosses_the_sampled_data_stability_limit():
     model plant diverges, and so does MuJoCo at a 0.5 ms step; MuJoCo at its
     default 1 ms step survives only through its integrator's numerical damping.
     (Why issue 4's "λ = 5 agrees on the model plant" cannot hold for the law as
-    DESIGN §6 specifies it; the robust variant's kD projection prevents it.)"""
+    docs/derivations_control.md specifies it; the robust variant's kD projection prevents it.)"""
     limit = _kd_stability_limit()
     assert 2.5 < limit < 2.7
     mj = _paper("mujoco", 5.0)

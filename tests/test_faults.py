@@ -221,7 +221,7 @@ def _sensor_run(spec: FaultSpec, duration: float, actions: list[tuple[float, str
     sup.arm()
     cfg = LoopConfig(duration=duration, plant="mujoco")
     plant = CallAt(MujocoPlant(DESIGN), [(t, getattr(sup, name)) for t, name in actions])
-    ctrl = sup.guard(cfg.controller.build(DESIGN, dt=cfg.dt))
+    ctrl = cfg.controller.build(DESIGN, dt=cfg.dt)  # the loop guards it with sup
     r = run_closed_loop(cfg, progress=False, supervisor=sup, live_reference=live, plant=plant,
                         controller=ctrl)
     assert r.diverged_reason is None
@@ -306,7 +306,7 @@ def test_a_bad_trajectory_is_refused_before_motion(name: str) -> None:
     spec = FaultSpec(name=name, start=3.0, duration=0.005)
     sup = Supervisor(DESIGN)
     faulty = FaultyReference(LoopConfig().resolved_reference(), spec)
-    cfg = LoopConfig(duration=5.0, plant="mujoco", reference=sup.screen(faulty))
+    cfg = LoopConfig(duration=5.0, plant="mujoco", reference=faulty)  # the loop screens it
     sup.arm()
     plant = _Steps(MujocoPlant(DESIGN), [])
     with pytest.raises(SafetyError, match=r"refused before motion: sample 3000 \(t = 3\.000 s\)"):
@@ -340,13 +340,13 @@ class _AlwaysFresh:
 def _live_run(spec: FaultSpec, duration: float):  # type: ignore[no-untyped-def]
     clean = _AlwaysFresh()
     sup = Supervisor(DESIGN, stream=clean.last_time)
-    live = sup.screen(FaultyReference(clean, spec))
+    live = FaultyReference(clean, spec)  # the loop screens it with sup
     sup.arm()
     cfg = LoopConfig(duration=duration, plant="mujoco")
-    ctrl = sup.guard(cfg.controller.build(DESIGN, dt=cfg.dt))
+    ctrl = cfg.controller.build(DESIGN, dt=cfg.dt)  # the loop guards it with sup
     r = run_closed_loop(cfg, progress=False, supervisor=sup, live_reference=live,
                         controller=ctrl)
-    assert r.diverged_reason is None and live.inner.injected == 5
+    assert r.diverged_reason is None and live.injected == 5
     return r, sup, clean
 
 
@@ -385,9 +385,8 @@ def _paper_run(plant_fault: FaultSpec | None, duration: float, controller=None):
     wrapped = FaultyActuatorPlant(plant, plant_fault) if plant_fault is not None else plant
     ctrl = controller if controller is not None else cfg.controller.build(DESIGN, dt=cfg.dt)
     sup = Supervisor(DESIGN)
-    guarded = sup.guard(ctrl)
     sup.arm()
-    r = run_closed_loop(cfg, progress=False, supervisor=sup, plant=wrapped, controller=guarded)
+    r = run_closed_loop(cfg, progress=False, supervisor=sup, plant=wrapped, controller=ctrl)
     assert r.diverged_reason is None
     return r, sup, cfg
 
@@ -480,7 +479,7 @@ def test_nan_measurements_fault_and_the_platform_does_not_drop() -> None:
     sup = Supervisor(DESIGN, SafetyLimits())
     sup.arm()
     cfg = LoopConfig(duration=3.8, plant="mujoco")
-    ctrl = sup.guard(cfg.controller.build(DESIGN, dt=cfg.dt))
+    ctrl = cfg.controller.build(DESIGN, dt=cfg.dt)  # the loop guards it with sup
     r = run_closed_loop(cfg, progress=False, supervisor=sup, plant=plant, controller=ctrl)
     assert r.diverged_reason is None
     ev = first_event(sup, Reason.NON_FINITE)
@@ -538,7 +537,7 @@ def _slow_stuck_run(leg_speed: float, limits: SafetyLimits | None = None,
     plant = FaultyActuatorPlant(MujocoPlant(DESIGN),
                                 FaultSpec(name="stuck-leg", start=_SLOW_ONSET, leg=2))
     sup = Supervisor(DESIGN, limits)
-    ctrl = sup.guard(cfg.controller.build(DESIGN, dt=cfg.dt))
+    ctrl = cfg.controller.build(DESIGN, dt=cfg.dt)  # the loop guards it with sup
     sup.arm()
     r = run_closed_loop(cfg, progress=False, supervisor=sup, plant=plant, controller=ctrl)
     assert r.diverged_reason is None
@@ -589,7 +588,7 @@ def test_no_rate_following_trip_over_the_paper_trajectory_with_noise(law) -> Non
     noise = MeasurementNoise(length_std_m=5e-5, rate_std_m_s=1e-3)
     cfg = LoopConfig(duration=10.0, plant="mujoco", controller=law(), noise=noise, seed=1)
     sup = Supervisor(DESIGN)
-    ctrl = sup.guard(cfg.controller.build(DESIGN, dt=cfg.dt))
+    ctrl = cfg.controller.build(DESIGN, dt=cfg.dt)  # the loop guards it with sup
     sup.arm()
     r = run_closed_loop(cfg, progress=False, supervisor=sup, controller=ctrl)
     assert [e.reason for e in sup.events] == [Reason.ARMED, Reason.STARTED]

@@ -62,7 +62,7 @@ poses_near_home = st.tuples(
 
 def test_home_leg_length(paper: PlatformDesign) -> None:
     lengths = inverse_kinematics(paper, paper.home_pose)
-    np.testing.assert_allclose(lengths, 0.3611, atol=5e-5)  # DESIGN §3/§4
+    np.testing.assert_allclose(lengths, 0.3611, atol=5e-5)  # docs/conventions.md/§4
     np.testing.assert_allclose(lengths, paper.home_lengths, atol=1e-15)
 
 
@@ -200,7 +200,7 @@ def test_leg_rates_and_accelerations_match_finite_differences(
 
 
 def test_statics_platform_weight_needs_5_061_newton_per_leg(paper: PlatformDesign) -> None:
-    # (J⁻¹)ᵀ F = W (DESIGN §3): the legs hold up the 3 kg platform at home
+    # (J⁻¹)ᵀ F = W (docs/conventions.md): the legs hold up the 3 kg platform at home
     J = inverse_jacobian(paper, paper.home_pose)
     W = np.array([0.0, 0.0, paper.platform.mass * 9.81, 0.0, 0.0, 0.0])
     F = np.linalg.solve(J.T, W)

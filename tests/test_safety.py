@@ -917,7 +917,7 @@ def test_the_paper_experiment_passes_the_supervisor_untouched() -> None:
 
 
 def test_the_bare_adaptive_law_under_noise_is_stopped_before_it_leaves_the_workspace() -> None:
-    """A long noisy run of the bare law (DESIGN §6: its gains drift under noise)
+    """A long noisy run of the bare law (docs/derivations_control.md: its gains drift under noise)
     leaves the workspace without the supervisor; with it, it is stopped first."""
     noise = MeasurementNoise(length_std_m=5e-5, rate_std_m_s=1.5e-3)
     cfg = LoopConfig(duration=26.0, plant="mujoco", noise=noise, seed=1)

@@ -226,25 +226,27 @@ def test_teleop_reference_engages_smoothly_and_drops_samples_from_before_the_sta
 
 
 def test_a_loop_that_falls_behind_the_wall_clock_is_reported_once() -> None:
-    from stewart.sensors.calibration import nominal_calibration
-    from stewart.sensors.reference import ReferenceConfig, SensorReference
-    from stewart.sensors.tilt import TiltToPose
-    from stewart.teleop import TeleopReference
+    """The deadline is the supervisor's (SafetyLimits.max_lateness, which teleop
+    sets from max_lateness_s): a paced loop more than 0.1 s behind the wall
+    clock is a FAULT (deadline-overrun), recorded once; on a simulated clock."""
+    from safety_support import Rig
+    from stewart.safety import Reason, SafetyLimits
 
-    tele = TeleopReference(calibration=nominal_calibration(), tilt_to_pose=TiltToPose(),
-                           home_pose=DESIGN.home_pose, engage_time_s=1.0, n_ticks=10)
-    tele.attach(SensorReference(ReferenceConfig(initial_pose=tuple(DESIGN.home_pose))))
-    calls: list[tuple[float, float]] = []
-    tele.on_late = lambda t, late: calls.append((t, late))
-    tele.max_lateness_s = 0.1
-    tele.sample(0.0)
-    tele.sample(0.0)
-    tele.sample(0.001)
-    assert not calls
-    time.sleep(0.12)
-    tele.sample(0.002)
-    tele.sample(0.003)
-    assert len(calls) == 1 and calls[0][0] == 0.002 and calls[0][1] > 0.1
+    wall = [1000.0]
+    rig = Rig(DESIGN, SafetyLimits(max_lateness=0.1),
+              clock=lambda: wall[0]).running()
+    for _ in range(3):
+        wall[0] += 1e-3
+        rig.tick()
+    assert not [e for e in rig.sup.events if e.reason is Reason.DEADLINE]
+    wall[0] += 0.12  # the machine stalls
+    late_at = rig.t + 1e-3
+    for _ in range(2):
+        wall[0] += 1e-3
+        rig.tick()
+    faults = [e for e in rig.sup.events if e.reason is Reason.DEADLINE]
+    assert len(faults) == 1 and faults[0].time == pytest.approx(late_at)
+    assert faults[0].values["lateness_s"] > 0.1 and faults[0].to_state.value == "FAULT"
 
 
 # ====================================================================== sensor dropout
@@ -405,7 +407,8 @@ def test_run_inject_stuck_leg_stops_within_50_ms_once_with_exit_code_3(
 def test_supervised_run_of_a_valid_trajectory_is_bit_identical(tmp_path: Path) -> None:
     """The supervisor passes a valid trajectory through untouched."""
     a, b = tmp_path / "plain", tmp_path / "supervised"
-    assert main(["run", "--duration", "1.5", "--out", str(a), "--no-progress"]) == 0
+    assert main(["run", "--no-supervise", "--duration", "1.5", "--out", str(a),
+                 "--no-progress"]) == 0
     assert main(["run", "--supervise", "--duration", "1.5", "--out", str(b),
                  "--no-progress"]) == 0
     assert (a / "timeseries.csv").read_bytes() == (b / "timeseries.csv").read_bytes()

@@ -376,7 +376,7 @@ def test_paper_trajectory_is_valid_on_the_default_design(paper: PlatformDesign) 
     poses = paper_reference(paper.home_pose).sample(t).pose
     assert check_pose(paper, poses).all_valid
     u = limit_usage(paper, poses)
-    # DESIGN §4: 0.270–0.458 m of the 0.26–0.48 m stroke, base joints ≤ 7°,
+    # docs/conventions.md: 0.270–0.458 m of the 0.26–0.48 m stroke, base joints ≤ 7°,
     # platform joints ≈ 35°, leg centrelines ≥ 41 mm apart
     assert u.leg_length_min == pytest.approx(0.270, abs=5e-4)
     assert u.leg_length_max == pytest.approx(0.458, abs=5e-4)
@@ -393,9 +393,9 @@ def test_paper_trajectory_is_valid_on_the_default_design(paper: PlatformDesign) 
 def test_static_forces_at_home_match_design_notes(paper: PlatformDesign) -> None:
     home = paper.home_pose
     np.testing.assert_allclose(static_leg_forces(paper, home, NO_PAYLOAD, include_legs=False),
-                               5.061, atol=5e-4)  # DESIGN §3: the platform alone
+                               5.061, atol=5e-4)  # docs/conventions.md: the platform alone
     np.testing.assert_allclose(static_leg_forces(paper, home, NO_PAYLOAD, include_legs=True),
-                               12.706, atol=5e-4)  # DESIGN §3: platform and legs
+                               12.706, atol=5e-4)  # docs/conventions.md: platform and legs
     # a 1 kg tool at the centre adds 1/3 of the platform's share
     np.testing.assert_allclose(static_leg_forces(paper, home, include_legs=False),
                                5.061 * 4 / 3, atol=5e-4)

@@ -1,4 +1,4 @@
-"""The one numba decorator every hot kernel uses (DESIGN §9).
+"""The one numba decorator every hot kernel uses (docs/performance.md).
 
 ``cache=True`` keeps compiled kernels on disk (``__pycache__``) so a new
 process does not pay the compile again; ``error_model="numpy"`` lets a

@@ -1,7 +1,7 @@
 """Named experiments, each a pure function of a frozen configuration.
 
 * :func:`paper_experiment` — the paper's Fig. 7: paper design, eqs. 33–34
-  ramped in from home (DESIGN §5), the paper-faithful adaptive PID (DESIGN §6),
+  ramped in from home (docs/experiment.md), the paper-faithful adaptive PID (docs/derivations_control.md),
   10 s on the MuJoCo plant at 1 kHz;
 * :func:`supervised_run` — any configuration through the armed safety
   supervisor, as ``stewart run --supervise`` runs it;
@@ -58,7 +58,7 @@ __all__ = [
 
 #: γ values of the sensitivity study (mm–N–s units; the paper's 0.1 in the middle).
 SENSITIVITY_GAMMAS = (0.03, 0.1, 0.3)
-#: λ values [1/s] of the sensitivity study (DESIGN §6's 10 in the middle).
+#: λ values [1/s] of the sensitivity study (docs/derivations_control.md's 10 in the middle).
 SENSITIVITY_LAMS = (5.0, 10.0, 20.0)
 
 
@@ -84,10 +84,10 @@ def supervised_run(config: LoopConfig | None = None, *, supervisor: Supervisor |
                    ) -> tuple[SimulationResult, Supervisor]:
     """Run ``config`` (default the paper's experiment) through an armed supervisor.
 
-    This is what ``stewart run --supervise`` (and ``--inject``) does: the
-    supervisor screens the reference where it enters the loop, guards the
-    controller, checks the whole trajectory before motion and every tick
-    during it, and stops the platform (SAFE_STOP / FAULT) when anything goes
+    This is what ``stewart run`` does by default: the loop hands the
+    supervisor the reference before any kinematics and guards the controller
+    with it; the supervisor checks the whole trajectory before motion and every
+    tick during it, and stops the platform (SAFE_STOP / FAULT) when anything goes
     wrong.  On a valid trajectory with a well-behaved controller it changes
     nothing: the result is bit-identical to ``run_closed_loop(config)``.
 
@@ -107,13 +107,12 @@ def supervised_run(config: LoopConfig | None = None, *, supervisor: Supervisor |
     the_plant = plant if plant is not None else make_plant(cfg)
     inner = controller if controller is not None else cfg.controller.build(cfg.design,
                                                                            dt=cfg.dt)
-    source = reference if reference is not None else cfg.resolved_reference()
-    # non-finite samples meet the supervisor at the source (refused before motion)
-    screened = replace(cfg, reference=sup.screen(source))
-    guarded = sup.guard(inner)
+    run_cfg = cfg if reference is None else replace(cfg, reference=reference)
     sup.arm()
-    result = run_closed_loop(screened, progress=progress, supervisor=sup, plant=the_plant,
-                             controller=guarded)
+    # the loop does the wiring: it screens the reference before any kinematics
+    # (a non-finite one is refused before motion) and guards the controller
+    result = run_closed_loop(run_cfg, progress=progress, supervisor=sup, plant=the_plant,
+                             controller=inner)
     return result, sup
 
 

@@ -1,4 +1,4 @@
-"""Fault injection where the fault really happens (DESIGN §10).
+"""Fault injection where the fault really happens (docs/safety.md).
 
 Each fault enters the system at its physical place, never as a flag inside
 the supervisor, so what detects it is the real chain:
@@ -540,7 +540,7 @@ class DivergingPlant(Plant):
 
 
 class DivergentAdaptivePID(Controller):
-    """The bare adaptive law of DESIGN §6 whose γ becomes absurd at the onset.
+    """The bare adaptive law of docs/derivations_control.md whose γ becomes absurd at the onset.
 
     Before ``spec.start`` it is exactly the paper-faithful law
     (:func:`stewart.control.adaptive_pid_law`, the pure function of

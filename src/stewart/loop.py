@@ -6,7 +6,7 @@
 * fixed control rate (default 1 kHz), zero-order hold: the force computed at
   ``t_k`` acts on the plant during ``[t_k, t_k + Δt)`` (``substeps`` plant
   steps of ``Δt / substeps``);
-* the reference (default the paper's eqs. 33–34 ramped in from home, DESIGN §5)
+* the reference (default the paper's eqs. 33–34 ramped in from home, docs/experiment.md)
   is sampled for the whole run **in one batch before motion**, mapped to leg
   lengths, rates and accelerations by :mod:`stewart.kinematics`, and checked
   against the stroke; each tick only takes a view of row k;
@@ -33,13 +33,14 @@ the loop to the wall clock.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import sys
 import time as _time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -52,17 +53,20 @@ from .errors import (
     InputError,
     PlantDivergenceError,
     SingularityError,
+    StewartError,
     UnreachablePoseError,
 )
 from .kinematics import inverse_kinematics, leg_accelerations, leg_rates, leg_reference
 from .plants.base import Measurement, MeasurementNoise, Plant
 from .trajectory import POSE_COLUMNS, Reference, ReferenceSample, paper_reference
 
-if TYPE_CHECKING:
-    from collections.abc import Sequence
+_log = logging.getLogger(__name__)
 
 __all__ = [
     "MeasurementNoise",
+    "Observer",
+    "OBSERVER_BUDGET_S",
+    "TickSnapshot",
     "Disturbance",
     "LoopConfig",
     "LiveReference",
@@ -137,7 +141,7 @@ class LoopConfig:
     ----------
     design: the platform (default :func:`stewart.paper_design`).
     controller: the controller's parameter object; its ``name`` names the
-        controller (default the paper-faithful adaptive PID, DESIGN §6).
+        controller (default the paper-faithful adaptive PID, docs/derivations_control.md).
     reference: where desired poses come from; ``None`` = the paper's eqs. 33–34
         ramped in from the design's home pose over ``ramp_time``
         (:func:`stewart.trajectory.paper_reference`).
@@ -212,23 +216,47 @@ class LoopConfig:
 # ------------------------------------------------------------------ protocols
 
 
-class LiveReference(Protocol):
-    """A reference sampled tick by tick (e.g. the accelerometer stream).
-
-    ``sample(t)`` is called once per control tick with the simulation time
-    [s] and returns single-instant arrays (6,).  It must be smooth (C¹) at the
-    control rate: filter and interpolate a slower stream first (DESIGN §6).
-    """
-
-    def sample(self, t: float) -> ReferenceSample: ...
+#: A reference sampled tick by tick (the accelerometer stream, a test double):
+#: the one reference protocol (:class:`stewart.trajectory.Reference`) called
+#: with a scalar time.  It must be smooth (C¹) at the control rate: filter and
+#: interpolate a slower stream first (docs/derivations_control.md).
+LiveReference = Reference
 
 
 class Supervisor(Protocol):
-    """What :func:`run_closed_loop` calls on a safety supervisor."""
+    """What :func:`run_closed_loop` calls on a safety supervisor (the whole
+    wiring: the loop screens, guards and reports through these, docs/architecture.md).
+
+    Per tick, in order: :meth:`screen_reference` (live sources: the desired
+    pose before any kinematics), :meth:`filter_reference`, the controller only
+    while :attr:`controller_active` (its errors go to :meth:`controller_failed`),
+    :meth:`filter_forces`.  :meth:`estop` may be called from any thread.
+    """
 
     @property
     def events(self) -> Sequence[Any]:
         """Events recorded so far (each with ``to_dict()``), copied into the result."""
+        ...
+
+    @property
+    def state(self) -> str:
+        """The state's name (``"RUNNING"``, ...), for observers."""
+        ...
+
+    @property
+    def controller_active(self) -> bool:
+        """True while the controller is in charge (RUNNING): otherwise the loop
+        does not call it, so its state (adaptive gains) stays frozen."""
+        ...
+
+    def watch_controller(self, controller: Controller) -> None:
+        """Watch this controller's gain bound (called before :meth:`start`)."""
+        ...
+
+    def screen_reference(self, t: Any, sample: ReferenceSample) -> ReferenceSample:
+        """The desired poses before the loop computes leg kinematics from them:
+        a trajectory (``t`` (N,)) with a non-finite value is refused (raise); a
+        non-finite live sample (``t`` scalar) is replaced by the held pose."""
         ...
 
     def start(self, t0: float, measurement: Measurement,
@@ -243,10 +271,60 @@ class Supervisor(Protocol):
         """The reference actually to track this tick (HOLD/clamp happen here)."""
         ...
 
+    def controller_failed(self, t: float, exc: BaseException) -> None:
+        """The controller raised: the supervisor takes over (FAULT)."""
+        ...
+
     def filter_forces(self, t: float, measurement: Measurement, forces: Array,
                       controller_state: dict[str, Array]) -> Array:
         """The forces actually to send [N], (6,)."""
         ...
+
+    def record_exception(self, t: float, exc: BaseException) -> None:
+        """An exception ended the run (a plant divergence): record it."""
+        ...
+
+    def estop(self, message: str = ...) -> None:
+        """Stop now (from any thread)."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class TickSnapshot:
+    """What observers see after each tick (an immutable copy; SI units).
+
+    t_s: tick time [s]; pose, pose_desired: [m, rad] (6,); leg_lengths,
+    leg_lengths_desired: [m] (6,); forces_commanded, forces_applied: [N] (6,);
+    gains: the controller's gains (6, k) or None; state: the supervisor's
+    state name (``"UNSUPERVISED"`` without one).
+    """
+
+    t_s: float
+    pose: Array
+    pose_desired: Array
+    leg_lengths: Array
+    leg_lengths_desired: Array
+    forces_commanded: Array
+    forces_applied: Array
+    gains: Array | None
+    state: str
+
+
+class Observer(Protocol):
+    """A per-tick observer (the status line, the web view, test probes).
+
+    ``on_tick`` is called on the control thread after the plant step, with
+    the tick's :class:`TickSnapshot`; it must return within
+    :data:`OBSERVER_BUDGET_S` (copy and hand off; never block).  One that
+    raises is logged and detached, and the loop goes on.
+    """
+
+    def on_tick(self, snapshot: TickSnapshot) -> None: ...
+
+
+#: What an observer may take per tick [s] (over-budget calls are counted in
+#: the result's metadata, ``observers``).
+OBSERVER_BUDGET_S = 20e-6
 
 
 # ------------------------------------------------------------------ result
@@ -499,9 +577,13 @@ class _ReferenceBatch:
     accelerations: Array
 
 
-def _precompute_reference(config: LoopConfig, times: Array) -> _ReferenceBatch:
+def _precompute_reference(config: LoopConfig, times: Array,
+                          supervisor: Supervisor | None) -> _ReferenceBatch:
     ref = config.resolved_reference()
     sample = ref.sample(times)
+    if supervisor is not None:
+        # the desired poses meet the supervisor before any kinematics
+        sample = supervisor.screen_reference(times, sample)
     pose = np.ascontiguousarray(sample.pose, dtype=np.float64)
     twist = np.ascontiguousarray(sample.twist, dtype=np.float64)
     twist_dot = np.ascontiguousarray(sample.twist_dot, dtype=np.float64)
@@ -544,24 +626,135 @@ def _leg_reference_from_sample(design: PlatformDesign, s: ReferenceSample) -> Le
 _DIVERGENCE_ERRORS = (PlantDivergenceError, InputError, SingularityError, ConvergenceError)
 
 
+class _Logs:
+    """Preallocated per-tick logs (every ``log_every``-th tick) of one run."""
+
+    def __init__(self, n_ticks: int, log_every: int, ctrl: Controller,
+                 per_tick_reference: bool) -> None:
+        n_rows = (n_ticks + log_every - 1) // log_every
+        self.every = log_every
+        self.t = np.empty(n_rows)
+        self.pose = np.empty((n_rows, 6))
+        self.twist = np.empty((n_rows, 6))
+        self.lengths = np.empty((n_rows, 6))
+        self.rates = np.empty((n_rows, 6))
+        self.commanded = np.empty((n_rows, 6))
+        self.applied = np.empty((n_rows, 6))
+        self.reference = {name: np.empty((n_rows, 6)) for name in
+                          ("pose", "twist", "lengths", "rates")} if per_tick_reference else None
+        state0 = ctrl.state()
+        self.state_keys = list(state0)
+        self.state = {k: np.empty((n_rows, int(np.asarray(state0[k]).size)))
+                      for k in self.state_keys}
+        self.labels = ctrl.state_labels()
+        self.rows = 0
+
+    def record(self, t: float, meas: Measurement, forces: Array, st: dict[str, Array],
+               ref: LegReference) -> None:
+        """The tick's state before the plant step (row ``rows``, not yet complete)."""
+        row = self.rows
+        self.t[row] = t
+        self.pose[row] = meas.pose
+        self.twist[row] = meas.twist
+        self.lengths[row] = meas.leg_lengths
+        self.rates[row] = meas.leg_rates
+        self.commanded[row] = forces
+        for key in self.state_keys:
+            self.state[key][row] = st[key].ravel()
+        logged_ref = self.reference
+        if logged_ref is not None:
+            logged_ref["pose"][row] = ref.pose
+            logged_ref["twist"][row] = ref.twist
+            logged_ref["lengths"][row] = ref.lengths
+            logged_ref["rates"][row] = ref.rates
+
+    def complete(self, applied: Array) -> None:
+        """The plant stepped: the row is complete."""
+        self.applied[self.rows] = applied
+        self.rows += 1
+
+
+@dataclass
+class _ObserverStats:
+    """One observer's record in the result's metadata."""
+
+    observer: str
+    calls: int = 0
+    over_budget: int = 0
+    max_s: float = 0.0
+    detached: str | None = None
+
+
+class _Observers:
+    """The loop's observers: snapshots, the budget, detach on error."""
+
+    def __init__(self, observers: Sequence[Observer]) -> None:
+        self.active = list(observers)
+        self.stats = [_ObserverStats(type(o).__name__) for o in self.active]
+        self._index = {id(o): k for k, o in enumerate(self.active)}
+
+    def publish(self, t: float, meas: Measurement, ref: LegReference, forces: Array,
+                st: dict[str, Array], supervisor: Supervisor | None) -> None:
+        snap = TickSnapshot(t_s=t, pose=meas.pose, pose_desired=ref.pose,
+                            leg_lengths=meas.leg_lengths, leg_lengths_desired=ref.lengths,
+                            forces_commanded=np.array(forces, dtype=np.float64),
+                            forces_applied=meas.actuator_forces, gains=st.get("gains"),
+                            state="UNSUPERVISED" if supervisor is None else
+                            str(supervisor.state))
+        for obs in list(self.active):
+            stat = self.stats[self._index[id(obs)]]
+            t0 = _time.perf_counter()
+            try:
+                obs.on_tick(snap)
+            except Exception as exc:  # noqa: BLE001 - an observer never stops the loop
+                _log.exception("observer %s raised at t = %.4f s; detached",
+                               type(obs).__name__, t)
+                stat.detached = f"{type(exc).__name__} at t = {t:.4f} s: {exc}"
+                self.active.remove(obs)
+                continue
+            took = _time.perf_counter() - t0
+            stat.calls += 1
+            if took > OBSERVER_BUDGET_S:
+                stat.over_budget += 1
+            stat.max_s = max(stat.max_s, took)
+
+
+def _controller_forces(ctrl: Controller, supervisor: Supervisor | None, t: float,
+                       meas: Measurement, ref: LegReference, idle: Array) -> Array:
+    """The controller's forces; with a supervisor only while it is in charge, and
+    a controller error becomes the supervisor's (FAULT), not the run's end."""
+    if supervisor is None:
+        return ctrl.update(t, meas, ref)
+    if not supervisor.controller_active:
+        return idle
+    try:
+        return ctrl.update(t, meas, ref)
+    except StewartError as exc:
+        supervisor.controller_failed(t, exc)
+        return idle
+
+
 def run_closed_loop(config: LoopConfig, *, progress: bool = True,
                     supervisor: Supervisor | None = None,
                     live_reference: LiveReference | None = None,
                     realtime: bool = False, plant: Plant | None = None,
-                    controller: Controller | None = None) -> SimulationResult:
+                    controller: Controller | None = None,
+                    observers: Sequence[Observer] = ()) -> SimulationResult:
     """Run one closed-loop experiment.
 
     Parameters
     ----------
     config: the experiment (see :class:`LoopConfig`).
     progress: show a tqdm bar on stderr for runs longer than 2 s simulated.
-    supervisor: optional safety supervisor (:class:`Supervisor`).
+    supervisor: optional safety supervisor (:class:`Supervisor`): the loop
+        screens the reference, guards the controller and reports through it.
     live_reference: sampled every tick instead of the precomputed reference
         (teleoperation); ``config.reference`` is then ignored.
     realtime: sleep so that simulated time follows the wall clock.
     plant: use this plant instead of building ``config.plant`` (e.g. a test
         double or a remote plant); it is reset to the design's home pose.
     controller: use this controller instead of building ``config.controller``.
+    observers: called after each tick with a :class:`TickSnapshot`.
 
     Returns
     -------
@@ -573,7 +766,8 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
     UnreachablePoseError: without a supervisor, if the precomputed trajectory
         leaves the stroke anywhere (checked before motion; with a supervisor,
         its ``start`` decides).
-    Whatever ``supervisor.start`` raises to refuse the run.
+    Whatever ``supervisor.screen_reference`` or ``supervisor.start`` raises to
+    refuse the run.
     """
     dt = config.dt
     n_ticks = config.ticks
@@ -581,7 +775,7 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
     design = config.design
     batch: _ReferenceBatch | None = None
     if live_reference is None:
-        batch = _precompute_reference(config, times)
+        batch = _precompute_reference(config, times, supervisor)
         if supervisor is None:
             _check_stroke(design, times, batch.lengths)
 
@@ -591,161 +785,175 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
     meas = the_plant.reset()
     t0 = float(meas.time)
     if supervisor is not None:
-        ref_batch = batch.sample if batch is not None else \
-            live_reference.sample(t0)  # type: ignore[union-attr]
+        supervisor.watch_controller(ctrl)
+        if batch is not None:
+            ref_batch = batch.sample
+        else:
+            assert live_reference is not None
+            ref_batch = supervisor.screen_reference(t0, live_reference.sample(t0))
         supervisor.start(t0, meas, ref_batch)
 
-    # Preallocated logs.
-    log_every = config.log_every
-    n_rows = (n_ticks + log_every - 1) // log_every
-    log_t = np.empty(n_rows)
-    log_pose = np.empty((n_rows, 6))
-    log_twist = np.empty((n_rows, 6))
-    log_len = np.empty((n_rows, 6))
-    log_rate = np.empty((n_rows, 6))
-    log_cmd = np.empty((n_rows, 6))
-    log_app = np.empty((n_rows, 6))
-    per_tick_ref = supervisor is not None or batch is None
-    if per_tick_ref:
-        log_ref = {name: np.empty((n_rows, 6)) for name in
-                   ("pose", "twist", "lengths", "rates")}
-    state0 = ctrl.state()
-    state_keys = list(state0)
-    state_sizes = [int(np.asarray(state0[k]).size) for k in state_keys]
-    log_state = {k: np.empty((n_rows, s)) for k, s in zip(state_keys, state_sizes, strict=True)}
-    labels = ctrl.state_labels()
+    logs = _Logs(n_ticks, config.log_every, ctrl, supervisor is not None or batch is None)
+    run = _Run(config, the_plant, ctrl, supervisor, live_reference, batch, logs,
+               _Observers(observers), realtime, t0)
+    wall = run.go(meas, progress)
+    return run.result(wall)
 
-    # Noise and disturbance drawn in one batch (deterministic for a seed).
-    rng = np.random.default_rng(config.seed)
-    noise_len = noise_rate = None
-    if config.noise.active:
-        noise_len = rng.normal(0.0, config.noise.length_std_m, (n_ticks, 6))
-        noise_rate = rng.normal(0.0, config.noise.rate_std_m_s, (n_ticks, 6))
-    dist = config.disturbance.forces(t0 + times) if config.disturbance.active else None
 
-    substeps = config.substeps
-    h = dt / substeps
-    bar = None
-    if progress and config.duration > 2.0:
-        from tqdm import tqdm
-        bar = tqdm(total=n_ticks, unit="tick", file=sys.stderr, leave=False,
-                   desc=f"{ctrl.name} on {getattr(the_plant, 'name', config.plant)}",
-                   disable=None, mininterval=0.5)
-    chunk = max(1000, n_ticks // 200)
+class _Run:
+    """One run's tick loop (the state :func:`run_closed_loop` sets up)."""
 
-    diverged_reason: str | None = None
-    interrupted = False
-    row = 0
-    k = 0
-    busy = 0.0  # [s] of work between the real-time pacing's sleeps
-    wall0 = mark = _time.perf_counter()
-    try:
-        while k < n_ticks:
-            stop = min(n_ticks, k + chunk)
-            while k < stop:
-                t = t0 + k * dt
-                if noise_len is not None:
-                    m_ctrl = Measurement(time=meas.time,
-                                         leg_lengths=meas.leg_lengths + noise_len[k],
-                                         leg_rates=meas.leg_rates + noise_rate[k],  # type: ignore[index]
-                                         actuator_forces=meas.actuator_forces,
-                                         pose=meas.pose, twist=meas.twist)
-                else:
-                    m_ctrl = meas
-                if batch is not None:
-                    s = batch.sample
-                    ref = LegReference(lengths=batch.lengths[k], rates=batch.rates[k],
-                                       accelerations=batch.accelerations[k], pose=s.pose[k],
-                                       twist=s.twist[k], twist_dot=s.twist_dot[k])
-                else:
-                    ref = _leg_reference_from_sample(
-                        design, live_reference.sample(t))  # type: ignore[union-attr]
-                if supervisor is not None:
-                    ref = supervisor.filter_reference(t, m_ctrl, ref)
-                forces = ctrl.update(t, m_ctrl, ref)
-                logged = k % log_every == 0
-                if supervisor is not None:
-                    st = ctrl.state()
-                    forces = supervisor.filter_forces(t, m_ctrl, forces, st)
-                elif logged:
-                    st = ctrl.state()
-                if logged:
-                    log_t[row] = t
-                    log_pose[row] = meas.pose
-                    log_twist[row] = meas.twist
-                    log_len[row] = meas.leg_lengths
-                    log_rate[row] = meas.leg_rates
-                    log_cmd[row] = forces
-                    for key in state_keys:
-                        log_state[key][row] = st[key].ravel()
-                    if per_tick_ref:
-                        log_ref["pose"][row] = ref.pose
-                        log_ref["twist"][row] = ref.twist
-                        log_ref["lengths"][row] = ref.lengths
-                        log_ref["rates"][row] = ref.rates
-                u = forces if dist is None else forces + dist[k]
-                for _ in range(substeps):
-                    meas = the_plant.step(u, h)
-                if logged:
-                    log_app[row] = meas.actuator_forces
-                    row += 1
-                k += 1
-                if realtime:
-                    now = _time.perf_counter()
-                    busy += now - mark
-                    ahead = (k * dt) - (now - wall0)
-                    if ahead > 5e-4:
-                        _time.sleep(ahead)
-                    mark = _time.perf_counter()
+    def __init__(self, config: LoopConfig, plant: Plant, ctrl: Controller,
+                 supervisor: Supervisor | None, live: LiveReference | None,
+                 batch: _ReferenceBatch | None, logs: _Logs, observers: _Observers,
+                 realtime: bool, t0: float) -> None:
+        self.config, self.plant, self.ctrl = config, plant, ctrl
+        self.supervisor, self.live, self.batch = supervisor, live, batch
+        self.logs, self.observers, self.realtime, self.t0 = logs, observers, realtime, t0
+        n_ticks = config.ticks
+        # Noise and disturbance drawn in one batch (deterministic for a seed).
+        rng = np.random.default_rng(config.seed)
+        self.noise_len = self.noise_rate = None
+        if config.noise.active:
+            self.noise_len = rng.normal(0.0, config.noise.length_std_m, (n_ticks, 6))
+            self.noise_rate = rng.normal(0.0, config.noise.rate_std_m_s, (n_ticks, 6))
+        times = np.arange(n_ticks, dtype=np.float64) * config.dt
+        self.dist = config.disturbance.forces(t0 + times) if config.disturbance.active \
+            else None
+        self.k = 0
+        self.busy = 0.0  # [s] of work between the real-time pacing's sleeps
+        self.diverged_reason: str | None = None
+        self.interrupted = False
+        self.idle = np.zeros(6)
+
+    def _reference(self, t: float) -> LegReference:
+        batch, k = self.batch, self.k
+        if batch is not None:
+            s = batch.sample
+            return LegReference(lengths=batch.lengths[k], rates=batch.rates[k],
+                                accelerations=batch.accelerations[k], pose=s.pose[k],
+                                twist=s.twist[k], twist_dot=s.twist_dot[k])
+        assert self.live is not None
+        sample = self.live.sample(t)
+        if self.supervisor is not None:
+            sample = self.supervisor.screen_reference(t, sample)
+        return _leg_reference_from_sample(self.config.design, sample)
+
+    def _tick(self, meas: Measurement, h: float) -> Measurement:
+        """One control tick from ``meas``; returns the plant's next measurement."""
+        k, sup, logs = self.k, self.supervisor, self.logs
+        t = self.t0 + k * self.config.dt
+        m_ctrl = meas
+        if self.noise_len is not None:
+            m_ctrl = Measurement(time=meas.time, leg_lengths=meas.leg_lengths + self.noise_len[k],
+                                 leg_rates=meas.leg_rates + self.noise_rate[k],  # type: ignore[index]
+                                 actuator_forces=meas.actuator_forces, pose=meas.pose,
+                                 twist=meas.twist)
+        ref = self._reference(t)
+        if sup is not None:
+            ref = sup.filter_reference(t, m_ctrl, ref)
+        forces = _controller_forces(self.ctrl, sup, t, m_ctrl, ref, self.idle)
+        logged = k % logs.every == 0
+        st: dict[str, Array] = {}
+        if sup is not None:
+            st = self.ctrl.state()
+            forces = sup.filter_forces(t, m_ctrl, forces, st)
+        elif logged or self.observers.active:
+            st = self.ctrl.state()
+        if logged:
+            logs.record(t, meas, forces, st, ref)
+        u = forces if self.dist is None else forces + self.dist[k]
+        for _ in range(self.config.substeps):
+            meas = self.plant.step(u, h)
+        if logged:
+            logs.complete(meas.actuator_forces)
+        if self.observers.active:
+            self.observers.publish(t, meas, ref, forces, st, sup)
+        return meas
+
+    def go(self, meas: Measurement, progress: bool) -> float:
+        """Run every tick (or until a divergence / Ctrl-C); returns the wall time [s]."""
+        config = self.config
+        n_ticks = config.ticks
+        dt = config.dt
+        h = dt / config.substeps
+        bar = None
+        if progress and config.duration > 2.0:
+            from tqdm import tqdm
+            bar = tqdm(total=n_ticks, unit="tick", file=sys.stderr, leave=False,
+                       desc=f"{self.ctrl.name} on {getattr(self.plant, 'name', config.plant)}",
+                       disable=None, mininterval=0.5)
+        chunk = max(1000, n_ticks // 200)
+        wall0 = mark = _time.perf_counter()
+        try:
+            while self.k < n_ticks:
+                stop = min(n_ticks, self.k + chunk)
+                while self.k < stop:
+                    meas = self._tick(meas, h)
+                    self.k += 1
+                    if self.realtime:
+                        now = _time.perf_counter()
+                        self.busy += now - mark
+                        ahead = (self.k * dt) - (now - wall0)
+                        if ahead > 5e-4:
+                            _time.sleep(ahead)
+                        mark = _time.perf_counter()
+                if bar is not None:
+                    bar.update(stop - bar.n)
+        except _DIVERGENCE_ERRORS as exc:
+            # A tick that failed half-way was never counted (the row completes
+            # after the plant step), so the log holds only complete ticks.
+            t_fail = self.t0 + self.k * dt
+            self.diverged_reason = f"{type(exc).__name__} at t = {t_fail:.4f} s: {exc}"
+            # The supervisor's event log must record what ended the run, too.
+            if self.supervisor is not None:
+                self.supervisor.record_exception(t_fail, exc)
+        except KeyboardInterrupt:
+            self.interrupted = True
+        finally:
             if bar is not None:
-                bar.update(stop - bar.n)
-    except _DIVERGENCE_ERRORS as exc:
-        # A tick that failed half-way was never counted (row advances after the
-        # plant step), so the log holds only complete ticks.
-        diverged_reason = f"{type(exc).__name__} at t = {t0 + k * dt:.4f} s: {exc}"
-        # The supervisor's event log must record what ended the run, too.
-        record = getattr(supervisor, "record_exception", None)
-        if record is not None:
-            record(t0 + k * dt, exc)
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        if bar is not None:
-            bar.close()
-    wall = _time.perf_counter() - wall0
+                bar.close()
+        return _time.perf_counter() - wall0
 
-    rows = row
-    pose_d: Array
-    twist_d: Array
-    len_d: Array
-    rate_d: Array
-    if per_tick_ref or batch is None:
-        pose_d, twist_d = log_ref["pose"][:rows], log_ref["twist"][:rows]
-        len_d, rate_d = log_ref["lengths"][:rows], log_ref["rates"][:rows]
-    else:
-        sl = slice(0, rows * log_every, log_every)
-        pose_d, twist_d = batch.sample.pose[sl].copy(), batch.sample.twist[sl].copy()
-        len_d, rate_d = batch.lengths[sl].copy(), batch.rates[sl].copy()
-    lengths = log_len[:rows]
-    metadata = _metadata(config, ctrl, the_plant, batch is None, supervisor is not None,
-                         interrupted)
-    if realtime:
-        # the loop's own work per tick, its sleeps (and their oversleep) excluded
-        metadata["busy_per_tick_s"] = busy / k if k else None
-    events: list[dict[str, Any]] = []
-    if supervisor is not None:
-        for ev in getattr(supervisor, "events", []):
-            events.append(ev.to_dict() if hasattr(ev, "to_dict") else {"event": str(ev)})
-    return SimulationResult(
-        time=log_t[:rows], pose=log_pose[:rows], pose_desired=pose_d,
-        twist=log_twist[:rows], twist_desired=twist_d,
-        leg_lengths=lengths, leg_lengths_desired=len_d,
-        leg_rates=log_rate[:rows], leg_rates_desired=rate_d,
-        leg_errors=lengths - len_d,
-        forces_commanded=log_cmd[:rows], forces_applied=log_app[:rows],
-        controller_state={key: arr[:rows] for key, arr in log_state.items()},
-        controller_state_labels=labels, events=events, metadata=metadata,
-        diverged_reason=diverged_reason, wall_time_s=wall)
+    def result(self, wall: float) -> SimulationResult:
+        """The logged run as a :class:`SimulationResult`."""
+        config, logs, batch = self.config, self.logs, self.batch
+        rows = logs.rows
+        pose_d: Array
+        twist_d: Array
+        len_d: Array
+        rate_d: Array
+        if logs.reference is not None:
+            lr = logs.reference
+            pose_d, twist_d = lr["pose"][:rows], lr["twist"][:rows]
+            len_d, rate_d = lr["lengths"][:rows], lr["rates"][:rows]
+        else:
+            assert batch is not None
+            sl = slice(0, rows * logs.every, logs.every)
+            pose_d, twist_d = batch.sample.pose[sl].copy(), batch.sample.twist[sl].copy()
+            len_d, rate_d = batch.lengths[sl].copy(), batch.rates[sl].copy()
+        lengths = logs.lengths[:rows]
+        sup = self.supervisor
+        metadata = _metadata(config, self.ctrl, self.plant, batch is None, sup is not None,
+                             self.interrupted)
+        if self.realtime:
+            # the loop's own work per tick, its sleeps (and their oversleep) excluded
+            metadata["busy_per_tick_s"] = self.busy / self.k if self.k else None
+        if self.observers.stats:
+            metadata["observers"] = [vars(st) for st in self.observers.stats]
+            metadata["observer_budget_s"] = OBSERVER_BUDGET_S
+        events = [ev.to_dict() if hasattr(ev, "to_dict") else {"event": str(ev)}
+                  for ev in (sup.events if sup is not None else [])]
+        return SimulationResult(
+            time=logs.t[:rows], pose=logs.pose[:rows], pose_desired=pose_d,
+            twist=logs.twist[:rows], twist_desired=twist_d,
+            leg_lengths=lengths, leg_lengths_desired=len_d,
+            leg_rates=logs.rates[:rows], leg_rates_desired=rate_d,
+            leg_errors=lengths - len_d,
+            forces_commanded=logs.commanded[:rows], forces_applied=logs.applied[:rows],
+            controller_state={key: arr[:rows] for key, arr in logs.state.items()},
+            controller_state_labels=logs.labels, events=events, metadata=metadata,
+            diverged_reason=self.diverged_reason, wall_time_s=wall)
 
 
 def _metadata(config: LoopConfig, ctrl: Controller, plant: Plant, live: bool,

@@ -1,4 +1,4 @@
-"""The safety supervisor: every reference passes through it (DESIGN §1, §10).
+"""The safety supervisor: every reference passes through it (docs/architecture.md, §10).
 
 A platform under gravity falls when its forces go to zero, so no state of
 this supervisor means "forces off".  It sits between the reference source
@@ -27,7 +27,7 @@ current state is either recorded once (a further fault while already
 stopping) or refused with :class:`~stewart.errors.SafetyError` (an operator
 action that is not allowed now, e.g. ``arm()`` while RUNNING).
 
-What the states mean physically (DESIGN §10):
+What the states mean physically (docs/safety.md):
 
 * **DISARMED / ARMED**: not moving; the platform is held where it is.
 * **RUNNING**: the controller tracks the screened reference.
@@ -101,14 +101,8 @@ from ._types import Array
 from .control.base import Controller, LegReference
 from .design import PlatformDesign
 from .errors import InputError, SafetyError, SingularityError, StewartError
-from .kinematics import (
-    _all_finite,
-    _legs,
-    _rotation,
-    inverse_kinematics,
-    leg_accelerations,
-    leg_rates,
-)
+from .kernels import all_finite, legs_into, rotation_into
+from .kinematics import inverse_kinematics, leg_accelerations, leg_rates
 from .rotations import euler_rates_from_omega
 from .trajectory import ReferenceSample, twist_from_pose_derivatives
 from .workspace import REASONS, PoseValidator, WorkspaceLimits, bisect_to_valid, check_pose
@@ -131,8 +125,6 @@ __all__ = [
     "print_fault",
     "event_printer",
     "armed_supervisor",
-    "GuardedController",
-    "ScreenedReference",
 ]
 
 
@@ -416,6 +408,13 @@ class SafetyLimits:
         only when the supervisor has a ``clock``); None = not checked.
     max_overruns:
         Consecutive missed deadlines that trip SAFE_STOP (3).
+    max_lateness:
+        How far a paced (real-time) loop may fall behind the wall clock [s]
+        before it is stopped with a FAULT (``deadline-overrun``): a tick's
+        lateness is the wall time since the first tick minus its loop time
+        (checked only with a ``clock``); None = not checked.  Live
+        teleoperation uses 0.1 s (the sensor reference's knot history covers
+        0.135 s).
     stop_time:
         Duration of the SAFE_STOP deceleration [s] (0.1).
     hold_stiffness, hold_damping:
@@ -455,6 +454,7 @@ class SafetyLimits:
     deadline_periods: float = 1.5
     wall_deadline: float | None = None
     max_overruns: int = 3
+    max_lateness: float | None = None
     stop_time: float = 0.1
     hold_stiffness: float = 20_000.0
     hold_damping: float = 400.0
@@ -467,7 +467,7 @@ class SafetyLimits:
                              f"{type(self.workspace).__name__}")
         for name, unit in (("max_leg_speed", "m/s"), ("max_force", "N"),
                            ("max_gain_norm", "gain units"), ("wall_deadline", "s"),
-                           ("rate_following_error", "m/s")):
+                           ("rate_following_error", "m/s"), ("max_lateness", "s")):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, _pos(getattr(self, name), name, unit))
         for name, unit in (("max_leg_acceleration", "m/s^2"), ("force_saturation_time", "s"),
@@ -503,7 +503,7 @@ class SafetyLimits:
             raise InputError(f"SafetyLimits.policy must be 'refuse' or 'clamp', got "
                              f"{self.policy!r}")
         # The hold controller must be stable at the loop rate: K_D Δt / m < 2
-        # with m ≳ 1.3 kg of leg-space effective mass (DESIGN §6: ≈ 2.5 N s/mm
+        # with m ≳ 1.3 kg of leg-space effective mass (docs/derivations_control.md: ≈ 2.5 N s/mm
         # at 1 kHz for the legs of the default design).
         kd_max = 2.0 * 1.3 / self.loop_period
         if self.hold_damping >= kd_max:
@@ -594,7 +594,7 @@ def _screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist
     r = np.empty((6, 3))
     nn = np.empty((6, 3))
     ik = np.empty(6)
-    _legs(pose, b, p, R, r, nn, ik)
+    legs_into(pose, b, p, R, r, nn, ik)
     for i in range(6):
         d = abs(ik[i] - lengths[i])
         if not d <= par[7]:
@@ -622,7 +622,7 @@ def _screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist
         return 8
     # geodesic angle of R_lastᵀ R: atan2 of the skew part, accurate near 0
     Rl = np.empty((3, 3))
-    _rotation(last_pose[3], last_pose[4], last_pose[5], Rl)
+    rotation_into(last_pose[3], last_pose[4], last_pose[5], Rl)
     Q = np.zeros((3, 3))
     for a in range(3):
         for c in range(3):
@@ -980,6 +980,8 @@ class Supervisor:
         # run state
         self._t: float | None = None
         self._wall: float | None = None
+        self._lateness_anchor: float | None = None  # wall time of loop time 0 [s]
+        self._late_reported = False
         self._overruns = 0
         self._wall_overruns = 0
         self._meas: Measurement | None = None
@@ -1075,18 +1077,38 @@ class Supervisor:
                              "returning the time [s] of the newest real sample")
         self._stream = stream
 
-    def screen(self, reference: Any) -> ScreenedReference:
-        """Wrap a reference so non-finite samples meet the supervisor at the source
-        (see :class:`ScreenedReference`); pass the result to the loop."""
-        if isinstance(reference, ScreenedReference):
-            return reference
-        return ScreenedReference(reference, self)
+    def screen_reference(self, t: ArrayLike, sample: ReferenceSample) -> ReferenceSample:
+        """The desired poses where they enter the loop, before any kinematics.
+
+        A trajectory (``t`` (N,), arrays (N, 6)) with a non-finite value is
+        refused before motion (TRAJECTORY_REFUSED, :class:`SafetyError` naming
+        the sample and its time); a non-finite live sample (``t`` scalar) puts
+        the supervisor in FAULT and is replaced by the pose it holds.  A finite
+        sample passes as it is (the same object).
+        """
+        parts: list[Array] = [np.asarray(a, dtype=np.float64)
+                              for a in (sample.pose, sample.twist, sample.twist_dot)]
+        if all_finite(parts[0]) and all_finite(parts[1]) and all_finite(parts[2]):
+            return sample
+        tt = np.asarray(t, dtype=np.float64)
+        if tt.ndim == 0:
+            return self._live_sample_fault(float(tt), parts)
+        bad = ~np.all(np.isfinite(np.concatenate(parts, axis=-1)), axis=-1)
+        k = int(np.argmax(bad.reshape(-1)))
+        tk = float(tt.reshape(-1)[k])
+        msg = (f"sample {k} (t = {tk:.3f} s): the reference is not finite "
+               f"(pose {parts[0].reshape(-1, 6)[k].tolist()}); a non-finite reference is "
+               "never executed")
+        with self._lock:
+            self._record(Reason.TRAJECTORY_REFUSED, self._state, msg,
+                         {"sample": k, "t_s": tk, "check": "non_finite"}, force=True)
+        raise SafetyError("trajectory refused before motion: " + msg)
 
     def _live_sample_fault(self, t: float, parts: list[Array]) -> ReferenceSample:
         """A live sample is not finite: FAULT, and the held pose instead."""
         with self._lock:
             bad = [n for n, a in zip(("pose", "twist", "twist_dot"), parts, strict=True)
-                   if not _all_finite(a)]
+                   if not all_finite(a)]
             if self._state is not SafetyState.FAULT:
                 self._t = t if self._t is None or t >= self._t else self._t
                 self._fault_now(Reason.NON_FINITE,
@@ -1096,11 +1118,22 @@ class Supervisor:
             return ReferenceSample(pose=np.array(ref.pose), twist=np.zeros(6),
                                    twist_dot=np.zeros(6))
 
-    def guard(self, controller: Controller) -> GuardedController:
-        """Wrap ``controller`` so it acts (and adapts) only while RUNNING; also
-        watches its gain bound.  Pass the result to the loop as the controller."""
-        self.watch_controller(controller)
-        return GuardedController(controller, self)
+    @property
+    def controller_active(self) -> bool:
+        """True while the controller is in charge (RUNNING).
+
+        Outside RUNNING the hold controller acts and the loop does not call the
+        controller, so its state (adaptive gains, integrators) stays frozen: an
+        adaptive law must not adapt against a hold reference it does not act
+        on (it would, e.g., raise its D gain beyond the stability limit while
+        the reference stops, and diverge when motion resumes)."""
+        return self._state is SafetyState.RUNNING
+
+    def controller_failed(self, t: float, exc: BaseException) -> None:
+        """The controller raised at ``t`` [s]: FAULT (the hold controller takes
+        over) instead of ending the run."""
+        self.fault(f"the controller failed at t = {t:.4f} s: {exc}",
+                   values={"exception": type(exc).__name__})
 
     def set_limits(self, limits: SafetyLimits) -> None:
         """Change the limits; only while not moving (raises :class:`SafetyError`)."""
@@ -1394,7 +1427,7 @@ class Supervisor:
         # the best estimate of the motion to stop; the hold controller then
         # applies the plan's inverse dynamics open loop
         meas = self._meas if self._meas is not None else self._last_finite_meas
-        measured_ok = meas is not None and _all_finite(meas.pose) and _all_finite(meas.twist)
+        measured_ok = meas is not None and all_finite(meas.pose) and all_finite(meas.twist)
         if measured_ok:
             assert meas is not None
             start = self._valid_start(np.asarray(meas.pose, dtype=np.float64))
@@ -1494,6 +1527,8 @@ class Supervisor:
         with self._lock:
             self._t = float(t0)
             self._wall = None
+            self._lateness_anchor = None
+            self._late_reported = False
             if self._estop:
                 raise SafetyError("the e-stop is latched: release_estop() and arm() first")
             if self._state is not SafetyState.ARMED:
@@ -1502,7 +1537,7 @@ class Supervisor:
             self._meas = measurement
             meas_arrays = (measurement.pose, measurement.twist, measurement.leg_lengths,
                            measurement.leg_rates)
-            if not all(_all_finite(np.asarray(a, dtype=np.float64)) for a in meas_arrays):
+            if not all(all_finite(np.asarray(a, dtype=np.float64)) for a in meas_arrays):
                 self._fault_now(Reason.NON_FINITE, "the measurement before start is not "
                                 "finite; the plant or its sensors are broken")
                 raise SafetyError("refused to start: the measurement is not finite")
@@ -1571,7 +1606,7 @@ class Supervisor:
             return (f"pose, twist and twist_dot must have the same shape (N, 6), got "
                     f"{P.shape}, {T.shape}, {D.shape}", {})
         for name, arr in (("pose", P), ("twist", T), ("twist_dot", D)):
-            if not _all_finite(arr):
+            if not all_finite(arr):
                 k = int(np.argmax(~np.all(np.isfinite(arr), axis=1)))
                 return (f"{when(k)}: {name} is not finite ({arr[k].tolist()}); a non-finite "
                         "reference is never executed",
@@ -1687,7 +1722,7 @@ class Supervisor:
         if not finite and self._state is not SafetyState.FAULT:
             bad = [name for name in ("leg_lengths", "leg_rates", "pose", "twist",
                                      "actuator_forces")
-                   if not _all_finite(np.asarray(getattr(meas, name), dtype=np.float64))]
+                   if not all_finite(np.asarray(getattr(meas, name), dtype=np.float64))]
             self._fault_now(Reason.NON_FINITE, f"the measurement is not finite ({', '.join(bad)});"
                             " holding the last valid pose with gravity compensation only",
                             {"fields": bad})
@@ -1737,6 +1772,8 @@ class Supervisor:
                                 lim.deadline_periods * lim.loop_period})
             else:
                 self._overruns = 0
+        if self._clock is not None and lim.max_lateness is not None:
+            self._check_lateness(t, lim.max_lateness)
         if self._clock is not None and lim.wall_deadline is not None:
             now = self._clock()
             if self._wall is not None and now - self._wall > lim.wall_deadline:
@@ -1751,6 +1788,23 @@ class Supervisor:
             elif self._wall is not None:
                 self._wall_overruns = 0
             self._wall = now
+
+    def _check_lateness(self, t: float, limit: float) -> None:
+        """FAULT once when the loop is more than ``limit`` [s] behind the wall
+        clock; time 0 of the wall clock is the first tick (docs/safety.md)."""
+        assert self._clock is not None
+        now = self._clock()
+        if self._lateness_anchor is None:
+            self._lateness_anchor = now - t
+            return
+        late = now - self._lateness_anchor - t
+        if late > limit and not self._late_reported:
+            self._late_reported = True
+            self._fault_now(Reason.DEADLINE,
+                            f"the control loop is {late * 1e3:.1f} ms behind the wall clock "
+                            f"at t = {t:.3f} s (limit {limit * 1e3:.0f} ms); the machine "
+                            "cannot keep real time — stopping",
+                            {"lateness_s": late, "limit_s": limit})
 
     def _trusted_row(self, t: float) -> Array:
         P = self._batch_pose
@@ -1946,7 +2000,7 @@ class Supervisor:
                 if value.ndim != 2 or value.shape[0] != 6 or not value.flags.c_contiguous:
                     return None
                 gains = value
-            elif not _all_finite(value):
+            elif not all_finite(value):
                 return None
         lim = self._limits
         if _forces_pass(forces, self._force, sent, applied, lim.force_tracking_tolerance,
@@ -2026,7 +2080,7 @@ class Supervisor:
             ref = self._plan_reference(t)
             plan = self._plan
             assert plan is not None
-            m = meas if _all_finite(meas.leg_lengths) and _all_finite(meas.leg_rates) else None
+            m = meas if all_finite(meas.leg_lengths) and all_finite(meas.leg_rates) else None
             out = self.hold_controller.forces(m, ref, plan.feedforward[plan.index(t)])
         self._sent = np.array(out, dtype=np.float64)
         return out
@@ -2042,7 +2096,7 @@ class Supervisor:
                     arr = arr.reshape(6, -1) if arr.size % 6 == 0 else arr.reshape(1, -1)
                 code = _state_kernel(np.ascontiguousarray(arr), True, bound, fo)
             else:
-                code = 0 if _all_finite(arr) else 1
+                code = 0 if all_finite(arr) else 1
             if code == 1:
                 self._fault_now(Reason.NON_FINITE, f"controller state {key!r} is not finite; "
                                 "the controller diverged", {"key": key})
@@ -2055,101 +2109,6 @@ class Supervisor:
                            {"leg": leg, "gain_norm": float(fo[1]), "bound": bound,
                             "gains": arr[leg].copy()})
                 return
-
-
-class ScreenedReference:
-    """A reference whose samples meet the supervisor where they enter the loop.
-
-    The loop computes leg lengths from every sample before the supervisor's
-    hooks see them; a non-finite pose would make that computation fail and end
-    the run.  Screened at the source instead: a trajectory (a batch of times)
-    with a non-finite value is refused before motion (TRAJECTORY_REFUSED,
-    :class:`SafetyError` naming the sample and its time); a non-finite live
-    sample puts the supervisor in FAULT and is replaced by the pose it holds.
-    Everything else (``last_info`` for the watchdog, ...) passes through.
-    Make it with :meth:`Supervisor.screen`.
-    """
-
-    def __init__(self, inner: Any, supervisor: Supervisor) -> None:
-        if not hasattr(inner, "sample"):
-            raise InputError("the screened reference needs sample(t) -> ReferenceSample")
-        self.inner = inner
-        self.supervisor = supervisor
-
-    def sample(self, t: ArrayLike) -> ReferenceSample:
-        s = self.inner.sample(t)
-        parts: list[Array] = [np.asarray(a, dtype=np.float64)
-                              for a in (s.pose, s.twist, s.twist_dot)]
-        if all(_all_finite(a) for a in parts):
-            return s
-        sup = self.supervisor
-        tt = np.asarray(t, dtype=np.float64)
-        if tt.ndim == 0:
-            return sup._live_sample_fault(float(tt), parts)
-        bad = ~np.all(np.isfinite(np.concatenate(parts, axis=-1)), axis=-1)
-        k = int(np.argmax(bad.reshape(-1)))
-        tk = float(tt.reshape(-1)[k])
-        msg = (f"sample {k} (t = {tk:.3f} s): the reference is not finite "
-               f"(pose {parts[0].reshape(-1, 6)[k].tolist()}); a non-finite reference is "
-               "never executed")
-        with sup._lock:
-            sup._record(Reason.TRAJECTORY_REFUSED, sup.state, msg,
-                        {"sample": k, "t_s": tk, "check": "non_finite"}, force=True)
-        raise SafetyError("trajectory refused before motion: " + msg)
-
-    def __getattr__(self, name: str) -> Any:
-        if name in ("inner", "supervisor"):
-            raise AttributeError(name)
-        return getattr(self.inner, name)
-
-    def __repr__(self) -> str:
-        return f"ScreenedReference({self.inner!r})"
-
-
-class GuardedController(Controller):
-    """A controller that is in charge only while the supervisor is RUNNING.
-
-    Outside RUNNING the supervisor's hold controller acts and the wrapped
-    controller is not called, so its state (adaptive gains, integrators) is
-    frozen: an adaptive law must not adapt against a hold reference it does
-    not act on (it would, e.g., raise its D gain beyond the stability limit
-    while the reference stops, and diverge when motion resumes).  An error
-    raised by the wrapped controller becomes a supervisor FAULT instead of
-    ending the run.  Make it with :meth:`Supervisor.guard`.
-    """
-
-    def __init__(self, inner: Controller, supervisor: Supervisor) -> None:
-        self.inner = inner
-        self.supervisor = supervisor
-        # the loop reports these; keep the wrapped controller's
-        object.__setattr__(self, "name", inner.name)
-        object.__setattr__(self, "adaptive", inner.adaptive)
-        self.gain_bound = inner.gain_bound
-        self._idle = np.zeros(6)
-
-    def reset(self) -> None:
-        self.inner.reset()
-
-    def update(self, t: float, measurement: Measurement, reference: LegReference) -> Array:
-        if self.supervisor.state is not SafetyState.RUNNING:
-            return self._idle
-        try:
-            return self.inner.update(t, measurement, reference)
-        except StewartError as exc:
-            self.supervisor.fault(f"the controller failed at t = {t:.4f} s: {exc}",
-                                  values={"exception": type(exc).__name__})
-            return self._idle
-
-    def state(self) -> dict[str, Array]:
-        return self.inner.state()
-
-    def state_labels(self) -> dict[str, list[str]]:
-        return self.inner.state_labels()
-
-    def describe(self) -> dict[str, Any]:
-        d = dict(self.inner.describe())
-        d["guarded_by_supervisor"] = True
-        return d
 
 
 def armed_supervisor(design: PlatformDesign, *, controller: Controller | None = None,

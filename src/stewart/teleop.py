@@ -2,7 +2,7 @@
 
 :func:`run_teleop` is the paper's semi-real set-up (§IV): an ADXL335 on an
 Arduino Mega streams its tilt over a serial port and the platform follows it.
-The chain, one way (DESIGN §1):
+The chain, one way (docs/architecture.md):
 
 .. code-block:: text
 
@@ -81,11 +81,11 @@ import numpy as np
 from ._jit import kernel
 from ._types import Array
 from .control.adaptive import RobustAdaptivePIDParams
-from .control.base import Controller, ControllerParams, LegReference
+from .control.base import Controller, ControllerParams
 from .design import PlatformDesign, paper_design
 from .errors import InputError, LinkError, SafetyError, SensorError
 from .faults import FaultSpec, apply_injections, parse_fault
-from .plants.base import Measurement, Plant
+from .plants.base import Plant
 from .safety import Reason, SafetyEvent, SafetyLimits, SafetyState, Supervisor, events_to_json
 from .sensors.calibration import Calibration, nominal_calibration
 from .sensors.emulator import TiltFunction, cone_tilt, paper_tilt, still_tilt
@@ -103,7 +103,7 @@ from .sensors.tilt import PoseMapConfig, TiltConfig, TiltToPose
 from .trajectory import ReferenceSample
 
 if TYPE_CHECKING:
-    from .loop import SimulationResult
+    from .loop import SimulationResult, TickSnapshot
     from .sensors.link import SerialPort
 
 __all__ = [
@@ -146,7 +146,7 @@ class TeleopConfig:
         (errors of several degrees).
     calibration_source: where the calibration came from (for the summary).
     controller: the controller's parameters (default: the robust adaptive PID,
-        DESIGN §6 — the bare law's gains drift under sensor noise).
+        docs/derivations_control.md — the bare law's gains drift under sensor noise).
     plant: ``"mujoco"`` or ``"model"``.
     design: the platform.
     rate_hz: control rate [Hz].
@@ -413,11 +413,8 @@ class TeleopReference:
         self.reference: SensorReference | None = None
         self.anchor: float | None = None
         self.stop_requested = False
-        self.on_late: Callable[[float, float], None] | None = None
-        self.max_lateness_s = math.inf
         self._calls = 0
         self._engage_t0: float | None = None
-        self._late_reported = False
         self.lateness = np.zeros(n_ticks + 2)
         self.ticks = 0
         self.rows: list[_SampleRow] = []
@@ -509,13 +506,10 @@ class TeleopReference:
         if self.stop_requested:
             # Ctrl-C: end the run at a tick boundary (run_closed_loop catches it)
             raise KeyboardInterrupt
-        late = now - self.anchor - tt
+        # measured for the report; the supervisor checks it (SafetyLimits.max_lateness)
         if self.ticks < self.lateness.size:
-            self.lateness[self.ticks] = late
+            self.lateness[self.ticks] = now - self.anchor - tt
         self.ticks += 1
-        if late > self.max_lateness_s and not self._late_reported and self.on_late is not None:
-            self._late_reported = True
-            self.on_late(tt, late)
         pose = self._reengage
         if pose is not None and self.make_reference is not None:
             # swapped here, on the control thread, between two samples
@@ -564,64 +558,43 @@ def _max_abs_difference(a: Array, b: Array) -> float:
     return m
 
 
-class _SupervisorTap:
-    """The loop's supervisor hook: delegates to the :class:`Supervisor` and
-    keeps what the status line needs (cheap: a few numpy reductions a tick)."""
+class _StatusObserver:
+    """The status line's loop observer (:class:`stewart.loop.Observer`): keeps the
+    largest leg error and force since the last line and publishes a
+    :class:`_Snapshot` every ``every`` ticks (a few µs a tick)."""
 
-    def __init__(self, supervisor: Supervisor, reference: TeleopReference, *,
-                 every: int = 50) -> None:
-        self.sup = supervisor
+    def __init__(self, reference: TeleopReference | _WarmUpTicks, *, every: int = 50) -> None:
         self.ref = reference
         self.every = int(every)
         self._k = 0
         self._err = 0.0
         self._force = 0.0
-        self._desired = (0.0, 0.0)
-        self._actual = (0.0, 0.0)
+        self._zeros = np.zeros(6)
+        #: the last desired pose the controller was given [m, rad] (6,)
         self.pose_out: Array = np.asarray(reference.home, dtype=np.float64)
         self.snapshot: _Snapshot | None = None
-        self._zeros = np.zeros(6)
 
-    @property
-    def events(self) -> list[SafetyEvent]:
-        return self.sup.events
-
-    def start(self, t0: float, measurement: Measurement, reference_batch: ReferenceSample
-              ) -> None:
-        self.sup.start(t0, measurement, reference_batch)
-
-    def record_exception(self, t: float, exc: BaseException) -> None:
-        self.sup.record_exception(t, exc)
-
-    def filter_reference(self, t: float, measurement: Measurement,
-                         reference: LegReference) -> LegReference:
-        out = self.sup.filter_reference(t, measurement, reference)
-        e = _max_abs_difference(measurement.leg_lengths, out.lengths)
+    def on_tick(self, snap: TickSnapshot) -> None:
+        e = _max_abs_difference(snap.leg_lengths, snap.leg_lengths_desired)
         if e > self._err or not math.isfinite(e):
             self._err = e
-        self._desired = (float(out.pose[3]), float(out.pose[4]))
-        self._actual = (float(measurement.pose[3]), float(measurement.pose[4]))
-        self.pose_out = out.pose
-        return out
-
-    def filter_forces(self, t: float, measurement: Measurement, forces: Array,
-                      controller_state: dict[str, Array]) -> Array:
-        out = self.sup.filter_forces(t, measurement, forces, controller_state)
-        f = _max_abs_difference(out, self._zeros)
+        f = _max_abs_difference(snap.forces_commanded, self._zeros)
         if f > self._force or not math.isfinite(f):
             self._force = f
+        self.pose_out = snap.pose_desired
         self._k += 1
         if self._k >= self.every:
             n = self.ref.ticks
             late = float(self.ref.lateness[n - 1]) if 0 < n <= self.ref.lateness.size else 0.0
-            self.snapshot = _Snapshot(t_s=t, state=self.sup.state.value,
-                                      desired=self._desired, actual=self._actual,
+            self.snapshot = _Snapshot(t_s=snap.t_s, state=snap.state,
+                                      desired=(float(snap.pose_desired[3]),
+                                               float(snap.pose_desired[4])),
+                                      actual=(float(snap.pose[3]), float(snap.pose[4])),
                                       max_error_m=self._err, max_force_n=self._force,
                                       lateness_s=late)
             self._k = 0
             self._err = 0.0
             self._force = 0.0
-        return out
 
 
 # ====================================================================== link reader
@@ -831,7 +804,7 @@ class _Operator:
     ``q``: end the session at the next tick.
     """
 
-    def __init__(self, sup: Supervisor, tele: TeleopReference, tap: _SupervisorTap,
+    def __init__(self, sup: Supervisor, tele: TeleopReference, tap: _StatusObserver,
                  say: Callable[[str], None]) -> None:
         self.sup = sup
         self.tele = tele
@@ -939,6 +912,15 @@ def _estimate_lag(t: Array, actual: Array, t_ref: Array, ref: Array,
 # ====================================================================== warm-up
 
 
+class _WarmUpTicks:
+    """What the status observer reads of a reference, for the warm-up run."""
+
+    def __init__(self, home: Array) -> None:
+        self.home = home
+        self.ticks = 0
+        self.lateness = np.zeros(1)
+
+
 class _StillReference:
     """A live stream that holds the home pose (for the warm-up run): a fresh knot
     every 10 ms, so the supervisor starts, the controller runs, then the
@@ -978,7 +960,6 @@ def _warm_up(design: PlatformDesign, controller_params: ControllerParams, plant:
     reset by the real run.  Returns the throwaway supervisor (for tests)."""
     from .loop import LoopConfig, run_closed_loop
 
-    _max_abs_difference(np.zeros(6), np.zeros(6))  # the status tap's kernel
     still = _StillReference(np.asarray(design.home_pose))
     sup = Supervisor(design, stream=still)
     still.estop = sup.estop
@@ -987,8 +968,9 @@ def _warm_up(design: PlatformDesign, controller_params: ControllerParams, plant:
                      rate_hz=rate_hz)
     # cast: loop.Supervisor declares ``events`` as a settable Sequence, which a
     # list[SafetyEvent] attribute does not satisfy under mypy (invariance)
-    run_closed_loop(cfg, progress=False, supervisor=sup,
-                    live_reference=still, plant=plant, controller=sup.guard(controller))
+    status = _StatusObserver(_WarmUpTicks(np.asarray(design.home_pose)))
+    run_closed_loop(cfg, progress=False, supervisor=sup, live_reference=still, plant=plant,
+                    controller=controller, observers=[status])
     return sup
 
 
@@ -1175,7 +1157,8 @@ def run_teleop(config: TeleopConfig, *, out_dir: str | Path | None = None,
         base_limits = config.limits if config.limits is not None else SafetyLimits(
             wall_deadline=0.02)
         limits = base_limits.replace(stream_period=1.0 / stream_rate,
-                                     loop_period=loop_cfg.dt)
+                                     loop_period=loop_cfg.dt,
+                                     max_lateness=config.max_lateness_s)
         sup = Supervisor(design, limits, on_event=on_safety_event, clock=time.perf_counter)
         input_rate = min(max(stream_rate, 1.0), 500.0)
         validator = sup.validate_pose
@@ -1189,21 +1172,7 @@ def run_teleop(config: TeleopConfig, *, out_dir: str | Path | None = None,
         tele.make_reference = make_reference
         tele.attach(make_reference(np.asarray(design.home_pose)))
         sup.watch_stream(tele)
-        guarded = sup.guard(injected.controller if injected.controller is not None
-                            else controller)
-        live = sup.screen(injected.reference if injected.reference is not None else tele)
-        tele.max_lateness_s = config.max_lateness_s
-        supervisor = sup
-
-        def on_late(t: float, late: float) -> None:
-            supervisor.fault(f"the control loop is {late * 1e3:.1f} ms behind the wall clock "
-                             f"at t = {t:.3f} s (limit {config.max_lateness_s * 1e3:.0f} ms); "
-                             "the machine cannot keep real time — stopping",
-                             reason=Reason.DEADLINE,
-                             values={"lateness_s": late, "limit_s": config.max_lateness_s})
-
-        tele.on_late = on_late
-        tap = _SupervisorTap(sup, tele)
+        tap = _StatusObserver(tele)
         holder["tap"] = tap
         operator = _Operator(sup, tele, tap, printer.event)
         holder["operator"] = operator
@@ -1217,10 +1186,12 @@ def run_teleop(config: TeleopConfig, *, out_dir: str | Path | None = None,
         holder["cpu0"] = time.process_time()
         try:
             with _sigint_stops(tele, printer):
-                result = run_closed_loop(loop_cfg, progress=False,
-                                         supervisor=tap,
-                                         live_reference=live, realtime=True,
-                                         plant=injected.plant, controller=guarded)
+                result = run_closed_loop(
+                    loop_cfg, progress=False, supervisor=sup,
+                    live_reference=injected.reference if injected.reference is not None
+                    else tele, realtime=True, plant=injected.plant,
+                    controller=injected.controller if injected.controller is not None
+                    else controller, observers=[tap])
         except SafetyError as exc:
             refused = str(exc)
         except KeyboardInterrupt:

@@ -8,7 +8,7 @@ conventions of :mod:`stewart.kinematics`).  Sources:
 * :class:`PaperTrajectory` — the paper's eqs. (33)–(34): ``roll = π/6 sin 2t``,
   ``Z = 0.05 sin 2t + 0.3``, all else zero;
 * :class:`RampedReference` — blends from a rest pose into another reference
-  over ``ramp_time`` (DESIGN §5: a plant at rest must not be asked to jump onto
+  over ``ramp_time`` (docs/experiment.md: a plant at rest must not be asked to jump onto
   a moving reference);
 * :class:`TabulatedReference` — samples from a file (CSV written by
   ``stewart record``), interpolated by a C² cubic spline.
@@ -119,7 +119,7 @@ class PaperTrajectory(EulerReference):
     ----------
     roll_amplitude: [rad], default π/6.
     z_amplitude: [m], default 0.05.
-    z_mean: [m], default 0.3 (relative to the base datum; DESIGN §4).
+    z_mean: [m], default 0.3 (relative to the base datum; docs/conventions.md).
     angular_frequency: ω [rad/s], default 2.
     """
 
@@ -167,7 +167,7 @@ def smootherstep(x: ArrayLike) -> tuple[Array, Array, Array]:
 class RampedReference(EulerReference):
     """``start + s(t / T) · (inner(t) − start)`` with the quintic ramp ``s``.
 
-    After ``ramp_time`` [s] it equals ``inner`` exactly (DESIGN §5).
+    After ``ramp_time`` [s] it equals ``inner`` exactly (docs/experiment.md).
 
     Attributes
     ----------

@@ -6,7 +6,7 @@ prints and writes it.  The checks:
 
 * **inverse dynamics**: :func:`stewart.dynamics.inverse_dynamics` against
   :func:`stewart.plants.mujoco.rigid_inverse_dynamics` (the rigid solve of the
-  MuJoCo model, DESIGN §7) with exact velocities and accelerations, along the
+  MuJoCo model, docs/plants.md) with exact velocities and accelerations, along the
   paper trajectory and along random smooth trajectories in which all six
   coordinates move, on the design under test and on
   :func:`asymmetric_test_design` (offset COMs, full inertias, tilted gravity,
@@ -92,7 +92,7 @@ OVERRUN_LIMIT_M = 1.5e-3
 #: Pose divergence bound of the open-loop comparison at 0.2 s [m] and [rad].
 DRIFT_BOUND_POSITION_M = 1e-4
 DRIFT_BOUND_ANGLE_RAD = math.radians(0.1)
-#: The default design's static force per leg at home (DESIGN §3) [N], as printed.
+#: The default design's static force per leg at home (docs/conventions.md) [N], as printed.
 HOME_STATIC_FORCE_N = 12.706
 
 
@@ -755,7 +755,7 @@ def _check_leg_weight_anchor() -> CheckResult:
 
     d = leg_weight_anchor_design()
     z = np.zeros(6)
-    # hand value: the geometry of DESIGN §4 at home, joints 35° apart in azimuth
+    # hand value: the geometry of docs/conventions.md at home, joints 35° apart in azimuth
     horizontal = math.sqrt(0.15 ** 2 + 0.10 ** 2 - 2 * 0.15 * 0.10 * math.cos(math.radians(35)))
     nz = 0.35 / math.hypot(0.35, horizontal)
     hand = 0.75 * 9.81 / nz

@@ -1,19 +1,21 @@
 """``stewart run``: the main job — the paper's experiment by default.
 
 Paper design, eqs. 33–34 ramped in from home, MuJoCo plant, the
-paper-faithful adaptive PID (DESIGN §6), 10 s at 1 kHz.  Writes
+paper-faithful adaptive PID (docs/derivations_control.md), 10 s at 1 kHz.  Writes
 ``figure7.png``, ``timeseries.csv`` and ``summary.json`` to ``--out`` and
 prints a summary table.
 
-By default the loop is bare, as in the paper (nothing between reference and
-controller; the plant still clips forces to the actuator limit and refuses
-non-finite ones), so a diverging law runs to its end and the run reports it.
-With ``--supervise`` (implied by ``--inject``) the safety supervisor
-(stewart.safety, ``stewart.experiments.supervised_run``) checks the whole
-trajectory before motion and every tick during it, and stops the platform
-(exit code 3) when anything goes wrong; its events are printed as they happen
-and saved to ``events.json``.  On a valid trajectory it changes nothing (the
-run is bit-identical), at ≈ 16–18 µs per tick (docs/performance.md).
+The run goes through the safety supervisor (stewart.safety,
+``stewart.experiments.supervised_run``), as a surgical robot's main job
+should: it checks the whole trajectory before motion and every tick during
+it, and stops the platform (exit code 3) when anything goes wrong; its events
+are printed as they happen and saved to ``events.json``.  On a valid
+trajectory it changes nothing (the run is bit-identical to the bare one;
+docs/performance.md gives its cost per tick).  ``--no-supervise`` runs the
+paper's bare loop (nothing between reference and controller; the plant still
+clips forces to the actuator limit and refuses non-finite ones), so a
+diverging law runs to its end and the run reports it; ``--supervise`` is
+accepted as an alias of the default.
 ``--inject NAME[@time]`` injects a fault where it really happens
 (stewart.faults).
 
@@ -48,9 +50,10 @@ examples:
   stewart run --plant model --controller pid   # fixed PID on the analytic model
   stewart run --units si --gamma 1e8 --k0 -300 # the same law in SI units
   stewart run --reference recorded.csv         # a pose file (t_s, x_m, ..., yaw_rad)
-  stewart run --supervise --out out/safe      # the same, through the safety supervisor
-  stewart run --inject stuck-leg:2@2 --duration 3   # supervised; SAFE_STOP, exit code 3
-  stewart run --controller paper-as-printed   # the law as printed diverges (exit 1)
+  stewart run --no-supervise --out out/bare   # the paper's bare loop (no supervisor)
+  stewart run --inject stuck-leg:2@2 --duration 3   # SAFE_STOP, exit code 3
+  stewart run --controller paper-as-printed   # the supervisor stops the law as printed (3)
+  stewart run --no-supervise --controller paper-as-printed   # bare: it diverges (exit 1)
 exit code: 0 done, 1 diverged (or a usage error), 3 stopped by the supervisor
 """
 
@@ -60,7 +63,7 @@ def add_controller_arguments(p: argparse.ArgumentParser, *,
     """Add --controller, --gamma, --lam, --k0, --units and --model-error to ``p``
     (shared by ``stewart run`` and ``stewart teleop``)."""
     p.add_argument("--controller", choices=CONTROLLERS, default=default,
-                   help="the leg-force controller (DESIGN §6)")
+                   help="the leg-force controller (docs/derivations_control.md)")
     p.add_argument("--gamma", type=float, default=None,
                    help="adaptation gain γ (in --units; default 0.1 in mm, 1e8 in SI)")
     p.add_argument("--lam", type=float, default=None, help="λ of s = e + ė/λ [1/s] (10)")
@@ -95,10 +98,13 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     p.add_argument("--disturbance-n", type=float, default=0.0,
                    help="amplitude of a 0.5 Hz force disturbance on every leg [N]")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--supervise", action="store_true",
-                   help="run through the safety supervisor (validate before motion, per-tick "
-                        "checks, stop on a fault, events printed and saved); implied by "
-                        "--inject")
+    sup = p.add_mutually_exclusive_group()
+    sup.add_argument("--no-supervise", dest="supervise", action="store_false",
+                     help="the paper's bare loop: no safety supervisor between reference, "
+                          "controller and plant (not with --inject)")
+    sup.add_argument("--supervise", dest="supervise", action="store_true",
+                     help="through the safety supervisor (the default; kept as an alias)")
+    p.set_defaults(supervise=True)
     from ..faults import add_inject_argument
 
     add_inject_argument(p)
@@ -246,7 +252,10 @@ def _run(args: argparse.Namespace) -> int:
     from ..plots.figure7 import plot_figure7
 
     config = build_config(args)
-    supervised = bool(args.supervise or args.inject)
+    if args.inject and not args.supervise:
+        raise InputError("--inject needs the supervisor (faults are injected to show what it "
+                         "does); drop --no-supervise")
+    supervised = bool(args.supervise)
     sup = None
     if supervised:
         result, sup = _run_supervised(config, args)

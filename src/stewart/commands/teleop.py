@@ -65,7 +65,7 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                    default="none",
                    help="robust-adaptive only: add the design's gravity or full inverse-"
                         "dynamics leg forces at the desired state (then kP(0) defaults to "
-                        "-2 N/mm, see DESIGN §6)")
+                        "-2 N/mm, see docs/derivations_control.md)")
     p.add_argument("--plant", choices=("mujoco", "model"), default="mujoco",
                    help="independent MuJoCo multibody plant or the analytic model")
     p.add_argument("--design", type=Path, default=None, help="platform design TOML")
@@ -113,7 +113,7 @@ def _teleop(args: argparse.Namespace) -> int:
         changes: dict[str, Any] = {"feedforward": args.feedforward}
         if args.k0 is None:
             # with the weight fed forward the gains no longer grow past the
-            # platform's negative gravity stiffness by themselves (DESIGN §6)
+            # platform's negative gravity stiffness by themselves (docs/derivations_control.md)
             scale = 1e3 if args.units == "si" else 1.0
             changes["k0"] = (-2.0 * scale, -0.3 * scale, -0.3 * scale)
         controller = replace(controller, **changes)

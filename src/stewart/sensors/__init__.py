@@ -1,6 +1,6 @@
 """The sensor chain: ADXL335 on an Arduino Mega 2560 -> desired platform poses.
 
-Modules (DESIGN §8, docs/protocol.md):
+Modules (docs/protocol.md):
 
 * :mod:`~stewart.sensors.adxl335` — the sensor model (gravity -> volts -> counts);
 * :mod:`~stewart.sensors.frames` — the wire format, incremental decoder, sequence tracking;

@@ -22,7 +22,7 @@ measured vector is ``a_meas = (I + diag(scale_error) + cross_axis) a_true``;
 
 With the Mega's AREF wired to the same 3.3 V rail the ADC reads
 ``counts = floor(V / V_AREF * 1024)`` and one count is ≈ 9.8 mg whatever the
-exact rail voltage (DESIGN §8, docs/protocol.md).  simavr's ADC instead
+exact rail voltage (docs/protocol.md).  simavr's ADC instead
 computes ``floor(mV * 1023 / AREF_mV)``; :func:`counts_from_volts` models both.
 """
 

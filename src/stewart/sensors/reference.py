@@ -1,7 +1,7 @@
 """A smooth (C¹) reference from the ~100 Hz sensor stream, sampled at 1 kHz.
 
 The adaptive law's D term differentiates the reference; fed a 100 Hz stair,
-it kicks at every step (DESIGN §6).  :class:`SensorReference` therefore turns
+it kicks at every step (docs/derivations_control.md).  :class:`SensorReference` therefore turns
 the stream of desired poses ("knots", from :mod:`stewart.sensors.tilt`) into a
 piecewise-cubic Hermite curve evaluated ``delay_s`` in the past:
 

@@ -49,7 +49,7 @@ __all__ = [
     "HOME_POSE",
 ]
 
-#: The paper's home pose [x, y, z, roll, pitch, yaw] [m, rad] (DESIGN §3).
+#: The paper's home pose [x, y, z, roll, pitch, yaw] [m, rad] (docs/conventions.md).
 HOME_POSE = (0.0, 0.0, 0.3, 0.0, 0.0, 0.0)
 
 
