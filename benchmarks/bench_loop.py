@@ -12,10 +12,15 @@ Run: ``.venv/bin/python benchmarks/bench_loop.py``.  Prints medians of:
   ``controller.state``, building the tick's ``LegReference``, and the batch
   reference precomputation (sampling + ``inverse_kinematics`` +
   ``leg_rates`` + ``leg_accelerations`` for all 10 000 ticks) amortised;
-* the same experiment through the safety supervisor
-  (``supervised_run``, what ``stewart run --supervise`` runs), interleaved
-  with the bare default, for information (no target: issue 4's targets are
-  for the default experiment, which runs bare);
+* the same experiment through the safety supervisor (``supervised_run``,
+  what ``stewart run`` runs by default), interleaved with the bare run: the
+  ratio bare ``mj_step`` / supervised loop (target ≥ 0.45) and the
+  supervisor's cost per tick as a fraction of a bare ``mj_step`` (target ≤
+  10 %);
+* end to end: ``stewart run --duration 22`` minus ``stewart run --duration 2``
+  (fresh processes, outputs included), per simulated second, against 1000 bare
+  ``mj_step`` (target ratio ≥ 0.35), and the ``stewart --help`` start-up
+  against ``python -c pass`` (target ≤ 0.3 s more);
 * the other controllers' loops (one warm run each) for information.
 
 "warm" = after a first run in this process; "cold" = the first run in a fresh
@@ -26,7 +31,9 @@ Exits non-zero if a target is missed.
 from __future__ import annotations
 
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 
 import mujoco
@@ -41,8 +48,13 @@ from stewart.loop import LoopConfig, _precompute_reference, run_closed_loop
 from stewart.plants.mujoco import MujocoPlant
 
 ROUNDS = 7
+#: Issue 4's speed-up over real time, measured on the faster machines of our
+#: kind; machines differ ~3x, so the gating targets are the ratios below.
 SPEEDUP_TARGET = 20.0
-RATIO_TARGET = 0.35
+RATIO_TARGET = 0.5        # bare mj_step / unsupervised closed loop (issue 9)
+SUP_RATIO_TARGET = 0.45   # bare mj_step / supervised closed loop
+SUP_SHARE_TARGET = 0.10   # supervisor per tick / bare mj_step
+E2E_RATIO_TARGET = 0.35   # 1000 bare mj_step / end-to-end per simulated second
 
 
 def _bare_block(plant: MujocoPlant, forces: np.ndarray, steps: int) -> float:
@@ -88,8 +100,8 @@ def main() -> int:
           "rounds interleaved with the bare loop")
     report("run_closed_loop(LoopConfig()) wall time", loop_s)
     report("  per tick", loop_s / ticks)
-    print(f"  {'speed-up over real time':<52s} {speedup:>9.1f}×   target ≥ "
-          f"{SPEEDUP_TARGET:g}×  {'ok' if speedup >= SPEEDUP_TARGET else 'MISSED'}")
+    print(f"  {'speed-up over real time':<52s} {speedup:>9.1f}×   (issue 4: ≥ "
+          f"{SPEEDUP_TARGET:g}× on the faster machines; information)")
     report("bare mj_step loop, same model, per step", bare_s / ticks)
     print(f"  {'ratio bare / closed loop (paired rounds)':<52s} {ratio:>10.2f}   target ≥ "
           f"{RATIO_TARGET:g}   {'ok' if ratio >= RATIO_TARGET else 'MISSED'}")
@@ -113,16 +125,22 @@ def main() -> int:
           f"{sup.state.value}")
     report("supervised_run(LoopConfig()) wall time", sup_s)
     print(f"  {'speed-up over real time':<52s} {cfg.duration / sup_s:>9.1f}×")
-    report("  supervisor per tick (paired difference, incl. start())",
-           statistics.median(extra))
-    print(f"  {'ratio bare mj_step / supervised loop':<52s} {bare_s / sup_s:>10.2f}")
+    sup_tick = statistics.median(extra)
+    report("  supervisor per tick (paired difference, incl. start())", sup_tick)
+    sup_ratio = bare_s / sup_s
+    sup_share = sup_tick / (bare_s / ticks)
+    print(f"  {'ratio bare mj_step / supervised loop':<52s} {sup_ratio:>10.2f}   target ≥ "
+          f"{SUP_RATIO_TARGET:g}   {'ok' if sup_ratio >= SUP_RATIO_TARGET else 'MISSED'}")
+    print(f"  {'supervisor per tick / bare mj_step':<52s} {100 * sup_share:>9.0f} %   target ≤ "
+          f"{100 * SUP_SHARE_TARGET:g} %  {'ok' if sup_share <= SUP_SHARE_TARGET else 'MISSED'}")
+    e2e_ratio = _end_to_end(bare_s / ticks)
 
     # ---------------------------------------------------------------- breakdown
     plant = MujocoPlant(design)
     meas = plant.reset()
     ctrl = cfg.controller.build(design, dt=cfg.dt)
     times = np.arange(ticks) * cfg.dt
-    batch = _precompute_reference(cfg, times)
+    batch = _precompute_reference(cfg, times, None)
     k = 1234
     sample = batch.sample
 
@@ -141,7 +159,7 @@ def main() -> int:
         "LegReference of the tick (6 row views)": median_seconds(make_ref, number=20000,
                                                                  repeat=9),
         "reference precompute (batch), per tick": median_seconds(
-            lambda: _precompute_reference(cfg, times), number=1, repeat=9) / ticks,
+            lambda: _precompute_reference(cfg, times, None), number=1, repeat=9) / ticks,
     }
     print("\nbreakdown per tick, warm medians")
     for name, sec in parts.items():
@@ -165,8 +183,44 @@ def main() -> int:
         print(f"  {label:<34s} {fmt(wall):>9s}  {cfg.duration / wall:6.1f}× real time, "
               f"{fmt(wall / ticks)} per tick")
 
-    ok = speedup >= SPEEDUP_TARGET and ratio >= RATIO_TARGET
+    ok = (ratio >= RATIO_TARGET
+          and sup_ratio >= SUP_RATIO_TARGET and sup_share <= SUP_SHARE_TARGET
+          and e2e_ratio >= E2E_RATIO_TARGET)
     return 0 if ok else 1
+
+
+def _wall(cmd: list[str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
+def _end_to_end(bare_step_s: float) -> float:
+    """`stewart run` of 22 s minus 2 s, per simulated second, against 1000 bare
+    mj_step; and `stewart --help` against `python -c pass`.  Returns the ratio."""
+    with tempfile.TemporaryDirectory() as tmp:
+        base = [sys.executable, "-m", "stewart", "run", "--no-progress"]
+        _wall(base + ["--duration", "2", "--out", f"{tmp}/w"])  # warm the disk cache
+        short = statistics.median(_wall(base + ["--duration", "2", "--out", f"{tmp}/a"])
+                                  for _ in range(3))
+        long = statistics.median(_wall(base + ["--duration", "22", "--out", f"{tmp}/b"])
+                                 for _ in range(3))
+        bare_short = statistics.median(_wall(base + ["--no-supervise", "--duration", "2",
+                                                     "--out", f"{tmp}/c"]) for _ in range(3))
+    per_s = (long - short) / 20.0
+    e2e = 1000 * bare_step_s / per_s
+    helps = [_wall([sys.executable, "-m", "stewart", "--help"]) for _ in range(5)]
+    passes = [_wall([sys.executable, "-c", "pass"]) for _ in range(5)]
+    start = statistics.median(helps) - statistics.median(passes)
+    print("\nend to end (fresh processes, outputs included, medians of 3)")
+    report("stewart run --duration 2", short)
+    report("stewart run --no-supervise --duration 2", bare_short)
+    report("stewart run --duration 22", long)
+    report("  per simulated second (22 s minus 2 s)", per_s)
+    print(f"  {'ratio 1000 bare mj_step / that':<52s} {e2e:>10.2f}   target ≥ "
+          f"{E2E_RATIO_TARGET:g}   {'ok' if e2e >= E2E_RATIO_TARGET else 'MISSED'}")
+    report("stewart --help minus python -c pass", start)
+    return e2e
 
 
 if __name__ == "__main__":

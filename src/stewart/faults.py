@@ -30,13 +30,10 @@ Units: SI ([s], [m], [N]).
 
 from __future__ import annotations
 
-import argparse
-import math
-import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -70,117 +67,18 @@ __all__ = [
     "fault_kind",
 ]
 
-#: Every fault name, in the order of :data:`FAULT_HELP`.
-FAULT_NAMES = ("sensor-dropout", "stuck-counter", "corrupt-frames", "nan-reference",
-               "spike-reference", "stuck-leg", "weak-leg", "controller-divergence",
-               "plant-divergence", "nan-measurement")
-
-_SERIAL = ("sensor-dropout", "stuck-counter", "corrupt-frames")
-_REFERENCE = ("nan-reference", "spike-reference")
-_ACTUATOR = ("stuck-leg", "weak-leg")
-_PLANT = ("plant-divergence", "nan-measurement")
-
-#: Defaults: onset [s], duration [s] (None = until the end), leg.
-_DEFAULT_START = 3.0
-_DEFAULT_DURATION = {"nan-reference": 0.005, "spike-reference": 0.005}
-_DEFAULT_LEG = 2
-
-#: Help text listing every fault (for ``--help``).
-FAULT_HELP = """\
-fault injection: --inject NAME[:LEG][@START[+DURATION]] (repeatable; times in s of
-the run, default START 3.0 s, DURATION until the end; LEG 0-5, default 2)
-  sensor-dropout         serial bytes are lost (the link goes silent)
-  stuck-counter          the firmware's frame counter stops (valid frames, same seq)
-  corrupt-frames         bit errors in every frame (the CRC rejects them)
-  nan-reference          the reference returns NaN for 5 ms
-  spike-reference        the reference jumps +30 mm in z for 5 ms
-  stuck-leg              actuator LEG jams at its length (a stiff brake)
-  weak-leg               actuator LEG delivers half the commanded force
-  controller-divergence  the bare adaptive law with gamma x 1e4 from START
-  plant-divergence       the plant's state becomes non-finite (it raises)
-  nan-measurement        the plant's sensors report NaN
-expected reaction: HOLD within 3 stream periods, then SAFE_STOP (serial);
-refused before motion (trajectory) or FAULT/refused (live reference);
-SAFE_STOP within 50 ms (legs, controller); FAULT (plant).
-example: --inject stuck-leg:2@3.0 --inject sensor-dropout@1.0+0.5"""
-
-_SPEC_RE = re.compile(r"^(?P<name>[a-z-]+)(?::(?P<leg>\d+))?"
-                      r"(?:@(?P<start>[0-9.eE+-]+?)(?:\+(?P<dur>[0-9.eE]+))?)?$")
-
-
-@dataclass(frozen=True, kw_only=True)
-class FaultSpec:
-    """One fault to inject.
-
-    Attributes
-    ----------
-    name: one of :data:`FAULT_NAMES`.
-    start: onset [s] of the run's time (≥ 0).
-    duration: how long it lasts [s] (> 0), or None for the rest of the run.
-    leg: the leg of ``stuck-leg``/``weak-leg`` (0–5).
-    """
-
-    name: str
-    start: float = _DEFAULT_START
-    duration: float | None = None
-    leg: int = _DEFAULT_LEG
-
-    def __post_init__(self) -> None:
-        if self.name not in FAULT_NAMES:
-            raise InputError(f"unknown fault {self.name!r}; choose one of "
-                             f"{', '.join(FAULT_NAMES)}")
-        start = float(self.start)
-        if not (math.isfinite(start) and start >= 0.0):
-            raise InputError(f"fault {self.name}: start must be a time >= 0 s, got {self.start}")
-        object.__setattr__(self, "start", start)
-        if self.duration is not None:
-            d = float(self.duration)
-            if not (math.isfinite(d) and d > 0.0):
-                raise InputError(f"fault {self.name}: duration must be > 0 s, got "
-                                 f"{self.duration}")
-            object.__setattr__(self, "duration", d)
-        if isinstance(self.leg, bool) or not isinstance(self.leg, int | np.integer) \
-                or not 0 <= int(self.leg) <= 5:
-            raise InputError(f"fault {self.name}: leg must be 0-5, got {self.leg!r}")
-        object.__setattr__(self, "leg", int(self.leg))
-
-    @property
-    def end(self) -> float:
-        """End of the fault [s] (inf if it lasts)."""
-        return math.inf if self.duration is None else self.start + self.duration
-
-    def active(self, t: float) -> bool:
-        """True while the fault is on at time ``t`` [s]."""
-        return self.start <= t < self.end
-
-    def __str__(self) -> str:
-        leg = f":{self.leg}" if self.name in _ACTUATOR else ""
-        dur = "" if self.duration is None else f"+{self.duration:g}"
-        return f"{self.name}{leg}@{self.start:g}{dur}"
-
-
-def parse_fault(text: str) -> FaultSpec:
-    """Parse ``NAME[:LEG][@START[+DURATION]]`` (e.g. ``stuck-leg:2@3.0``,
-    ``sensor-dropout@1.0+0.5``); raises :class:`InputError` naming the problem."""
-    m = _SPEC_RE.match(str(text).strip())
-    if m is None:
-        raise InputError(f"fault spec {text!r} is not NAME[:LEG][@START[+DURATION]] "
-                         f"(e.g. stuck-leg:2@3.0); names: {', '.join(FAULT_NAMES)}")
-    name = m.group("name")
-    if name not in FAULT_NAMES:
-        raise InputError(f"unknown fault {name!r} in {text!r}; choose one of "
-                         f"{', '.join(FAULT_NAMES)}")
-    if m.group("leg") is not None and name not in _ACTUATOR:
-        raise InputError(f"fault {name} takes no leg (only {', '.join(_ACTUATOR)} do)")
-    try:
-        start = float(m.group("start")) if m.group("start") is not None else _DEFAULT_START
-        dur = float(m.group("dur")) if m.group("dur") is not None \
-            else _DEFAULT_DURATION.get(name)
-    except ValueError as exc:
-        raise InputError(f"fault spec {text!r}: bad time ({exc})") from exc
-    leg = int(m.group("leg")) if m.group("leg") is not None else _DEFAULT_LEG
-    return FaultSpec(name=name, start=start, duration=dur, leg=leg)
-
+from .fault_specs import (
+    ACTUATOR_FAULTS,
+    FAULT_HELP,
+    FAULT_NAMES,
+    PLANT_FAULTS,
+    REFERENCE_FAULTS,
+    SERIAL_FAULTS,
+    FaultSpec,
+    add_inject_argument,
+    fault_kind,
+    parse_fault,
+)
 
 # ====================================================================== serial bytes
 
@@ -205,9 +103,9 @@ class ByteStreamFault:
     """
 
     def __init__(self, spec: FaultSpec, *, seed: int = 0) -> None:
-        if spec.name not in _SERIAL:
+        if spec.name not in SERIAL_FAULTS:
             raise InputError(f"{spec.name} is not a serial byte-stream fault "
-                             f"({', '.join(_SERIAL)})")
+                             f"({', '.join(SERIAL_FAULTS)})")
         self.spec = spec
         self._rng = np.random.default_rng(seed)
         self._buf = bytearray()
@@ -365,8 +263,9 @@ class FaultyReference:
     """
 
     def __init__(self, inner: Any, spec: FaultSpec, *, spike: float = 0.03) -> None:
-        if spec.name not in _REFERENCE:
-            raise InputError(f"{spec.name} is not a reference fault ({', '.join(_REFERENCE)})")
+        if spec.name not in REFERENCE_FAULTS:
+            raise InputError(f"{spec.name} is not a reference fault "
+                             f"({', '.join(REFERENCE_FAULTS)})")
         if not hasattr(inner, "sample"):
             raise InputError("the wrapped reference needs sample(t) -> ReferenceSample")
         self.inner = inner
@@ -425,8 +324,8 @@ class FaultyActuatorPlant(Plant):
 
     def __init__(self, plant: Plant, spec: FaultSpec, *, factor: float = 0.5,
                  brake_stiffness: float = 1e5, brake_damping: float = 600.0) -> None:
-        if spec.name not in _ACTUATOR:
-            raise InputError(f"{spec.name} is not an actuator fault ({', '.join(_ACTUATOR)})")
+        if spec.name not in ACTUATOR_FAULTS:
+            raise InputError(f"{spec.name} is not an actuator fault ({', '.join(ACTUATOR_FAULTS)})")
         if not 0.0 <= float(factor) < 1.0:
             raise InputError(f"weak-leg factor must be in [0, 1), got {factor}")
         self.inner = plant
@@ -492,8 +391,8 @@ class DivergingPlant(Plant):
     """
 
     def __init__(self, plant: Plant, spec: FaultSpec) -> None:
-        if spec.name not in _PLANT:
-            raise InputError(f"{spec.name} is not a plant fault ({', '.join(_PLANT)})")
+        if spec.name not in PLANT_FAULTS:
+            raise InputError(f"{spec.name} is not a plant fault ({', '.join(PLANT_FAULTS)})")
         self.inner = plant
         self.design = plant.design
         self.spec = spec
@@ -600,9 +499,9 @@ class Injected:
 
     def describe(self) -> list[str]:
         """One line per fault: what it is and where it entered."""
-        where = {**{n: "serial byte stream" for n in _SERIAL},
-                 **{n: "reference" for n in _REFERENCE},
-                 **{n: "plant actuators" for n in _ACTUATOR},
+        where = {**{n: "serial byte stream" for n in SERIAL_FAULTS},
+                 **{n: "reference" for n in REFERENCE_FAULTS},
+                 **{n: "plant actuators" for n in ACTUATOR_FAULTS},
                  "controller-divergence": "controller", "plant-divergence": "plant state",
                  "nan-measurement": "plant sensors"}
         return [f"injecting {s} into the {where[s.name]}" for s in self.specs]
@@ -623,20 +522,20 @@ def apply_injections(specs: Sequence[FaultSpec | str], *, dt: float,
     """
     parsed = tuple(s if isinstance(s, FaultSpec) else parse_fault(s) for s in specs)
     for k, s in enumerate(parsed):
-        if s.name in _SERIAL:
+        if s.name in SERIAL_FAULTS:
             if opener is None:
                 raise InputError(f"{s} needs a sensor stream (a serial port opener), e.g. "
                                  "stewart teleop; stewart run has none")
             opener = faulty_opener(opener, s, clock=clock, seed=seed + k)
-        elif s.name in _REFERENCE:
+        elif s.name in REFERENCE_FAULTS:
             if reference is None:
                 raise InputError(f"{s} needs a reference to wrap")
             reference = FaultyReference(reference, s)
-        elif s.name in _ACTUATOR:
+        elif s.name in ACTUATOR_FAULTS:
             if plant is None:
                 raise InputError(f"{s} needs a plant to wrap")
             plant = FaultyActuatorPlant(plant, s)
-        elif s.name in _PLANT:
+        elif s.name in PLANT_FAULTS:
             if plant is None:
                 raise InputError(f"{s} needs a plant to wrap")
             plant = DivergingPlant(plant, s)
@@ -648,36 +547,3 @@ def apply_injections(specs: Sequence[FaultSpec | str], *, dt: float,
                     opener=opener)
 
 
-def add_inject_argument(parser: argparse.ArgumentParser) -> None:
-    """Add ``--inject NAME[:LEG][@START[+DURATION]]`` (repeatable) to ``parser``."""
-    def _type(text: str) -> FaultSpec:
-        try:
-            return parse_fault(text)
-        except InputError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from exc
-
-    parser.add_argument("--inject", action="append", default=[], type=_type,
-                        metavar="NAME[:LEG][@START[+DURATION]]",
-                        help="inject a fault where it really happens (repeatable): "
-                             + ", ".join(FAULT_NAMES) + "; see the fault list below")
-    epilog = parser.epilog or ""
-    if FAULT_HELP not in epilog:
-        parser.epilog = (epilog + "\n\n" if epilog else "") + FAULT_HELP
-
-
-Kind = Literal["serial", "reference", "actuator", "controller", "plant"]
-
-
-def fault_kind(name: str) -> Kind:
-    """Where a fault enters: 'serial', 'reference', 'actuator', 'controller' or 'plant'."""
-    if name in _SERIAL:
-        return "serial"
-    if name in _REFERENCE:
-        return "reference"
-    if name in _ACTUATOR:
-        return "actuator"
-    if name == "controller-divergence":
-        return "controller"
-    if name in _PLANT:
-        return "plant"
-    raise InputError(f"unknown fault {name!r}; choose one of {', '.join(FAULT_NAMES)}")

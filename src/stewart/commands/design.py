@@ -12,8 +12,6 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 __all__ = ["register", "describe_design"]
 
 _EPILOG = """examples:
@@ -65,6 +63,8 @@ def _load(path: Path | None) -> Any:
 
 def describe_design(design: Any) -> str:
     """The summary of ``design`` plus derived numbers (human text, mm/deg/N)."""
+    import numpy as np
+
     from ..trajectory import paper_reference
     from ..workspace import (
         NO_PAYLOAD,
@@ -100,6 +100,8 @@ def describe_design(design: Any) -> str:
 
 
 def _forces(f: Any) -> str:
+    import numpy as np
+
     arr = np.asarray(f)
     if np.allclose(arr, arr[0], rtol=1e-9, atol=1e-9):
         return f"{arr[0]:.3f} N per leg"

@@ -105,7 +105,7 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     sup.add_argument("--supervise", dest="supervise", action="store_true",
                      help="through the safety supervisor (the default; kept as an alias)")
     p.set_defaults(supervise=True)
-    from ..faults import add_inject_argument
+    from ..fault_specs import add_inject_argument
 
     add_inject_argument(p)
     p.set_defaults(func=_run)

@@ -20,26 +20,17 @@ import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:  # imported where used: `stewart --help` must not load numpy
+    from ..sensors.adxl335 import Adxl335Model
+    from ..sensors.calibration import Calibration
+    from ..sensors.link import LinkEvent, SensorLink
 
-from ..sensors.adxl335 import Adxl335Model
-from ..sensors.calibration import (
-    POSE_TILTS,
-    Calibration,
-    StillnessConfig,
-    calibrate_ellipsoid,
-    calibrate_six_position,
-    nominal_calibration,
-    orientation_tilt,
-)
-from ..sensors.emulator import EMULATED_PART
-from ..sensors.link import LinkConfig, LinkEvent, SensorLink
-from ..sensors.tilt import PoseMapConfig, TiltConfig, TiltToPose, ZProfile, tilt_from_gravity
 from . import positive_float, sensor_rate_hz
 
-__all__ = ["register", "sensor_session", "SensorSession", "EMULATED_PART",
-           "RECORD_COLUMNS", "load_calibration"]
+__all__ = ["register", "sensor_session", "SensorSession",  # noqa: F822 - EMULATED_PART
+           "EMULATED_PART", "RECORD_COLUMNS", "load_calibration"]  # is lazy (__getattr__)
 
 
 #: Columns of ``stewart record`` files (units in the names).
@@ -63,14 +54,28 @@ class SensorSession:
     move: Callable[[float, float], None] | None
 
 
+def __getattr__(name: str) -> Any:
+    # EMULATED_PART is public here; importing it loads numpy, so only on use
+    if name == "EMULATED_PART":
+        from ..sensors.emulator import EMULATED_PART
+        return EMULATED_PART
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 @contextlib.contextmanager
 def sensor_session(port: str, *, rate_hz: int | None = None,
-                   model: Adxl335Model = EMULATED_PART,
+                   model: Adxl335Model | None = None,
                    trust_timeout_s: float = 5.0) -> Iterator[SensorSession]:
     """Open ``port`` (see :data:`PORT_HELP`), wait for a trusted stream, set the rate.
 
-    Yields a :class:`SensorSession`; stops the emulator / harness on exit.
+    ``model`` is the simulated part (default the emulated breakout,
+    :data:`stewart.sensors.emulator.EMULATED_PART`).  Yields a
+    :class:`SensorSession`; stops the emulator / harness on exit.
     """
+    from ..sensors.emulator import EMULATED_PART
+    from ..sensors.link import LinkConfig, SensorLink
+
+    model = EMULATED_PART if model is None else model
     with contextlib.ExitStack() as stack:
         move: Callable[[float, float], None] | None = None
         if port == "emulated":
@@ -110,6 +115,8 @@ def sensor_session(port: str, *, rate_hz: int | None = None,
 
 def load_calibration(path: str | None) -> Calibration:
     """The calibration in ``path``, or the datasheet one when None."""
+    from ..sensors.calibration import Calibration, nominal_calibration
+
     return Calibration.load(path) if path else nominal_calibration()
 
 
@@ -119,6 +126,8 @@ def _print_event(ev: LinkEvent) -> None:
 
 # ---- dump ----
 def _cmd_dump(args: argparse.Namespace) -> int:
+    from ..sensors.tilt import tilt_from_gravity
+
     cal = load_calibration(args.calibration)
     with sensor_session(args.port, rate_hz=args.rate) as sess:
         t0: float | None = None
@@ -148,6 +157,8 @@ def _cmd_dump(args: argparse.Namespace) -> int:
 
 # ---- record ----
 def _cmd_record(args: argparse.Namespace) -> int:
+    from ..sensors.tilt import PoseMapConfig, TiltConfig, TiltToPose, ZProfile
+
     cal = load_calibration(args.calibration)
     limit = math.radians(args.limit_deg)
     mapping = PoseMapConfig(roll_limit_rad=limit, pitch_limit_rad=limit,
@@ -198,6 +209,16 @@ def _cmd_record(args: argparse.Namespace) -> int:
 
 # ---- calibrate ----
 def _cmd_calibrate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ..sensors.calibration import (
+        POSE_TILTS,
+        StillnessConfig,
+        calibrate_ellipsoid,
+        calibrate_six_position,
+        orientation_tilt,
+    )
+
     with sensor_session(args.port, rate_hz=args.rate) as sess:
         samples = sess.link.iter_samples(on_event=_print_event)
         simulated = sess.move is not None

@@ -21,8 +21,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 __all__ = ["register"]
 
 _EPILOG = """examples:
@@ -75,6 +73,8 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
 
 
 def _write(out: Path, stem: str, summary: dict[str, Any], arrays: dict[str, Any]) -> None:
+    import numpy as np
+
     from ..workspace import REASONS
 
     summary = dict(summary, reasons=list(REASONS))
@@ -84,6 +84,8 @@ def _write(out: Path, stem: str, summary: dict[str, Any], arrays: dict[str, Any]
 
 
 def _run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from ..design import load_design, paper_design
     from ..errors import InputError
 
@@ -113,6 +115,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def _position(design: Any, args: argparse.Namespace, out: Path, orientation: Any,
               z_levels: Any, progress: bool) -> int:
+    import numpy as np
+
     from ..plots.workspace import plot_position_workspace
     from ..workspace import position_workspace
 
@@ -136,6 +140,8 @@ def _position(design: Any, args: argparse.Namespace, out: Path, orientation: Any
 
 def _orientation(design: Any, args: argparse.Namespace, out: Path, orientation: Any,
                  progress: bool) -> int:
+    import numpy as np
+
     from ..plots.workspace import plot_orientation_workspace
     from ..workspace import orientation_workspace
 
@@ -162,6 +168,8 @@ def _orientation(design: Any, args: argparse.Namespace, out: Path, orientation: 
 
 def _force(design: Any, args: argparse.Namespace, out: Path, orientation: Any, z_levels: Any,
            progress: bool) -> int:
+    import numpy as np
+
     from ..plots.workspace import plot_force_envelope, plot_force_workspace
     from ..trajectory import paper_reference
     from ..workspace import Payload, force_envelope, force_workspace
