@@ -450,24 +450,7 @@ class SimulationResult:
         sat_frac = float(np.mean(saturated)) if n else 0.0
         tracking = _settling_time(t, np.any(np.abs(e) > TRACKING_TOLERANCE_M, axis=1)) \
             if n else None
-        gains = self.gains
-        param_settle: float | None = None
-        gain_info: dict[str, Any] = {}
-        if md.get("adaptive", False) and gains is not None and n:
-            final = gains[-1]
-            tol = PARAMETER_TOLERANCE * np.max(np.abs(gains), axis=0)
-            param_settle = _settling_time(t, np.any(np.abs(gains - final) > tol, axis=1))
-            norms = np.linalg.norm(gains, axis=1)
-            gain_info = {"gain_norm_initial": float(norms[0]),
-                         "gain_norm_final": float(norms[-1]),
-                         "gain_norm_max": float(np.max(norms)),
-                         "gain_abs_max": float(np.max(np.abs(gains)))}
-            # The D gains matter on their own: the sampled loop's stability limit
-            # is on kD (docs/derivations_control.md §6).
-            labels = self.controller_state_labels.get("gains", [])
-            kd = [j for j, name in enumerate(labels) if "_kD_" in name]
-            if kd:
-                gain_info["kd_abs_max"] = float(np.max(np.abs(gains[:, kd])))
+        param_settle, gain_info = self._gain_summary()
         reasons = self._diverged_reasons(sat_frac)
         out: dict[str, Any] = {
             "plant": md.get("plant"),
@@ -492,6 +475,28 @@ class SimulationResult:
         }
         out.update(gain_info)
         return out
+
+    def _gain_summary(self) -> tuple[float | None, dict[str, Any]]:
+        """(parameter settling time [s] or None, the gain figures of the summary)."""
+        gains = self.gains
+        t = self.time
+        if not (self.metadata.get("adaptive", False) and gains is not None and t.size):
+            return None, {}
+        final = gains[-1]
+        tol = PARAMETER_TOLERANCE * np.max(np.abs(gains), axis=0)
+        param_settle = _settling_time(t, np.any(np.abs(gains - final) > tol, axis=1))
+        norms = np.linalg.norm(gains, axis=1)
+        info: dict[str, Any] = {"gain_norm_initial": float(norms[0]),
+                                "gain_norm_final": float(norms[-1]),
+                                "gain_norm_max": float(np.max(norms)),
+                                "gain_abs_max": float(np.max(np.abs(gains)))}
+        # The D gains matter on their own: the sampled loop's stability limit
+        # is on kD (docs/derivations_control.md §6).
+        labels = self.controller_state_labels.get("gains", [])
+        kd = [j for j, name in enumerate(labels) if "_kD_" in name]
+        if kd:
+            info["kd_abs_max"] = float(np.max(np.abs(gains[:, kd])))
+        return param_settle, info
 
     def columns(self) -> tuple[list[str], Array]:
         """The time series as (column names with units, (n, c) array)."""

@@ -61,6 +61,7 @@ __all__ = [
     "PollResult",
     "FrameClock",
     "SerialPort",
+    "FrameStream",
     "SensorLink",
     "open_serial",
     "rate_command",
@@ -294,25 +295,21 @@ def _default_opener(config: LinkConfig) -> SerialPort:
     return open_serial(config.port, baudrate=config.baudrate, timeout_s=0.01)
 
 
-class SensorLink:
-    """A trusted, time-stamped stream of samples from the firmware.
+class FrameStream:
+    """The protocol half of a sensor link: bytes in, trusted time-stamped samples out.
 
-    Use as a context manager::
-
-        with SensorLink(LinkConfig(port="/dev/ttyACM0")) as link:
-            for sample in link.iter_samples(duration_s=5.0):
-                print(sample.seq, sample.counts)
-
-    ``opener`` (tests) replaces pyserial; ``clock`` replaces ``time.monotonic``.
+    Decodes frames (sync, CRC), tracks the sequence (gaps, duplicates, the
+    16-bit wrap), trusts the stream after ``trust_after`` consecutive valid
+    frames, stamps samples with the frame clock, reports silence by the
+    frame counter and follows the firmware's status frames (boot, rate).
+    :meth:`ingest` takes chunks of bytes with their arrival times; it needs
+    no port (:class:`SensorLink` adds one).  ``clock`` replaces ``time.monotonic``.
     """
 
-    def __init__(self, config: LinkConfig, *, opener: Opener | None = None,
+    def __init__(self, config: LinkConfig, *,
                  clock: Callable[[], float] = time.monotonic) -> None:
         self.config = config
-        self._opener = opener or _default_opener
         self._clock = clock
-        self._port: SerialPort | None = None
-        self._port_timeout: float | None = None  # what port.timeout was last set to [s]
         self._state = LinkState.CLOSED
         self._decoder = FrameDecoder()
         self._tracker = SequenceTracker(max_gap=config.max_gap)
@@ -324,57 +321,16 @@ class SensorLink:
         self._silences = 0
         self._opened_at = 0.0
         self._last_frame_at: float | None = None
-        self._next_reconnect = 0.0
         self._no_data_reported = False
         self._requested_rate: int | None = None
         self._pending: collections.deque[Sample] = collections.deque()
         # Guards the protocol state when a reader thread does the I/O half
-        # (read_chunk) and the control thread the protocol half (ingest).
+        # (SensorLink.read_chunk) and another thread the protocol half (ingest).
         self._lock = threading.RLock()
         self._pending_events: list[LinkEvent] = []
         self._pending_status: list[StatusFrame] = []
         self.events: collections.deque[LinkEvent] = collections.deque(maxlen=1000)
 
-    # ---- life cycle ----
-    def __enter__(self) -> SensorLink:
-        self.open()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def open(self) -> None:
-        """Open the port (raises :class:`LinkError` if it cannot be opened)."""
-        if self._port is not None:
-            return
-        self._port = self._opener(self.config)
-        self._port.timeout = self._port_timeout = self.poll_interval_s
-        self._start_stream()
-        self._emit("opened", f"opened {self.config.port}; waiting for "
-                             f"{self.config.trust_after} consecutive valid frames")
-
-    def close(self) -> None:
-        """Close the port (idempotent)."""
-        port, self._port = self._port, None
-        if port is not None:
-            try:
-                port.close()
-            except Exception:  # noqa: BLE001 - closing a dead port may fail; it is closed
-                pass
-        self._state = LinkState.CLOSED
-
-    def _start_stream(self) -> None:
-        now = self._clock()
-        self._state = LinkState.SYNCING
-        self._decoder.reset()
-        self._tracker.restart()
-        self._frame_clock.reset()
-        self._run = 0
-        self._opened_at = now
-        self._last_frame_at = None
-        self._no_data_reported = False
-
-    # ---- properties ----
     @property
     def state(self) -> LinkState:
         """Current :class:`LinkState`."""
@@ -391,23 +347,6 @@ class SensorLink:
         return 1.0 / self._rate_hz
 
     @property
-    def poll_interval_s(self) -> float:
-        """Longest a single read blocks [s]."""
-        if self.config.poll_interval_s is not None:
-            return self.config.poll_interval_s
-        return min(max(0.2 * self.period_s, 0.001), 0.02)
-
-    @property
-    def bytes_waiting(self) -> int:
-        """Bytes the port has received and the link not yet read (0 if closed)."""
-        if self._port is None:
-            return 0
-        try:
-            return int(self._port.in_waiting)
-        except Exception:  # noqa: BLE001 - a dead port reports nothing waiting
-            return 0
-
-    @property
     def silent(self) -> bool:
         """True while the link is silent or disconnected."""
         return self._state in (LinkState.SILENT, LinkState.DISCONNECTED)
@@ -421,70 +360,21 @@ class SensorLink:
                           silences=self._silences, seconds_since_frame=since,
                           decoder=self._decoder.stats, sequence=self._tracker.stats)
 
-    # ---- events ----
     def _emit(self, kind: str, message: str) -> None:
         ev = LinkEvent(t_s=self._clock(), kind=kind, message=message)
         self.events.append(ev)
         self._pending_events.append(ev)
 
-    # ---- reading ----
-    def _read_bytes(self, timeout_s: float | None) -> bytes:
-        port = self._port
-        if port is None:
-            raise LinkError(f"serial port {self.config.port} is not open")
-        waiting = port.in_waiting
-        if waiting == 0 and timeout_s == 0:
-            return b""
-        timeout = self.poll_interval_s if timeout_s is None else timeout_s
-        # pyserial reconfigures the port (tcsetattr) on every timeout assignment,
-        # even to the same value: set it only when it changes, so a reader that
-        # blocks on the port costs one read per wake-up (docs/performance.md)
-        if timeout != self._port_timeout:
-            port.timeout = timeout
-            self._port_timeout = timeout
-        return port.read(max(1, min(waiting, 4096)))
-
-    def _handle_port_error(self, exc: BaseException) -> None:
-        self.close()
-        self._state = LinkState.DISCONNECTED
-        self._next_reconnect = self._clock() + self.config.reconnect_interval_s
-        self._emit("disconnected", f"{self.config.port}: {exc}; "
-                                   + ("reconnecting" if self.config.reconnect
-                                      else "reconnect is off"))
-        if not self.config.reconnect:
-            raise LinkError(
-                f"serial port {self.config.port} failed ({exc}); check the cable, or enable "
-                "reconnect"
-            ) from exc
-
-    def _try_reconnect(self) -> float:
-        """Reopen the port when it is time; returns how long to wait first [s]."""
+    def _start_stream(self) -> None:
         now = self._clock()
-        if now < self._next_reconnect:
-            return min(self.poll_interval_s, max(self._next_reconnect - now, 0.0))
-        try:
-            port = self._opener(self.config)
-        except LinkError as exc:
-            self._next_reconnect = now + self.config.reconnect_interval_s
-            self.events.append(LinkEvent(t_s=now, kind="reconnect-failed", message=str(exc)))
-            return 0.0
-        port.timeout = self._port_timeout = self.poll_interval_s
-        self._port = port
-        self._reconnects += 1
-        self._start_stream()
-        self._emit("reconnected", f"reopened {self.config.port}; waiting for "
-                                  f"{self.config.trust_after} consecutive valid frames")
-        if self._requested_rate is not None:
-            self._write(rate_command(self._requested_rate))
-        return 0.0
-
-    def _write(self, data: bytes) -> None:
-        if self._port is None:
-            raise LinkError(f"serial port {self.config.port} is not open")
-        try:
-            self._port.write(data)
-        except Exception as exc:  # noqa: BLE001 - pyserial raises several types
-            self._handle_port_error(exc)
+        self._state = LinkState.SYNCING
+        self._decoder.reset()
+        self._tracker.restart()
+        self._frame_clock.reset()
+        self._run = 0
+        self._opened_at = now
+        self._last_frame_at = None
+        self._no_data_reported = False
 
     def _lose_trust(self) -> None:
         self._run = 0
@@ -561,6 +451,145 @@ class SensorLink:
                                  f"(limit {limit * 1e3:.1f} ms = {self.config.silence_periods} "
                                  f"frame periods); the sensor link is silent")
 
+    def ingest(self, chunks: Iterable[tuple[float, bytes]]) -> PollResult:
+        """The protocol half of :meth:`poll`: decode ``chunks`` (from
+        :meth:`read_chunk`), update trust, sequence and silence, and return the
+        trusted samples and the events since the last call."""
+        with self._lock:
+            out: list[Sample] = list(self._pending)
+            self._pending.clear()
+            for arrival, data in chunks:
+                if not data:
+                    continue
+                for fr in self._decoder.feed(data):
+                    if isinstance(fr, StatusFrame):
+                        self._on_status(fr)
+                    else:
+                        self._on_sample(fr, arrival, out)
+            self._check_silence(self._clock())
+            events, self._pending_events = self._pending_events, []
+            statuses, self._pending_status = self._pending_status, []
+        return PollResult(samples=out, events=events, statuses=statuses)
+
+    def _write(self, data: bytes) -> None:
+        """Send bytes to the firmware (a port-less stream cannot)."""
+        raise LinkError("this frame stream has no port to write to")
+
+
+class SensorLink(FrameStream):
+    """A trusted, time-stamped stream of samples from the firmware.
+
+    Use as a context manager::
+
+        with SensorLink(LinkConfig(port="/dev/ttyACM0")) as link:
+            for sample in link.iter_samples(duration_s=5.0):
+                print(sample.seq, sample.counts)
+
+    ``opener`` (tests) replaces pyserial; ``clock`` replaces ``time.monotonic``.
+    """
+
+    def __init__(self, config: LinkConfig, *, opener: Opener | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(config, clock=clock)
+        self._opener = opener or _default_opener
+        self._port: SerialPort | None = None
+        self._port_timeout: float | None = None  # what port.timeout was last set to [s]
+        self._next_reconnect = 0.0
+
+    def __enter__(self) -> SensorLink:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def open(self) -> None:
+        """Open the port (raises :class:`LinkError` if it cannot be opened)."""
+        if self._port is not None:
+            return
+        self._port = self._opener(self.config)
+        self._port.timeout = self._port_timeout = self.poll_interval_s
+        self._start_stream()
+        self._emit("opened", f"opened {self.config.port}; waiting for "
+                             f"{self.config.trust_after} consecutive valid frames")
+
+    def close(self) -> None:
+        """Close the port (idempotent)."""
+        port, self._port = self._port, None
+        if port is not None:
+            try:
+                port.close()
+            except Exception:  # noqa: BLE001 - closing a dead port may fail; it is closed
+                pass
+        self._state = LinkState.CLOSED
+
+    @property
+    def poll_interval_s(self) -> float:
+        """Longest a single read blocks [s]."""
+        if self.config.poll_interval_s is not None:
+            return self.config.poll_interval_s
+        return min(max(0.2 * self.period_s, 0.001), 0.02)
+
+    @property
+    def bytes_waiting(self) -> int:
+        """Bytes the port has received and the link not yet read (0 if closed)."""
+        if self._port is None:
+            return 0
+        try:
+            return int(self._port.in_waiting)
+        except Exception:  # noqa: BLE001 - a dead port reports nothing waiting
+            return 0
+
+    def _read_bytes(self, timeout_s: float | None) -> bytes:
+        port = self._port
+        if port is None:
+            raise LinkError(f"serial port {self.config.port} is not open")
+        waiting = port.in_waiting
+        if waiting == 0 and timeout_s == 0:
+            return b""
+        timeout = self.poll_interval_s if timeout_s is None else timeout_s
+        # pyserial reconfigures the port (tcsetattr) on every timeout assignment,
+        # even to the same value: set it only when it changes, so a reader that
+        # blocks on the port costs one read per wake-up (docs/performance.md)
+        if timeout != self._port_timeout:
+            port.timeout = timeout
+            self._port_timeout = timeout
+        return port.read(max(1, min(waiting, 4096)))
+
+    def _handle_port_error(self, exc: BaseException) -> None:
+        self.close()
+        self._state = LinkState.DISCONNECTED
+        self._next_reconnect = self._clock() + self.config.reconnect_interval_s
+        self._emit("disconnected", f"{self.config.port}: {exc}; "
+                                   + ("reconnecting" if self.config.reconnect
+                                      else "reconnect is off"))
+        if not self.config.reconnect:
+            raise LinkError(
+                f"serial port {self.config.port} failed ({exc}); check the cable, or enable "
+                "reconnect"
+            ) from exc
+
+    def _try_reconnect(self) -> float:
+        """Reopen the port when it is time; returns how long to wait first [s]."""
+        now = self._clock()
+        if now < self._next_reconnect:
+            return min(self.poll_interval_s, max(self._next_reconnect - now, 0.0))
+        try:
+            port = self._opener(self.config)
+        except LinkError as exc:
+            self._next_reconnect = now + self.config.reconnect_interval_s
+            self.events.append(LinkEvent(t_s=now, kind="reconnect-failed", message=str(exc)))
+            return 0.0
+        port.timeout = self._port_timeout = self.poll_interval_s
+        self._port = port
+        self._reconnects += 1
+        self._start_stream()
+        self._emit("reconnected", f"reopened {self.config.port}; waiting for "
+                                  f"{self.config.trust_after} consecutive valid frames")
+        if self._requested_rate is not None:
+            self._write(rate_command(self._requested_rate))
+        return 0.0
+
     def poll(self, timeout_s: float | None = None) -> PollResult:
         """Read what is available and return the trusted samples and the events
         since the last call.  Waits for data at most ``timeout_s`` [s]
@@ -598,26 +627,6 @@ class SensorLink:
             data = b""
         return self._clock(), data
 
-    def ingest(self, chunks: Iterable[tuple[float, bytes]]) -> PollResult:
-        """The protocol half of :meth:`poll`: decode ``chunks`` (from
-        :meth:`read_chunk`), update trust, sequence and silence, and return the
-        trusted samples and the events since the last call."""
-        with self._lock:
-            out: list[Sample] = list(self._pending)
-            self._pending.clear()
-            for arrival, data in chunks:
-                if not data:
-                    continue
-                for fr in self._decoder.feed(data):
-                    if isinstance(fr, StatusFrame):
-                        self._on_status(fr)
-                    else:
-                        self._on_sample(fr, arrival, out)
-            self._check_silence(self._clock())
-            events, self._pending_events = self._pending_events, []
-            statuses, self._pending_status = self._pending_status, []
-        return PollResult(samples=out, events=events, statuses=statuses)
-
     def iter_samples(self, duration_s: float | None = None,
                      on_event: Callable[[LinkEvent], Any] | None = None) -> Iterator[Sample]:
         """Yield trusted samples for ``duration_s`` [s] (forever if None)."""
@@ -643,7 +652,6 @@ class SensorLink:
         self._pending.extendleft(reversed(got[count:]))
         return got[:count]
 
-    # ---- commands ----
     def command(self, data: bytes, *, accept: Callable[[StatusFrame], bool] | None = None,
                 timeout_s: float = 1.0) -> StatusFrame:
         """Send raw command bytes (e.g. ``b"R50\\n"``, ``b"Q\\n"``) and return the first
@@ -683,3 +691,11 @@ class SensorLink:
         """Ask the firmware for its status (rate, oversampling, version)."""
         return self.command(b"Q\n", accept=lambda s: s.reason == StatusReason.QUERY,
                             timeout_s=timeout_s)
+
+    def _write(self, data: bytes) -> None:  # the port half of the boot/rate handling
+        if self._port is None:
+            raise LinkError(f"serial port {self.config.port} is not open")
+        try:
+            self._port.write(data)
+        except Exception as exc:  # noqa: BLE001 - pyserial raises several types
+            self._handle_port_error(exc)
