@@ -122,3 +122,57 @@ def test_python_dash_m_entry_point() -> None:
                           capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
     assert "stewart design show" in proc.stdout
+
+
+# ---------------------------------------------------------------- the top-level handler
+
+
+def _parser_with(func):  # type: ignore[no-untyped-def]
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="stewart")
+    sub = parser.add_subparsers(dest="command")
+    sub.add_parser("boom").set_defaults(func=func)
+    return parser
+
+
+def test_an_unexpected_error_is_an_internal_error_with_a_log_not_a_traceback(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    import stewart.cli as cli
+
+    def boom(args: object) -> int:
+        raise RuntimeError("kaboom")
+
+    monkeypatch.setattr(cli, "build_parser", lambda: _parser_with(boom))
+    assert cli.main(["boom"]) == 1
+    err = capsys.readouterr().err
+    assert "stewart boom: internal error (RuntimeError: kaboom)" in err
+    assert "Traceback" not in err
+    log = Path(err.split("the traceback is in ")[1].split(" — ")[0])
+    text = log.read_text()
+    assert "Traceback" in text and "kaboom" in text
+    log.unlink()
+
+
+def test_a_closed_stdout_is_not_an_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    import stewart.cli as cli
+
+    def head_closed(args: object) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(cli, "build_parser", lambda: _parser_with(head_closed))
+    monkeypatch.setattr(cli, "_detach_stdout", lambda: None)  # keep pytest's stdout
+    assert cli.main(["boom"]) == 0
+
+
+def test_dump_into_a_closed_pipe_exits_0() -> None:
+    """`stewart sensor dump | head -1`: the command ends quietly, exit 0."""
+    proc = subprocess.Popen([sys.executable, "-m", "stewart", "sensor", "dump", "--port",
+                             "emulated", "--seconds", "5"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    assert proc.stdout is not None
+    proc.stdout.readline()
+    proc.stdout.close()  # like `head -1`
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert b"Traceback" not in err and b"BrokenPipe" not in err

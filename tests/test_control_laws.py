@@ -185,7 +185,8 @@ def _ref(lengths_d, rates_d) -> LegReference:
 
 
 def test_paper_law_first_step_by_hand():
-    """docs/derivations_control.md in numbers: u = kᵀξ with k₀ = −0.3 and ∫e = 0, then k ← k − Δt γ s ξ."""
+    """docs/derivations_control.md in numbers: u = kᵀξ with k₀ = −0.3 and ∫e = 0,
+    then k ← k − Δt γ s ξ."""
     c = PaperAdaptivePID(dt=1e-3)
     lengths = np.full(6, 0.362)
     rates = np.full(6, 0.010)

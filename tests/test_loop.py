@@ -181,6 +181,21 @@ def test_trajectory_beyond_the_stroke_is_refused_before_motion():
     assert plant.steps == 0
 
 
+def test_the_bare_run_validates_the_whole_trajectory_before_motion():
+    """Without a supervisor too, every pose gets the full validity check (not only
+    the stroke): roll 0.75 rad keeps every leg in its stroke but tilts a
+    platform joint past its cone; the run is refused at its first such pose."""
+    tilted = RampedReference(inner=PaperTrajectory(roll_amplitude=0.75), start=DESIGN.home_pose)
+    plant = LegMassPlant(DESIGN, report_pose=False)
+    refused = r"refused before motion: at t = 0\.528 s pose 528: leg 5 platform joint"
+    with pytest.raises(UnreachablePoseError, match=refused):
+        run_closed_loop(_config(reference=tilted, duration=2.0), plant=plant, progress=False)
+    assert plant.steps == 0
+    # the paper's own trajectory passes unchanged
+    run_closed_loop(_config(duration=0.05), plant=LegMassPlant(DESIGN, report_pose=False),
+                    progress=False)
+
+
 # ------------------------------------------------------------------ supervisor, live reference
 
 

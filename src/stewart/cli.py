@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -71,6 +72,43 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"stewart {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader of our output went away (`stewart ... | head`): not an error
+        _detach_stdout()
+        return 0
+    except Exception as exc:  # noqa: BLE001 - no traceback reaches a user
+        log = _write_traceback(args.command)
+        print(f"stewart {args.command}: internal error ({type(exc).__name__}: {exc}); "
+              f"the traceback is in {log} — please report it with the command you ran",
+              file=sys.stderr)
+        return 1
+
+
+def _detach_stdout() -> None:
+    """Point stdout at /dev/null so the interpreter's final flush does not fail."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+
+
+def _write_traceback(command: str) -> str:
+    """Save the current exception's traceback to a log file; returns its path."""
+    import tempfile
+    import time
+    import traceback
+
+    text = (f"stewart {command}: internal error at {time.strftime('%Y-%m-%d %H:%M:%S')}\n"
+            f"argv: {sys.argv!r}\n\n{traceback.format_exc()}")
+    try:
+        fd, path = tempfile.mkstemp(prefix=f"stewart-{command}-", suffix=".log")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        return path
+    except OSError:
+        sys.stderr.write(text)
+        return "(stderr: the log file could not be written)"
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,8 +1,8 @@
 """Named experiments, each a pure function of a frozen configuration.
 
 * :func:`paper_experiment` — the paper's Fig. 7: paper design, eqs. 33–34
-  ramped in from home (docs/experiment.md), the paper-faithful adaptive PID (docs/derivations_control.md),
-  10 s on the MuJoCo plant at 1 kHz;
+  ramped in from home (docs/experiment.md), the paper-faithful adaptive PID
+  (docs/derivations_control.md), 10 s on the MuJoCo plant at 1 kHz;
 * :func:`supervised_run` — any configuration through the armed safety
   supervisor, as ``stewart run --supervise`` runs it;
 * :func:`compare_controllers` — every controller on both plants;

@@ -605,7 +605,12 @@ def _precompute_reference(config: LoopConfig, times: Array,
                            lengths, rates, accs)
 
 
-def _check_stroke(design: PlatformDesign, times: Array, lengths: Array) -> None:
+def _validate_before_move(design: PlatformDesign, times: Array, batch: _ReferenceBatch) -> None:
+    """The bare run's validate-before-move: every pose of the precomputed
+    trajectory passes the full pose-validity check (stroke, joint cones, leg
+    clearance, singularity; docs/workspace.md), or the run is refused with the
+    first violation and its time — as the supervisor's ``start`` does."""
+    lengths = batch.lengths
     lo, hi = design.stroke
     bad = (lengths < lo) | (lengths > hi)
     if np.any(bad):
@@ -616,6 +621,14 @@ def _check_stroke(design: PlatformDesign, times: Array, lengths: Array) -> None:
             f"leg {i} desired length {value:.4f} m at t = {times[k]:.3f} s is beyond the "
             f"stroke {word} {limit:.4f} m; the trajectory is refused before motion "
             "(scale the reference down or change the design's stroke)")
+    from .workspace import check_pose
+
+    chk = check_pose(design, batch.sample.pose)
+    if not chk.all_valid:
+        k = int(np.flatnonzero(~chk.valid)[0])
+        raise UnreachablePoseError(
+            f"the trajectory is refused before motion: at t = {times[k]:.3f} s "
+            f"{chk.reason(k)}")
 
 
 def _leg_reference_from_sample(design: PlatformDesign, s: ReferenceSample) -> LegReference:
@@ -768,9 +781,10 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
 
     Raises
     ------
-    UnreachablePoseError: without a supervisor, if the precomputed trajectory
-        leaves the stroke anywhere (checked before motion; with a supervisor,
-        its ``start`` decides).
+    UnreachablePoseError: without a supervisor, if any pose of the precomputed
+        trajectory fails the full pose-validity check (stroke, joint cones, leg
+        clearance, singularity), checked before motion; with a supervisor, its
+        ``start`` decides.
     Whatever ``supervisor.screen_reference`` or ``supervisor.start`` raises to
     refuse the run.
     """
@@ -782,7 +796,7 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
     if live_reference is None:
         batch = _precompute_reference(config, times, supervisor)
         if supervisor is None:
-            _check_stroke(design, times, batch.lengths)
+            _validate_before_move(design, times, batch)
 
     the_plant = plant if plant is not None else make_plant(config)
     ctrl = controller if controller is not None else config.controller.build(design, dt=dt)

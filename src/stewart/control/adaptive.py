@@ -160,7 +160,8 @@ def _adaptive_pid_kernel(lengths: Array, rates: Array, lengths_d: Array, rates_d
         xi[i, 0] = e
         xi[i, 1] = ed
         xi[i, 2] = ie
-        # u = kᵀ ξ with the gains of this tick (docs/derivations_control.md: update after computing u).
+        # u = kᵀ ξ with the gains of this tick (update after computing u:
+        # docs/derivations_control.md).
         ui = k[i, 0] * e + k[i, 1] * ed + k[i, 2] * ie + ff[i]
         u[i] = ui
         if not math.isfinite(ui):
@@ -445,7 +446,9 @@ class PaperAsPrintedParams(ControllerParams):
 
 
 class PaperAdaptivePID(Controller):
-    """Paper-faithful adaptive PID, per leg (docs/derivations_control.md; paper eqs. 8–9, 15, 26–27).
+    """Paper-faithful adaptive PID, per leg (paper eqs. 8–9, 15, 26–27).
+
+    The law as read correctly: docs/derivations_control.md.
 
     ``e = l − l_d``, ``ė = l̇ − l̇_d``, ``ξ = [e, ė, ∫e]``, ``u = kᵀ ξ``,
     ``s = e + ė/λ``, then ``k ← k − Δt γ s ξ``; ``∫e`` by forward Euler from 0,
