@@ -7,7 +7,7 @@ PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed-stamp
 OUT     ?= out/run
 
-.PHONY: run test lint typecheck pytest slow bench validate compare system-deps firmware clean
+.PHONY: run test lint typecheck pytest slow bench validate compare sensitivity-doc system-deps firmware clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +40,10 @@ validate: $(STAMP)
 
 compare: $(STAMP)
 	$(VENV)/bin/stewart compare --out out/compare
+
+# docs/sensitivity.md is regenerated here, from stewart compare's own output
+sensitivity-doc: compare
+	cp out/compare/sensitivity.md docs/sensitivity.md
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py

@@ -121,11 +121,16 @@ def test_help_has_an_example(capsys):
         assert "example" in text and f"stewart {command}" in text
 
 
-def test_compare_writes_the_table_figure_and_sensitivity(tmp_path, capsys):
+def test_compare_writes_the_table_figure_and_sensitivity(tmp_path, capsys, monkeypatch):
+    """Everything under --out; nothing relative to the working directory (it
+    used to overwrite docs/sensitivity.md when run from the repository)."""
     out = tmp_path / "cmp"
-    sens = tmp_path / "docs" / "sensitivity.md"
-    assert main(["compare", "--duration", "0.6", "--plants", "mujoco", "--out", str(out),
-                 "--sensitivity", str(sens)]) == 0
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    assert main(["compare", "--duration", "0.6", "--plants", "mujoco", "--out", str(out)]) == 0
+    assert list(cwd.iterdir()) == []
+    sens = out / "sensitivity.md"
     rows = json.loads((out / "comparison.json").read_text())
     assert {r["label"] for r in rows} == {"paper-adaptive", "paper-as-printed",
                                           "robust-adaptive", "pid", "computed-torque",
@@ -142,3 +147,37 @@ def test_inject_needs_the_supervisor(tmp_path, capsys):
                  "--out", str(tmp_path / "x"), "--no-progress"])
     assert code == 1  # a known error: one message, exit 1
     assert "--inject needs the supervisor" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "--rate", "1e6"], "above the 10000 Hz maximum"),
+    (["run", "--rate", "-5"], "must be a finite number > 0"),
+    (["run", "--seed", "-1"], "must be an integer >= 0"),
+    (["run", "--duration", "nan"], "must be a finite number > 0"),
+    (["compare", "--jobs", "0"], "must be an integer >= 1"),
+])
+def test_numeric_options_are_range_checked_up_front(argv, message, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_a_rate_the_plant_cannot_step_is_refused_before_motion(tmp_path, capsys):
+    """3 kHz does not divide the MuJoCo plant's 1 ms timestep: an error before
+    motion (it used to end the run as 'diverged')."""
+    out = tmp_path / "r"
+    assert main(["run", "--rate", "3000", "--duration", "0.1", "--out", str(out),
+                 "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "multiple of the MuJoCo timestep 0.001 s" in err
+    assert not (out / "summary.json").exists()
+
+
+@pytest.mark.parametrize("command", ["record", "calibrate"])
+def test_record_and_calibrate_refuse_to_overwrite_without_force(tmp_path, capsys, command):
+    out = tmp_path / "existing.file"
+    out.write_text("keep me\n")
+    assert main([command, "--out", str(out)]) == 1
+    assert "exists; pass --force to overwrite it" in capsys.readouterr().err
+    assert out.read_text() == "keep me\n"

@@ -799,6 +799,8 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
             _validate_before_move(design, times, batch)
 
     the_plant = plant if plant is not None else make_plant(config)
+    # the plant must accept the tick's step before anything moves
+    the_plant.check_step(dt / config.substeps)
     ctrl = controller if controller is not None else config.controller.build(design, dt=dt)
     ctrl.reset()
     meas = the_plant.reset()

@@ -8,12 +8,21 @@ from __future__ import annotations
 import argparse
 import math
 
-__all__ = ["positive_float", "sensor_rate_hz"]
+__all__ = ["positive_float", "sensor_rate_hz", "non_negative_int", "positive_int",
+           "control_rate_hz", "MAX_CONTROL_RATE_HZ"]
+
+#: Highest control rate the CLI accepts [Hz]: the MuJoCo plant steps at most
+#: every 0.1 ms (its timestep is 1 ms by default, and a tick must hold a whole
+#: number of plant steps), so faster loops would only repeat plant states.
+MAX_CONTROL_RATE_HZ = 10_000.0
 
 
 def positive_float(value: str) -> float:
     """argparse type: a finite number > 0 (seconds, degrees, g ...)."""
-    v = float(value)
+    try:
+        v = float(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a number") from exc
     if not (v > 0 and math.isfinite(v)):
         raise argparse.ArgumentTypeError(f"{value} must be a finite number > 0")
     return v
@@ -24,4 +33,36 @@ def sensor_rate_hz(value: str) -> int:
     v = int(value)
     if not 1 <= v <= 500:
         raise argparse.ArgumentTypeError(f"rate {v} Hz must be within 1-500 Hz")
+    return v
+
+
+def positive_int(value: str) -> int:
+    """argparse type: an integer ≥ 1 (jobs, counts)."""
+    try:
+        v = int(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{value!r} is not an integer") from exc
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{v} must be an integer >= 1")
+    return v
+
+
+def non_negative_int(value: str) -> int:
+    """argparse type: an integer ≥ 0 (seeds)."""
+    try:
+        v = int(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{value!r} is not an integer") from exc
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{v} must be an integer >= 0")
+    return v
+
+
+def control_rate_hz(value: str) -> float:
+    """argparse type: a control rate in (0, MAX_CONTROL_RATE_HZ] [Hz]."""
+    v = positive_float(value)
+    if v > MAX_CONTROL_RATE_HZ:
+        raise argparse.ArgumentTypeError(
+            f"rate {v:g} Hz is above the {MAX_CONTROL_RATE_HZ:g} Hz maximum (the plant "
+            "steps at most every 0.1 ms); choose a lower --rate")
     return v

@@ -6,8 +6,10 @@ wrong model) on the MuJoCo plant and on the analytic model, on the paper's
 experiment; prints one table and writes it as ``comparison.csv``,
 ``comparison.json``, ``comparison.md`` and ``comparison.png`` to ``--out``.
 Then runs the paper-faithful law over γ ∈ {0.03, 0.1, 0.3} × λ ∈ {5, 10, 20}
-on the MuJoCo plant and writes that table to ``--sensitivity`` (default
-docs/sensitivity.md) and ``sensitivity.csv``.
+on the MuJoCo plant and writes that table to ``sensitivity.md`` and
+``sensitivity.csv`` in ``--out``.  Every file goes under ``--out``: the
+project's ``docs/sensitivity.md`` is regenerated from it by ``make
+sensitivity-doc``, never as a side effect of this command.
 """
 
 from __future__ import annotations
@@ -20,11 +22,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+from . import positive_float, positive_int
+
 __all__ = ["register"]
 
 EPILOG = """\
 examples:
-  stewart compare                        # out/compare/ and docs/sensitivity.md
+  stewart compare                        # everything under out/compare/
   stewart compare --duration 5 --jobs 2  # shorter runs, two processes
   stewart compare --no-sensitivity --plants mujoco
 """
@@ -35,13 +39,13 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
         "compare", help="every controller on both plants + the γ×λ sensitivity table",
         description=__doc__, epilog=EPILOG, formatter_class=formatter_class)
     p.add_argument("--out", type=Path, default=Path("out/compare"), help="output directory")
-    p.add_argument("--duration", type=float, default=10.0, help="simulated time per run [s]")
+    p.add_argument("--duration", type=positive_float, default=10.0,
+                   help="simulated time per run [s]")
     p.add_argument("--plants", nargs="+", choices=("mujoco", "model"),
                    default=["mujoco", "model"], help="plants to run on")
-    p.add_argument("--sensitivity", type=Path, default=Path("docs/sensitivity.md"),
-                   help="where to write the sensitivity table (Markdown)")
     p.add_argument("--no-sensitivity", action="store_true", help="skip the sensitivity study")
-    p.add_argument("--jobs", type=int, default=1, help="worker processes (1: sequential)")
+    p.add_argument("--jobs", type=positive_int, default=1,
+                   help="worker processes (1: sequential)")
     p.set_defaults(func=_run)
 
 
@@ -131,10 +135,9 @@ def _run(args: argparse.Namespace) -> int:
             swall = time.perf_counter() - t0
             rows_to_csv(srows, out / "sensitivity.csv")
             md = _sensitivity_markdown(srows, args.duration, swall)
-            args.sensitivity.parent.mkdir(parents=True, exist_ok=True)
-            args.sensitivity.write_text(md, encoding="utf-8")
+            (out / "sensitivity.md").write_text(md, encoding="utf-8")
             print("\n" + rows_to_markdown(srows, ("gamma", "lam"), SENSITIVITY_COLUMNS))
-            print(f"\n  wrote {args.sensitivity} and {out / 'sensitivity.csv'}")
+            print(f"\n  wrote {out / 'sensitivity.md'} and {out / 'sensitivity.csv'}")
     finally:
         if executor is not None:
             executor.shutdown()

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import InputError
+from . import MAX_CONTROL_RATE_HZ, control_rate_hz, non_negative_int, positive_float
 
 if TYPE_CHECKING:
     pass
@@ -84,13 +85,16 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     p.add_argument("--plant", choices=("mujoco", "model"), default="mujoco",
                    help="independent MuJoCo multibody plant or the analytic model")
     add_controller_arguments(p)
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--duration", type=positive_float, default=None,
                    help="simulated time [s] (10; a reference file's length by default)")
-    p.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
+    p.add_argument("--rate", type=control_rate_hz, default=1000.0,
+                   help=f"control rate [Hz] (at most {MAX_CONTROL_RATE_HZ:g}; the MuJoCo "
+                        "plant's timestep must divide the period)")
     p.add_argument("--reference", default="paper",
                    help="'paper' (eqs. 33-34) or a CSV file with t_s and pose columns")
     p.add_argument("--design", type=Path, default=None, help="platform design TOML")
-    p.add_argument("--seed", type=int, default=0, help="seed of the measurement noise")
+    p.add_argument("--seed", type=non_negative_int, default=0,
+                   help="seed of the measurement noise (an integer >= 0)")
     p.add_argument("--noise-length-mm", type=float, default=0.0,
                    help="σ of the leg-length measurement noise [mm]")
     p.add_argument("--noise-rate-mm-s", type=float, default=0.0,

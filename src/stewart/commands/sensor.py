@@ -29,7 +29,7 @@ if TYPE_CHECKING:  # imported where used: `stewart --help` must not load numpy
 
 from . import positive_float, sensor_rate_hz
 
-__all__ = ["register", "sensor_session", "SensorSession",  # noqa: F822 - EMULATED_PART
+__all__ = ["register", "sensor_session", "SensorSession", "check_output_file",  # noqa: F822
            "EMULATED_PART", "RECORD_COLUMNS", "load_calibration"]  # is lazy (__getattr__)
 
 
@@ -113,6 +113,24 @@ def sensor_session(port: str, *, rate_hz: int | None = None,
         yield SensorSession(link=link, kind=kind, move=move)
 
 
+def check_output_file(path: str | Path, force: bool) -> Path:
+    """``path`` as a Path, checked before any work: refuse an existing file
+    without ``--force``, a directory, or a parent that is not a directory."""
+    from ..errors import InputError
+
+    out = Path(path)
+    if out.is_dir():
+        raise InputError(f"{out} is a directory; give a file name")
+    if out.exists() and not force:
+        raise InputError(f"{out} exists; pass --force to overwrite it")
+    parent = out.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{parent} is not a directory, so {out} cannot be written")
+    return out
+
+
 def load_calibration(path: str | None) -> Calibration:
     """The calibration in ``path``, or the datasheet one when None."""
     from ..sensors.calibration import Calibration, nominal_calibration
@@ -159,6 +177,7 @@ def _cmd_dump(args: argparse.Namespace) -> int:
 def _cmd_record(args: argparse.Namespace) -> int:
     from ..sensors.tilt import PoseMapConfig, TiltConfig, TiltToPose, ZProfile
 
+    check_output_file(args.out, args.force)  # before the sensor is opened
     cal = load_calibration(args.calibration)
     limit = math.radians(args.limit_deg)
     mapping = PoseMapConfig(roll_limit_rad=limit, pitch_limit_rad=limit,
@@ -219,6 +238,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         orientation_tilt,
     )
 
+    check_output_file(args.out, args.force)  # before the calibration poses
     with sensor_session(args.port, rate_hz=args.rate) as sess:
         samples = sess.link.iter_samples(on_event=_print_event)
         simulated = sess.move is not None
@@ -301,6 +321,7 @@ def _add_record(sub: argparse._SubParsersAction[argparse.ArgumentParser], name: 
                "  stewart record --out demo.csv --seconds 10      # the emulator")
     _add_common(p)
     p.add_argument("--out", required=True, metavar="FILE", help="CSV file to write")
+    p.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
     _add_stream_options(p)
     p.add_argument("--limit-deg", type=positive_float, default=30.0, metavar="DEG",
                    help="clip desired roll and pitch to ±DEG degrees")
@@ -329,6 +350,7 @@ def _add_calibrate(sub: argparse._SubParsersAction[argparse.ArgumentParser], nam
                "  stewart calibrate --out cal.toml                 # the emulator")
     _add_common(p)
     p.add_argument("--out", required=True, metavar="FILE", help="calibration TOML to write")
+    p.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
     p.add_argument("--method", choices=("six-position", "six-position-full", "ellipsoid"),
                    default="six-position",
                    help="six-position: per-axis offset and scale, tolerant of tilted poses; "

@@ -153,6 +153,13 @@ class Plant(abc.ABC):
         """Apply leg ``forces`` [N] (clipped to the actuator limit) for ``dt`` [s],
         zero-order hold, and return the measurement at the end of the step."""
 
+    def check_step(self, dt: float) -> None:
+        """Raise :class:`~stewart.errors.InputError` if this plant cannot step by
+        ``dt`` [s] (the loop asks before motion, so a bad ``--rate`` is an error
+        up front, not a divergence later).  Any positive ``dt`` by default."""
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise InputError(f"the plant step {dt} s must be a positive number of seconds")
+
     @property
     @abc.abstractmethod
     def time(self) -> float:

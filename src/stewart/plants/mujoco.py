@@ -305,6 +305,10 @@ class MujocoPlant(Plant):
 
     # ---------------------------------------------------------------- internals
 
+    def check_step(self, dt: float) -> None:
+        """``dt`` [s] must be a whole number of MuJoCo timesteps (InputError)."""
+        self._substeps(dt)
+
     def _substeps(self, dt: float) -> int:
         try:
             dtf = float(dt)
