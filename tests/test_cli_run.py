@@ -61,15 +61,27 @@ def test_run_with_a_reference_file(tmp_path):
     assert doc["duration_s"] == pytest.approx(1.0)  # the file's length by default
 
 
-def test_diverged_run_exits_non_zero(tmp_path, capsys):
-    """Bare loop (--no-supervise): the as-printed law runs away and the run says so."""
+def test_a_diverged_run_is_a_result_exit_0(tmp_path, capsys):
+    """Bare loop (--no-supervise): the as-printed law runs away and the run says so;
+    a diverged run is a result (exit 0, ``diverged`` in the summary), not an error."""
     out = tmp_path / "bad"
     code = main(["run", "--controller", "paper-as-printed", "--duration", "1", "--out",
                  str(out), "--no-progress", "--no-supervise"])
-    assert code == 1
+    assert code == 0
     assert "DIVERGED" in capsys.readouterr().err
     assert not (out / "events.json").exists()
-    assert json.loads((out / "summary.json").read_text())["metadata"]["supervised"] is False
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["metadata"]["supervised"] is False and doc["diverged"] is True
+
+
+def test_a_plant_divergence_under_the_supervisor_exits_3(tmp_path, capsys):
+    """--inject plant-divergence ends in FAULT: exit 3, as the help says (it was 1)."""
+    out = tmp_path / "pd"
+    code = main(["run", "--inject", "plant-divergence@0.3", "--duration", "0.6", "--out",
+                 str(out), "--no-progress"])
+    assert code == 3
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["supervisor"]["state"] == "FAULT"
 
 
 @pytest.mark.parametrize("flags", [[], ["--supervise"]], ids=["default", "alias"])

@@ -19,9 +19,10 @@ accepted as an alias of the default.
 ``--inject NAME[@time]`` injects a fault where it really happens
 (stewart.faults).
 
-Exit code: 0 done; 1 the run diverged (or a usage error); 3 the supervisor
-stopped the platform (SAFE_STOP or FAULT at the end) or refused the
-trajectory before motion.
+Exit code: 0 done (a run that diverged is a result: ``diverged`` in
+summary.json, and a line on stderr); 1 an error; 2 a usage error; 3 the
+supervisor stopped the platform (SAFE_STOP or FAULT at the end) or refused the
+trajectory before motion; 130 interrupted.
 """
 
 from __future__ import annotations
@@ -54,8 +55,9 @@ examples:
   stewart run --no-supervise --out out/bare   # the paper's bare loop (no supervisor)
   stewart run --inject stuck-leg:2@2 --duration 3   # SAFE_STOP, exit code 3
   stewart run --controller paper-as-printed   # the supervisor stops the law as printed (3)
-  stewart run --no-supervise --controller paper-as-printed   # bare: it diverges (exit 1)
-exit code: 0 done, 1 diverged (or a usage error), 3 stopped by the supervisor
+  stewart run --no-supervise --controller paper-as-printed   # bare: it diverges (exit 0)
+exit code: 0 done (a diverged run is a result: see summary.json), 1 error, 2 usage error,
+  3 stopped by the supervisor, 130 interrupted
 """
 
 
@@ -116,18 +118,17 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
 
 
 def exit_code(*, failed: bool, stopped: bool, diverged: bool) -> int:
-    """The exit code of ``stewart run`` and ``stewart teleop``.
+    """The exit code of ``stewart run`` and ``stewart teleop`` (README, "exit codes").
 
-    1 if the simulation itself failed (``failed``: a plant divergence or a
-    non-finite state ended it); else 3 if the supervisor stopped the platform
-    (SAFE_STOP or FAULT at the end, or a trajectory refused before motion);
-    else 1 if the summary says ``diverged`` (gains or saturation); else 0.
+    3 if the supervisor stopped the platform (SAFE_STOP or FAULT at the end —
+    a plant divergence in a supervised run is a FAULT — or a trajectory
+    refused before motion); otherwise 0: a run that diverged (``failed``: a
+    plant divergence ended it; ``diverged``: gains or saturation) is a result,
+    reported in the summary and on stderr, not an error.  Errors are 1, usage
+    errors 2, an interrupt 130 (``stewart.cli``).
     """
-    if failed:
-        return 1
-    if stopped:
-        return 3
-    return 1 if diverged else 0
+    del failed, diverged  # results, not errors: the summary says so
+    return 3 if stopped else 0
 
 
 def controller_from_args(args: argparse.Namespace, design: Any) -> Any:
