@@ -58,6 +58,11 @@ def test_validate_quick_passes_and_writes_json(tmp_path: Path,
         if threshold is not None:
             assert row["value"] <= threshold
         assert name in printed
+    # a report-only row (no threshold) prints as "report", never as "pass"
+    for line in printed.splitlines():
+        name = line.split(" ", 1)[0]
+        if name in EXPECTED:
+            assert line.rstrip().endswith("report" if EXPECTED[name][0] is None else "pass"), line
     # the acceptance figures themselves, not just the pass flags
     assert rows["id_random_asym"]["value"] <= ID_TOLERANCE_N
     assert rows["closure_pd_paper"]["value"] <= 10.0

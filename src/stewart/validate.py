@@ -194,8 +194,9 @@ class ValidationReport:
         for c in self.checks:
             value = "error" if not math.isfinite(c.value) else f"{c.value:.4g} {c.unit}"
             limit = "report" if c.threshold is None else f"{c.threshold:.4g} {c.unit}"
-            rows.append((c.name, _short(c.design), value, limit, str(c.samples),
-                         "pass" if c.passed else "FAIL"))
+            # a row without a threshold cannot fail, so it must not say it passed
+            result = "FAIL" if not c.passed else ("report" if c.threshold is None else "pass")
+            rows.append((c.name, _short(c.design), value, limit, str(c.samples), result))
         widths = [max(len(r[j]) for r in rows) for j in range(len(rows[0]))]
         lines = []
         for k, r in enumerate(rows):
@@ -204,8 +205,10 @@ class ValidationReport:
                 lines.append("  ".join("-" * w for w in widths))
         verdict = "ALL CHECKS PASSED" if self.passed else (
             f"{sum(not c.passed for c in self.checks)} CHECK(S) FAILED")
+        gated = sum(c.threshold is not None for c in self.checks)
         lines.append("")
-        lines.append(f"{verdict} ({len(self.checks)} checks, {self.elapsed:.1f} s"
+        lines.append(f"{verdict} ({gated} checks with a threshold, "
+                     f"{len(self.checks) - gated} report-only rows, {self.elapsed:.1f} s"
                      f"{', quick' if self.quick else ''})")
         for c in self.checks:
             if not c.passed and "error" in c.details:
