@@ -83,7 +83,12 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     p = subparsers.add_parser(
         "run", help="run the paper's experiment (or a variant) and write figure7.png",
         description=__doc__, epilog=EPILOG, formatter_class=formatter_class)
-    p.add_argument("--out", type=Path, default=Path("out/run"), help="output directory")
+    p.add_argument("--out", type=Path, default=Path("out/run"),
+                   help="the run folder (written aside and moved into place whole, with a "
+                        "manifest.json; an earlier run folder there is replaced)")
+    p.add_argument("--force", action="store_true",
+                   help="replace --out even if it is a non-empty folder that is not a run "
+                        "folder")
     p.add_argument("--plant", choices=("mujoco", "model"), default="mujoco",
                    help="independent MuJoCo multibody plant or the analytic model")
     add_controller_arguments(p)
@@ -253,42 +258,60 @@ def format_summary(summary: dict[str, Any]) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..loop import run_closed_loop
-    from ..plots.figure7 import plot_figure7
+    from ..runs import RunFolder
 
+    # every output path is checked before any work (README, "run folders")
+    folder = RunFolder(args.out, command=getattr(args, "argv", ["stewart", *sys.argv[1:]]),
+                       force=args.force)
     config = build_config(args)
     if args.inject and not args.supervise:
         raise InputError("--inject needs the supervisor (faults are injected to show what it "
                          "does); drop --no-supervise")
-    supervised = bool(args.supervise)
+    with folder as run:
+        return _run_into(args, config, run)
+
+
+def _run_into(args: argparse.Namespace, config: Any, run: Any) -> int:
+    """Simulate, then write every output into ``run.path`` (a RunFolder's)."""
+    from ..loop import run_closed_loop
+    from ..plots.figure7 import plot_figure7
+
+    out: Path = run.path
     sup = None
-    if supervised:
-        result, sup = _run_supervised(config, args)
+    if args.supervise:
+        result, sup = _run_supervised(config, args, out)
         if result is None:
+            run.status = "failed"  # refused before motion: the events say why
             return 3
     else:
         result = run_closed_loop(config, progress=not args.no_progress)
-    out: Path = args.out
+    interrupted = bool(result.metadata.get("interrupted"))
     paths = result.save(out, extra=None if sup is None else {"supervisor": sup.summary()})
-    figure = plot_figure7(result, out / "figure7.png")
-    del figure
+    plot_figure7(result, out / "figure7.png")
     summary = result.summary()
     print(f"stewart run: {config.controller.name} on the {config.plant} plant, "
           f"design '{config.design.name}'")
     print(format_summary(summary))
-    written = f"{out / 'figure7.png'}, {paths['timeseries']}, {paths['summary']}"
+    final: Path = args.out
+    written = ", ".join(str(final / p.name) for p in (out / "figure7.png", paths["timeseries"],
+                                                        paths["summary"]))
     stopped = False
     if sup is not None:
         from ..safety import SafetyState
 
         sup.events_to_json(out / "events.json")
-        written += f", {out / 'events.json'}"
+        written += f", {final / 'events.json'}"
         faults = [e for e in sup.events if e.is_fault]
         stopped = sup.state in (SafetyState.SAFE_STOP, SafetyState.FAULT)
         print(f"  supervisor: final state {sup.state.value}, {len(sup.events)} events, "
               f"{len(faults)} faults" + (f"; first: {faults[0].reason.value} at "
                                          f"t = {faults[0].time:.4f} s" if faults else ""))
-    print(f"  wrote {written}")
+    print(f"  wrote {written}, {final / 'manifest.json'}")
+    if interrupted:
+        run.status = "interrupted"
+        print(f"stewart run: interrupted at t = {summary['simulated_s']:.3f} s; the partial "
+              f"run is saved in {final}, marked interrupted", file=sys.stderr)
+        return 130
     code = exit_code(failed=result.diverged_reason is not None, stopped=stopped,
                      diverged=bool(summary["diverged"]))
     if code == 3:
@@ -299,7 +322,7 @@ def _run(args: argparse.Namespace) -> int:
     return code
 
 
-def _run_supervised(config: Any, args: argparse.Namespace) -> tuple[Any, Any]:
+def _run_supervised(config: Any, args: argparse.Namespace, out: Path) -> tuple[Any, Any]:
     """Run ``config`` through an armed supervisor with the injected faults.
 
     Returns (result, supervisor); result is None if the supervisor refused the
@@ -325,10 +348,8 @@ def _run_supervised(config: Any, args: argparse.Namespace) -> tuple[Any, Any]:
             controller=injected.controller if injected.controller is not None else controller,
             reference=injected.reference, progress=not args.no_progress)
     except SafetyError as exc:
-        out: Path = args.out
-        out.mkdir(parents=True, exist_ok=True)
         sup.events_to_json(out / "events.json")
-        print(f"stewart run: {exc}; nothing moved (events in {out / 'events.json'}); "
-              "exit code 3", file=sys.stderr)
+        print(f"stewart run: {exc}; nothing moved (events in "
+              f"{Path(args.out) / 'events.json'}); exit code 3", file=sys.stderr)
         return None, sup
     return result, sup
