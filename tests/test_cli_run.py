@@ -52,8 +52,9 @@ def test_run_options_reach_the_configuration(tmp_path):
 def test_run_with_a_reference_file(tmp_path):
     t = np.arange(0.0, 1.0001, 0.01)
     ref = tmp_path / "ref.csv"
-    rows = ["# recorded", "t_s,z_m,roll_rad"] + [
-        f"{tk:.3f},{0.3 + 0.01 * np.sin(2 * tk):.6f},{0.1 * np.sin(2 * tk):.6f}" for tk in t]
+    rows = ["# recorded", "t_s,x_m,y_m,z_m,roll_rad,pitch_rad,yaw_rad"] + [
+        f"{tk:.3f},0,0,{0.3 + 0.01 * np.sin(2 * tk):.6f},{0.1 * np.sin(2 * tk):.6f},0,0"
+        for tk in t]
     ref.write_text("\n".join(rows) + "\n")
     out = tmp_path / "file"
     assert main(["run", "--reference", str(ref), "--out", str(out), "--no-progress"]) == 0
@@ -193,3 +194,47 @@ def test_record_and_calibrate_refuse_to_overwrite_without_force(tmp_path, capsys
     assert main([command, "--out", str(out)]) == 1
     assert "exists; pass --force to overwrite it" in capsys.readouterr().err
     assert out.read_text() == "keep me\n"
+
+
+GOOD_HEADER = "t_s,x_m,y_m,z_m,roll_rad,pitch_rad,yaw_rad"
+
+
+def _ref_file(tmp_path, lines):
+    path = tmp_path / "ref.csv"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _good_rows(n=6, t0=0.0):
+    return [f"{t0 + 0.1 * k:.1f},0,0,0.3,0,0,0" for k in range(n)]
+
+
+@pytest.mark.parametrize("lines, message", [
+    (["# c", "t_s,z_m,roll_rad", *["0,0.3,0"] * 5],
+     r"ref.csv line 2: the header's columns are wrong \(missing x_m, y_m, pitch_rad, yaw_rad\)"),
+    (["t_s,x_m,y_m,z_m,roll_deg,pitch_rad,yaw_rad", *_good_rows()],
+     r"missing roll_rad; unknown 'roll_deg'"),
+    (["# one", "# two", GOOD_HEADER, *_good_rows(3), "0.3,0,0,,0,0,0", *_good_rows(2, 0.4)],
+     r"ref.csv line 7: column 'z_m' is empty"),
+    ([GOOD_HEADER, *_good_rows(3), "0.3,0,0,abc,0,0,0"], r"line 5: column 'z_m' is 'abc'"),
+    ([GOOD_HEADER, *_good_rows(3), "0.3,0,0,nan,0,0,0"], r"line 5: column 'z_m' is nan, not"),
+    ([GOOD_HEADER, *_good_rows(4), "0.3,0,0,0.3,0,0,0"],
+     r"line 6: t_s = 0.3 s repeats 0.3 s \(line 5\)"),
+    ([GOOD_HEADER, *_good_rows(4), "0.1,0,0,0.3,0,0,0"], r"line 6: t_s = 0.1 s goes back"),
+    ([GOOD_HEADER, *_good_rows(6, 0.5)], r"spans 0.5–1 s but must start at 0 s"),
+    ([GOOD_HEADER, "0,0,0,0.3,0,0"], r"line 2: 6 cells, the header \(line 1\) has 7"),
+])
+def test_reference_files_are_parsed_strictly(tmp_path, capsys, lines, message):
+    ref = _ref_file(tmp_path, lines)
+    assert main(["run", "--reference", str(ref), "--out", str(tmp_path / "o"),
+                 "--no-progress"]) == 1
+    import re
+    assert re.search(message, capsys.readouterr().err)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_reference_shorter_than_the_run_is_an_error_naming_both_times(tmp_path, capsys):
+    ref = _ref_file(tmp_path, [GOOD_HEADER, *_good_rows(11)])
+    assert main(["run", "--reference", str(ref), "--duration", "3", "--out",
+                 str(tmp_path / "o"), "--no-progress"]) == 1
+    assert "spans 0–1 s but the run's --duration is 3 s" in capsys.readouterr().err

@@ -19,7 +19,6 @@ The live sensor stream is :mod:`stewart.sensors.reference`.
 from __future__ import annotations
 
 import abc
-import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,11 +42,65 @@ __all__ = [
     "smootherstep",
     "twist_from_pose_derivatives",
     "POSE_COLUMNS",
+    "RECORD_EXTRA_COLUMNS",
 ]
 
 
 #: Column names of a pose in files (units in the names).
 POSE_COLUMNS = ("x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad")
+#: Columns of a ``stewart record`` file besides ``t_s`` and the pose: allowed
+#: in a reference file and not used by it.
+RECORD_EXTRA_COLUMNS = ("seq", "sensor_roll_rad", "sensor_pitch_rad")
+
+
+def _read_table(src: Path, text: str) -> tuple[list[str], dict[str, int],
+                                               list[tuple[int, list[float]]]]:
+    """(header, column index by name, [(line number, values)]) of a strict CSV."""
+    header: list[str] | None = None
+    header_line = 0
+    rows: list[tuple[int, list[float]]] = []
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        cells = [c.strip() for c in line.split(",")]
+        if header is None:
+            header, header_line = cells, lineno
+            continue
+        if len(cells) != len(header):
+            raise InputError(f"{src} line {lineno}: {len(cells)} cells, the header (line "
+                             f"{header_line}) has {len(header)}")
+        values = []
+        for name, cell in zip(header, cells, strict=True):
+            if cell == "":
+                raise InputError(f"{src} line {lineno}: column {name!r} is empty")
+            try:
+                v = float(cell)
+            except ValueError as exc:
+                raise InputError(f"{src} line {lineno}: column {name!r} is {cell!r}, not a "
+                                 "number") from exc
+            if not math.isfinite(v):
+                raise InputError(f"{src} line {lineno}: column {name!r} is {cell}, not finite")
+            values.append(v)
+        rows.append((lineno, values))
+    if header is None:
+        raise InputError(f"reference file {src} has no header line (t_s, "
+                         f"{', '.join(POSE_COLUMNS)})")
+    expected = ("t_s", *POSE_COLUMNS)
+    allowed = set(expected) | set(RECORD_EXTRA_COLUMNS)
+    unknown = [c for c in header if c not in allowed]
+    missing = [c for c in expected if c not in header]
+    dupes = sorted({c for c in header if header.count(c) > 1})
+    if unknown or missing or dupes:
+        what = "; ".join(part for part in (
+            f"missing {', '.join(missing)}" if missing else "",
+            f"unknown {', '.join(repr(c) for c in unknown)}" if unknown else "",
+            f"repeated {', '.join(dupes)}" if dupes else "") if part)
+        raise InputError(f"{src} line {header_line}: the header's columns are wrong ({what}); "
+                         f"expected {', '.join(expected)} (units in the names; "
+                         f"{', '.join(RECORD_EXTRA_COLUMNS)} may follow), found "
+                         f"{', '.join(header)}")
+    return header, {c: header.index(c) for c in header}, rows
 
 
 @dataclass(frozen=True, slots=True)
@@ -264,27 +317,40 @@ class TabulatedReference(EulerReference):
 
     @classmethod
     def from_csv(cls, path: str | Path) -> TabulatedReference:
-        """Read a CSV with a ``t_s`` column and the pose columns of
-        :data:`POSE_COLUMNS` (missing pose columns are zero, except ``z_m``).
-        Lines starting with ``#`` are comments."""
+        """Read a pose file strictly (the format ``stewart record`` writes).
+
+        A header with ``t_s`` and every column of :data:`POSE_COLUMNS` (units in
+        the names); the recording's own extra columns (:data:`RECORD_EXTRA_COLUMNS`)
+        are allowed and ignored, any other column is an error.  Lines starting
+        with ``#`` are comments, blank lines are skipped.  Every cell must be a
+        finite number, the times must increase strictly and start at 0 s.
+        Every error names the file and its line number (comments counted).
+        """
         src = Path(path)
         try:
-            with src.open(newline="", encoding="utf-8") as fh:
-                rows = [line for line in fh if not line.lstrip().startswith("#")]
+            text = src.read_bytes().decode("utf-8")
         except FileNotFoundError as exc:
             raise InputError(f"reference file {src} does not exist") from exc
-        reader = csv.DictReader(rows)
-        if reader.fieldnames is None or "t_s" not in reader.fieldnames:
-            raise InputError(f"reference file {src} needs a header with a 't_s' column")
-        if "z_m" not in reader.fieldnames:
-            raise InputError(f"reference file {src} needs a 'z_m' column (height in m)")
-        times, poses = [], []
-        for lineno, row in enumerate(reader, start=2):
-            try:
-                times.append(float(row["t_s"]))
-                poses.append([float(row[c]) if c in row and row[c] not in (None, "") else 0.0
-                              for c in POSE_COLUMNS])
-            except ValueError as exc:
-                raise InputError(f"{src} row {lineno}: {exc}") from exc
-        return cls(times=np.asarray(times), poses=np.asarray(poses))
+        except IsADirectoryError as exc:
+            raise InputError(f"reference file {src} is a directory; give a CSV file") from exc
+        except UnicodeDecodeError as exc:
+            raise InputError(f"reference file {src} is not UTF-8 text (byte {exc.start}); "
+                             "give the CSV that stewart record writes") from exc
+        header, columns, rows = _read_table(src, text)
+        times = np.array([r[1][columns["t_s"]] for r in rows])
+        poses = np.array([[r[1][columns[c]] for c in POSE_COLUMNS] for r in rows])
+        for k in range(1, len(rows)):
+            if not times[k] > times[k - 1]:
+                word = "repeats" if times[k] == times[k - 1] else "goes back from"
+                raise InputError(f"{src} line {rows[k][0]}: t_s = {times[k]:g} s {word} "
+                                 f"{times[k - 1]:g} s (line {rows[k - 1][0]}); times must "
+                                 "increase strictly")
+        if len(rows) < 4:
+            raise InputError(f"reference file {src} has {len(rows)} sample rows; at least 4 "
+                             "are needed (the reference is a cubic spline)")
+        if abs(times[0]) > 1e-9:
+            raise InputError(f"reference file {src} spans {times[0]:g}–{times[-1]:g} s but must "
+                             f"start at 0 s (line {rows[0][0]}); it is never shifted silently")
+        del header
+        return cls(times=times, poses=poses)
 

@@ -204,6 +204,11 @@ def build_config(args: argparse.Namespace) -> Any:
         reference = RampedReference(inner=table, start=design.home_pose, ramp_time=0.5)
         if duration is None:
             duration = table.duration
+        elif duration > table.duration + 1e-9:
+            raise InputError(f"the reference file {args.reference} spans 0–"
+                             f"{table.duration:g} s but the run's --duration is {duration:g} s; "
+                             "give --duration <= the file's span or a longer file (a "
+                             "reference is never extended silently)")
     if duration is None:
         duration = 10.0
     for flag, value in (("--noise-length-mm", args.noise_length_mm),

@@ -207,6 +207,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
         writer = csv.writer(fh)
         writer.writerow(RECORD_COLUMNS)
         t0: float | None = None
+        t_first: float | None = None
         try:
             for s in sess.link.iter_samples(duration_s=args.seconds, on_event=_print_event):
                 if t0 is None:
@@ -215,7 +216,9 @@ def _cmd_record(args: argparse.Namespace) -> int:
                 desired = chain.update(s.t_s - t0, accel)
                 if desired is None:
                     continue
-                writer.writerow([f"{desired.t_s:.6f}", s.seq,
+                if t_first is None:  # a replayed file must start at 0 s
+                    t_first = desired.t_s
+                writer.writerow([f"{desired.t_s - t_first:.6f}", s.seq,
                                  f"{desired.tilt.roll_rad:.7f}", f"{desired.tilt.pitch_rad:.7f}",
                                  *(f"{v:.7f}" for v in desired.pose)])
                 rows += 1
