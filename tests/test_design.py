@@ -296,3 +296,37 @@ def test_design_from_dict_matches_toml_text(paper: PlatformDesign) -> None:
 
     doc = tomllib.loads(design_to_toml(paper))
     assert design_from_dict(doc) == paper
+
+
+# ---------------------------------------------------------------- strict design files
+
+_STRICT_CASES = [
+    (lambda t: t.replace("mass_kg = 3.0", "mass_kg = true", 1),
+     r"platform\.mass_kg must be a number, got True \(a bool\)"),
+    (lambda t: t.replace("mass_kg = 3.0", 'mass_kg = "3"', 1),
+     r"platform\.mass_kg must be a number, got '3' \(a string\)"),
+    (lambda t: t.replace("[platform]", "platform = 3\n[platform_x]", 1),
+     r"\[platform\] must be a table, got 3 \(a number\)|unknown key"),
+    (lambda t: t.replace("stroke_m = [", "stroke_m = [1.0, ", 1),
+     r"geometry\.stroke_m must be a list of 2 numbers"),
+]
+
+
+@pytest.mark.parametrize("edit, message", _STRICT_CASES)
+def test_design_files_are_read_strictly_with_the_key_path(tmp_path: Path, edit, message) -> None:
+    good = tmp_path / "good.toml"
+    save_design(paper_design(), good)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(edit(good.read_text()))
+    with pytest.raises(DesignError, match=message) as info:
+        load_design(bad)
+    assert str(bad) in str(info.value)
+
+
+def test_binary_and_directory_design_files_get_clear_messages(tmp_path: Path) -> None:
+    binary = tmp_path / "bin.toml"
+    binary.write_bytes(b"\xff\xfe\x00junk")
+    with pytest.raises(DesignError, match="is not UTF-8 text"):
+        load_design(binary)
+    with pytest.raises(DesignError, match="is a directory"):
+        load_design(tmp_path)

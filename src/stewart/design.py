@@ -533,12 +533,98 @@ def load_design(path: str | Path) -> PlatformDesign:
     """
     src = Path(path)
     try:
-        doc = tomllib.loads(src.read_text(encoding="utf-8"))
+        doc = tomllib.loads(src.read_bytes().decode("utf-8"))
     except FileNotFoundError as exc:
         raise DesignError(f"design file {src} does not exist") from exc
+    except IsADirectoryError as exc:
+        raise DesignError(f"design file {src} is a directory; give a .toml file") from exc
+    except UnicodeDecodeError as exc:
+        raise DesignError(f"design file {src} is not UTF-8 text (byte {exc.start}); give a "
+                          "TOML file such as `stewart design export` writes") from exc
     except tomllib.TOMLDecodeError as exc:
         raise DesignError(f"design file {src} is not valid TOML: {exc}") from exc
     return design_from_dict(doc, source=str(src))
+
+
+#: What each key of a design file holds: "num" a number, "str" a string,
+#: ("vec", n) n numbers, ("mat", r, c) r rows of c numbers.
+_VALUE_KINDS: dict[str, Any] = {
+    "name": "str",
+    "geometry.base_joints_m": ("mat", 6, 3), "geometry.platform_joints_m": ("mat", 6, 3),
+    "geometry.stroke_m": ("vec", 2), "geometry.leg_diameter_m": "num",
+    "geometry.home_position_m": ("vec", 3), "geometry.home_orientation_deg": ("vec", 3),
+    "geometry.gravity_m_s2": ("vec", 3),
+    "limits.actuator_force_n": "num", "limits.actuator_speed_m_s": "num",
+    "limits.base_cone_deg": "num", "limits.platform_cone_deg": "num",
+    "friction.prismatic_n_s_per_m": "num", "friction.base_joint_n_m_s_per_rad": "num",
+    "friction.platform_joint_n_m_s_per_rad": "num",
+    "body.mass_kg": "num", "body.com_m": ("vec", 3),
+    # the diagonal (3 numbers) or the full matrix (3 rows of 3)
+    "body.inertia_kg_m2": ("vec", 3, "or", ("mat", 3, 3)),
+}
+
+
+def _kind_of(value: Any) -> str:
+    if isinstance(value, bool):
+        return "a bool"
+    if isinstance(value, int | float):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, dict):
+        return "a table"
+    return type(value).__name__
+
+
+def _check_value(value: Any, kind: Any, where: str) -> None:
+    """Raise DesignError unless ``value`` is what ``kind`` says (bools and
+    strings are never numbers)."""
+    def number(v: Any, at: str) -> None:
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise DesignError(f"{at} must be a number, got {v!r} ({_kind_of(v)})")
+
+    if kind[-2:-1] == ("or",):
+        try:
+            _check_value(value, kind[:-2], where)
+        except DesignError:
+            _check_value(value, kind[-1], where)
+        return
+    if kind == "str":
+        if not isinstance(value, str):
+            raise DesignError(f"{where} must be a string, got {value!r} ({_kind_of(value)})")
+    elif kind == "num":
+        number(value, where)
+    elif kind[0] == "vec":
+        if not isinstance(value, list) or len(value) != kind[1]:
+            raise DesignError(f"{where} must be a list of {kind[1]} numbers, got {value!r}")
+        for k, v in enumerate(value):
+            number(v, f"{where}[{k}]")
+    else:
+        rows, cols = kind[1], kind[2]
+        if not isinstance(value, list) or len(value) != rows:
+            raise DesignError(f"{where} must be {rows} rows of {cols} numbers, got {value!r}")
+        for k, row in enumerate(value):
+            _check_value(row, ("vec", cols), f"{where}[{k}]")
+
+
+def _check_document(doc: dict[str, Any], source: str) -> None:
+    """Every section a table and every value of its kind, named by key path."""
+    for section in ("geometry", "limits", "friction", "platform", "lower_leg", "upper_leg",
+                    "base"):
+        if section in doc and not isinstance(doc[section], dict):
+            raise DesignError(f"{source}: [{section}] must be a table, got "
+                              f"{doc[section]!r} ({_kind_of(doc[section])})")
+    for key, value in doc.items():
+        if isinstance(value, dict):
+            for sub, v in value.items():
+                path = f"{key}.{sub}"
+                kind = _VALUE_KINDS.get(path) or _VALUE_KINDS.get(f"body.{sub}")
+                if kind is not None:
+                    _check_value(v, kind, f"{source}: {path}")
+        elif key in _VALUE_KINDS:
+            _check_value(value, _VALUE_KINDS[key], f"{source}: {key}")
 
 
 _KNOWN_KEYS = {
@@ -563,6 +649,7 @@ def design_from_dict(doc: dict[str, Any], source: str = "<dict>") -> PlatformDes
             )
 
     check_keys(doc, "", "")
+    _check_document(doc, source)
     default = paper_design()
     geo = doc.get("geometry", {})
     check_keys(geo, "geometry", "geometry")
