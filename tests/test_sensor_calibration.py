@@ -193,7 +193,7 @@ def test_toml_round_trip(tmp_path: Path) -> None:
 
 
 def test_bad_calibration_files_are_refused(tmp_path: Path) -> None:
-    with pytest.raises(CalibrationError, match="does not exist.*stewart sensor calibrate"):
+    with pytest.raises(CalibrationError, match="does not exist.*stewart calibrate --out"):
         Calibration.load(tmp_path / "missing.toml")
     with pytest.raises(CalibrationError, match="no \\[calibration\\] table"):
         Calibration.from_toml("x = 1")
@@ -340,3 +340,37 @@ def test_orientation_spread_covers_the_sphere() -> None:
     for name, (roll, pitch) in POSE_TILTS.items():
         up = matrix_from_euler([roll, pitch, 0.3]).T @ np.array([0, 0, 1.0])
         assert np.allclose(up, AXIS_UP[name], atol=1e-12), name
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t: t.replace("aref_v = 3.3", "aref_v = true"),
+     r"calibration\.aref_v must be a number, got True \(a bool\)"),
+    (lambda t: t.replace("aref_v = 3.3", 'aref_v = "3.3"'),
+     r"calibration\.aref_v must be a number, got '3.3' \(a string\)"),
+    (lambda t: t.replace("readings = 0", "readings = 1.5"),
+     r"calibration\.readings must be an integer"),
+    (lambda t: t.replace("aref_v = 3.3", "aref_v = 3.3\naref = 5.0"),
+     r"unknown key\(s\) \['aref'\]"),
+    (lambda t: t.replace("offset_counts = [", "offset_counts = [1.0, "),
+     r"calibration\.offset_counts must be a list of 3 numbers"),
+])
+def test_calibration_files_are_read_strictly(tmp_path, edit, message) -> None:
+    from stewart.errors import CalibrationError
+    from stewart.sensors.calibration import Calibration, nominal_calibration
+
+    bad = tmp_path / "cal.toml"
+    bad.write_text(edit(nominal_calibration().to_toml()))
+    with pytest.raises(CalibrationError, match=message):
+        Calibration.load(bad)
+
+
+def test_binary_and_directory_calibration_files_get_clear_messages(tmp_path) -> None:
+    from stewart.errors import CalibrationError
+    from stewart.sensors.calibration import Calibration
+
+    binary = tmp_path / "bin.toml"
+    binary.write_bytes(b"\xff\x00junk")
+    with pytest.raises(CalibrationError, match="is not UTF-8 text"):
+        Calibration.load(binary)
+    with pytest.raises(CalibrationError, match="is a directory"):
+        Calibration.load(tmp_path)

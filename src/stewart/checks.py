@@ -28,6 +28,8 @@ from ._types import Array
 from .errors import InputError, StewartError
 
 __all__ = [
+    "check_value_kind",
+    "kind_name",
     "check_finite",
     "check_positive",
     "check_non_negative",
@@ -142,3 +144,59 @@ def raise_non_finite(flat: Array, name: str, unit: str) -> NoReturn:
         f"{name} must be finite: sample {k}, component {j} is {flat[k, j]} {unit} "
         f"({len(bad)} non-finite value(s) in all)"
     )
+
+
+def kind_name(value: Any) -> str:
+    """What a parsed (TOML, JSON) value is, for messages: 'a bool', 'a number', ..."""
+    if isinstance(value, bool):
+        return "a bool"
+    if isinstance(value, int | float):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, dict):
+        return "a table"
+    return type(value).__name__
+
+
+def check_value_kind(value: Any, kind: Any, where: str, *,
+                     error: ErrorType = InputError) -> None:
+    """Raise ``error`` unless the parsed file value ``value`` is what ``kind`` says.
+
+    ``kind``: ``"num"`` a number, ``"int"`` an integer, ``"str"`` a string,
+    ``("vec", n)`` n numbers, ``("mat", r, c)`` r rows of c numbers, or
+    ``(kind_a..., "or", kind_b)`` either.  Bools and strings are never numbers.
+    ``where`` names the file and the key path (``"cal.toml: calibration.aref_v"``).
+    """
+    def number(v: Any, at: str) -> None:
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise error(f"{at} must be a number, got {v!r} ({kind_name(v)})")
+
+    if kind[-2:-1] == ("or",):
+        try:
+            check_value_kind(value, kind[:-2], where, error=error)
+        except error:
+            check_value_kind(value, kind[-1], where, error=error)
+        return
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise error(f"{where} must be an integer, got {value!r} ({kind_name(value)})")
+        return
+    if kind == "str":
+        if not isinstance(value, str):
+            raise error(f"{where} must be a string, got {value!r} ({kind_name(value)})")
+    elif kind == "num":
+        number(value, where)
+    elif kind[0] == "vec":
+        if not isinstance(value, list) or len(value) != kind[1]:
+            raise error(f"{where} must be a list of {kind[1]} numbers, got {value!r}")
+        for k, v in enumerate(value):
+            number(v, f"{where}[{k}]")
+    else:
+        rows, cols = kind[1], kind[2]
+        if not isinstance(value, list) or len(value) != rows:
+            raise error(f"{where} must be {rows} rows of {cols} numbers, got {value!r}")
+        for k, row in enumerate(value):
+            check_value_kind(row, ("vec", cols), f"{where}[{k}]", error=error)

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._types import Array
-from .checks import check_finite
+from .checks import check_finite, check_value_kind, kind_name
 from .errors import DesignError
 from .rotations import matrix_from_euler, rotation_z_to
 
@@ -564,67 +564,22 @@ _VALUE_KINDS: dict[str, Any] = {
 }
 
 
-def _kind_of(value: Any) -> str:
-    if isinstance(value, bool):
-        return "a bool"
-    if isinstance(value, int | float):
-        return "a number"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, list):
-        return "a list"
-    if isinstance(value, dict):
-        return "a table"
-    return type(value).__name__
-
-
-def _check_value(value: Any, kind: Any, where: str) -> None:
-    """Raise DesignError unless ``value`` is what ``kind`` says (bools and
-    strings are never numbers)."""
-    def number(v: Any, at: str) -> None:
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise DesignError(f"{at} must be a number, got {v!r} ({_kind_of(v)})")
-
-    if kind[-2:-1] == ("or",):
-        try:
-            _check_value(value, kind[:-2], where)
-        except DesignError:
-            _check_value(value, kind[-1], where)
-        return
-    if kind == "str":
-        if not isinstance(value, str):
-            raise DesignError(f"{where} must be a string, got {value!r} ({_kind_of(value)})")
-    elif kind == "num":
-        number(value, where)
-    elif kind[0] == "vec":
-        if not isinstance(value, list) or len(value) != kind[1]:
-            raise DesignError(f"{where} must be a list of {kind[1]} numbers, got {value!r}")
-        for k, v in enumerate(value):
-            number(v, f"{where}[{k}]")
-    else:
-        rows, cols = kind[1], kind[2]
-        if not isinstance(value, list) or len(value) != rows:
-            raise DesignError(f"{where} must be {rows} rows of {cols} numbers, got {value!r}")
-        for k, row in enumerate(value):
-            _check_value(row, ("vec", cols), f"{where}[{k}]")
-
-
 def _check_document(doc: dict[str, Any], source: str) -> None:
     """Every section a table and every value of its kind, named by key path."""
     for section in ("geometry", "limits", "friction", "platform", "lower_leg", "upper_leg",
                     "base"):
         if section in doc and not isinstance(doc[section], dict):
             raise DesignError(f"{source}: [{section}] must be a table, got "
-                              f"{doc[section]!r} ({_kind_of(doc[section])})")
+                              f"{doc[section]!r} ({kind_name(doc[section])})")
     for key, value in doc.items():
         if isinstance(value, dict):
             for sub, v in value.items():
                 path = f"{key}.{sub}"
                 kind = _VALUE_KINDS.get(path) or _VALUE_KINDS.get(f"body.{sub}")
                 if kind is not None:
-                    _check_value(v, kind, f"{source}: {path}")
+                    check_value_kind(v, kind, f"{source}: {path}", error=DesignError)
         elif key in _VALUE_KINDS:
-            _check_value(value, _VALUE_KINDS[key], f"{source}: {key}")
+            check_value_kind(value, _VALUE_KINDS[key], f"{source}: {key}", error=DesignError)
 
 
 _KNOWN_KEYS = {

@@ -50,6 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._types import Array
+from ..checks import check_value_kind
 from ..errors import CalibrationError, InputError
 from .adxl335 import NOMINAL_SUPPLY_V, nominal_counts_per_g, nominal_zero_g_counts
 
@@ -249,6 +250,14 @@ class Calibration:
         missing = [k for k in ("method", "offset_counts", "matrix_g_per_count") if k not in sec]
         if missing:
             raise CalibrationError(f"{source}: missing keys {missing} in [calibration]")
+        unknown = sorted(set(sec) - set(_CALIBRATION_KEYS))
+        if unknown:
+            raise CalibrationError(f"{source}: unknown key(s) {unknown} in [calibration]; "
+                                   f"allowed: {sorted(_CALIBRATION_KEYS)}")
+        for key, kind in _CALIBRATION_KEYS.items():
+            if key in sec:
+                check_value_kind(sec[key], kind, f"{source}: calibration.{key}",
+                                 error=CalibrationError)
         return cls(offset_counts=np.asarray(sec["offset_counts"], float),
                    matrix_g_per_count=np.asarray(sec["matrix_g_per_count"], float),
                    method=sec["method"], created=str(sec.get("created", _utc_now())),
@@ -259,16 +268,32 @@ class Calibration:
 
     @classmethod
     def load(cls, path: str | Path) -> Calibration:
-        """Read a calibration TOML file."""
+        """Read a calibration TOML file (strictly: every key of its kind)."""
         p = Path(path)
         try:
-            text = p.read_text(encoding="utf-8")
+            text = p.read_bytes().decode("utf-8")
         except FileNotFoundError as exc:
             raise CalibrationError(
                 f"calibration file {p} does not exist; create it with "
-                "`stewart sensor calibrate --out FILE`"
+                "`stewart calibrate --out FILE`"
             ) from exc
+        except IsADirectoryError as exc:
+            raise CalibrationError(f"calibration file {p} is a directory; give the .toml "
+                                   "file `stewart calibrate` wrote") from exc
+        except UnicodeDecodeError as exc:
+            raise CalibrationError(f"calibration file {p} is not UTF-8 text (byte "
+                                   f"{exc.start}); give the .toml file `stewart calibrate` "
+                                   "wrote") from exc
         return cls.from_toml(text, source=str(p))
+
+
+#: The keys of a calibration file's [calibration] table and their kinds
+#: (stewart.checks.check_value_kind).
+_CALIBRATION_KEYS: dict[str, object] = {
+    "format_version": "int", "method": "str", "created": "str", "note": "str",
+    "offset_counts": ("vec", 3), "matrix_g_per_count": ("mat", 3, 3),
+    "residual_g": "num", "readings": "int", "aref_v": "num",
+}
 
 
 def nominal_calibration(*, supply_v: float = NOMINAL_SUPPLY_V,
