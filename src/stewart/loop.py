@@ -790,6 +790,7 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
     """
     dt = config.dt
     n_ticks = config.ticks
+    _check_memory(config, live_reference is None)
     times = np.arange(n_ticks, dtype=np.float64) * dt
     design = config.design
     batch: _ReferenceBatch | None = None
@@ -819,6 +820,24 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
                _Observers(observers), realtime, t0)
     wall = run.go(meas, progress)
     return run.result(wall)
+
+
+#: Bytes per tick of the precomputed reference (time, pose, twist, twist_dot,
+#: lengths, rates, accelerations, and the noise and disturbance draws) and per
+#: logged row (the logs, the result's copies and the CSV's table), upper bounds.
+_BYTES_PER_TICK = 8 * (1 + 6 * 6 + 3 * 6)
+_BYTES_PER_ROW = 8 * (1 + 11 * 6 + 3 * 24) * 2 + 8 * 80
+
+
+def _check_memory(config: LoopConfig, batch: bool) -> None:
+    """Refuse a run whose arrays would exceed the memory budget (stewart.memory)."""
+    from .memory import check_budget
+
+    rows = (config.ticks + config.log_every - 1) // config.log_every
+    estimate = rows * _BYTES_PER_ROW + (config.ticks * _BYTES_PER_TICK if batch else 0)
+    check_budget(estimate, f"a {config.duration:g} s run at {config.rate_hz:g} Hz "
+                 f"({config.ticks:.3g} ticks, {rows:.3g} logged)",
+                 "choose a shorter --duration (or log every n-th tick: LoopConfig.log_every)")
 
 
 class _Run:

@@ -1396,9 +1396,12 @@ def _position_grid(design: PlatformDesign, orientation: ArrayLike, lim: Workspac
     home = design.home_pose[:3]
     axes = [_grid_axis(box[a, 0], box[a, 1], float(home[a]), h) for a in range(3)]
     n_points = axes[0].size * axes[1].size * axes[2].size
-    if n_points > 50_000_000:
-        raise InputError(f"resolution {h * 1e3:.3g} mm needs {n_points:.3g} grid points "
-                         "(limit 5e7); use a coarser resolution")
+    from .memory import check_budget
+
+    # poses, the grid, margins and legs per constraint, codes, the result's copies
+    check_budget(n_points * (8 * (6 + 3 + 2 * _N_MARGINS + 4) * 2),
+                 f"a position grid at {h * 1e3:.3g} mm ({n_points:.3g} points)",
+                 "use a coarser --resolution or smaller bounds")
     X, Y, Z = np.meshgrid(*axes, indexing="ij")
     poses = np.empty(X.shape + (6,))
     poses[..., 0], poses[..., 1], poses[..., 2] = X, Y, Z
