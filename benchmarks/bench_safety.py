@@ -56,8 +56,25 @@ class _PassThrough:
     """A supervisor that changes nothing (measures the loop's side of the hooks)."""
 
     events: list[object] = []
+    state = "RUNNING"
+    controller_active = True
+
+    def watch_controller(self, controller) -> None:  # type: ignore[no-untyped-def]
+        return None
+
+    def screen_reference(self, t, sample):  # type: ignore[no-untyped-def]
+        return sample
 
     def start(self, t0, measurement, reference_batch) -> None:  # type: ignore[no-untyped-def]
+        return None
+
+    def controller_failed(self, t, exc) -> None:  # type: ignore[no-untyped-def]
+        raise exc
+
+    def record_exception(self, t, exc) -> None:  # type: ignore[no-untyped-def]
+        return None
+
+    def estop(self, message: str = "") -> None:
         return None
 
     def filter_reference(self, t, measurement, reference):  # type: ignore[no-untyped-def]
@@ -72,7 +89,7 @@ def main() -> int:
     design = paper_design()
     cfg = LoopConfig()
     times = np.arange(cfg.ticks) * cfg.dt
-    batch = _precompute_reference(cfg, times)
+    batch = _precompute_reference(cfg, times, None)
     home = design.home_pose.copy()
     F = np.full(6, 12.7)
     m = _meas(design, home, F)
@@ -149,10 +166,9 @@ def main() -> int:
         null.append(time.perf_counter() - t0)
         ctrl = cfg.controller.build(design, dt=cfg.dt)
         sup = Supervisor(design)
-        guarded = sup.guard(ctrl)
-        sup.arm()
+        sup.arm()  # the loop itself guards the controller (controller_active)
         t0 = time.perf_counter()
-        run_closed_loop(cfg, progress=False, supervisor=sup, controller=guarded)
+        run_closed_loop(cfg, progress=False, supervisor=sup, controller=ctrl)
         supervised.append(time.perf_counter() - t0)
     a, n0, b = (statistics.median(x) for x in (plain, null, supervised))
     report("run_closed_loop without supervisor", a)
@@ -163,7 +179,7 @@ def main() -> int:
     per_tick = statistics.median([(y - x) / cfg.ticks for x, y in zip(null, supervised,
                                                                          strict=True)])
     report("loop's own extra work when supervised, per tick", loop_side)
-    report("supervisor per tick in the loop (incl. start, guard)", per_tick)
+    report("supervisor per tick in the loop (incl. start)", per_tick)
 
     imp, first = cold_seconds(
         "import numpy as np\nfrom stewart.safety import Supervisor\n"
