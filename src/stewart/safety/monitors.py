@@ -1,0 +1,880 @@
+"""The per-tick monitors of the supervisor and their compiled kernels
+(docs/safety.md, "What is checked, and when").
+
+Each limit is a monitor with a name and its own parameters (a small frozen
+dataclass built from :class:`~stewart.safety.SafetyLimits`): the cheap screen
+of every reference (:class:`ReferenceScreen`), the following error and the
+rate lag, the force limit and the actuators' force tracking, the controller's
+state, the tick timing and the stream's age.  A condition that must last
+(following error, rate lag, force saturation, force tracking) is timed by one
+:class:`Persistence`.  A monitor returns a typed :class:`Trip` only when its
+limit is exceeded; the supervisor applies it.
+
+The numba kernels below run every RUNNING-tick check in one compiled call per
+hook (:func:`reference_pass`, :func:`forces_pass`; docs/performance.md,
+"safety supervisor"); the general path names whatever does not pass.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._jit import kernel
+from .._types import Array
+from ..control.base import LegReference
+from ..design import PlatformDesign
+from ..errors import InputError
+from ..kernels import all_finite, legs_into, rotation_into
+from ..workspace import REASONS, PoseValidator, WorkspaceLimits, check_pose
+from .limits import SafetyLimits
+from .states import Reason
+
+__all__ = [
+    "CHECK_NAMES",
+    "SCREEN_STROKE_MIN",
+    "SCREEN_STROKE_MAX",
+    "SCREEN_SPEED",
+    "SCREEN_ACCELERATION",
+    "SCREEN_LEG_STEP",
+    "SCREEN_TRANSLATION_STEP",
+    "SCREEN_ROTATION_STEP",
+    "SCREEN_TOLERANCE",
+    "SCREEN_STEPS",
+    "SCREEN_SIZE",
+    "screen_kernel",
+    "screen_batch",
+    "monitor_kernel",
+    "force_kernel",
+    "state_kernel",
+    "reference_pass",
+    "forces_pass",
+    "TickCheck",
+    "TICK_OK",
+    "Trip",
+    "Persistence",
+    "ScreenParams",
+    "ReferenceScreen",
+    "FollowingParams",
+    "FollowingMonitor",
+    "RateFollowingParams",
+    "RateFollowingMonitor",
+    "ForceLimitParams",
+    "ForceLimitMonitor",
+    "ForceTrackingParams",
+    "ForceTrackingMonitor",
+    "ControllerStateMonitor",
+    "DeadlineParams",
+    "DeadlineMonitor",
+    "StreamWatch",
+]
+
+#: Per-tick check codes of :func:`screen_kernel` (see :class:`TickCheck`).
+CHECK_NAMES = ("ok", "non_finite", "stroke_min", "stroke_max", "inconsistent", "speed",
+               "acceleration", "leg_step", "translation_step", "rotation_step")
+
+#: Indices of the screen's parameter vector (:meth:`ScreenParams.vector`).
+SCREEN_STROKE_MIN = 0
+SCREEN_STROKE_MAX = 1
+SCREEN_SPEED = 2
+SCREEN_ACCELERATION = 3
+SCREEN_LEG_STEP = 4
+SCREEN_TRANSLATION_STEP = 5
+SCREEN_ROTATION_STEP = 6
+SCREEN_TOLERANCE = 7
+SCREEN_STEPS = 8  #: how many ticks' steps are allowed (1, 2 or 3)
+SCREEN_SIZE = 9
+
+
+# ====================================================================== kernels
+
+
+@kernel
+def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist: Array,
+                   twist_dot: Array, last_pose: Array, last_lengths: Array, trusted: Array,
+                   b: Array, p: Array, par: Array, out: Array) -> int:
+    """The cheap per-tick checks of one reference; returns a code (``CHECK_NAMES``).
+
+    ``par`` is :meth:`ScreenParams.vector` (indices ``SCREEN_*``; the steps are
+    multiplied by ``par[SCREEN_STEPS]``).  ``out = [value, limit, leg, trusted]``;
+    ``trusted`` is 1 if ``pose`` equals ``trusted`` bit for bit (a row of the
+    validated batch).
+    """
+    out[0] = 0.0
+    out[1] = 0.0
+    out[2] = -1.0
+    out[3] = 0.0
+    for i in range(6):
+        if not (math.isfinite(lengths[i]) and math.isfinite(rates[i])
+                and math.isfinite(accs[i]) and math.isfinite(pose[i])
+                and math.isfinite(twist[i]) and math.isfinite(twist_dot[i])):
+            out[2] = i
+            return 1
+    n = par[SCREEN_STEPS]
+    for i in range(6):
+        if lengths[i] < par[SCREEN_STROKE_MIN]:
+            out[0], out[1], out[2] = lengths[i], par[SCREEN_STROKE_MIN], i
+            return 2
+        if lengths[i] > par[SCREEN_STROKE_MAX]:
+            out[0], out[1], out[2] = lengths[i], par[SCREEN_STROKE_MAX], i
+            return 3
+    R = np.empty((3, 3))
+    r = np.empty((6, 3))
+    nn = np.empty((6, 3))
+    ik = np.empty(6)
+    legs_into(pose, b, p, R, r, nn, ik)
+    for i in range(6):
+        d = abs(ik[i] - lengths[i])
+        if not d <= par[SCREEN_TOLERANCE]:
+            out[0], out[1], out[2] = d, par[SCREEN_TOLERANCE], i
+            return 4
+    for i in range(6):
+        if abs(rates[i]) > par[SCREEN_SPEED]:
+            out[0], out[1], out[2] = rates[i], par[SCREEN_SPEED], i
+            return 5
+    for i in range(6):
+        if abs(accs[i]) > par[SCREEN_ACCELERATION]:
+            out[0], out[1], out[2] = accs[i], par[SCREEN_ACCELERATION], i
+            return 6
+    for i in range(6):
+        d = abs(lengths[i] - last_lengths[i])
+        if d > par[SCREEN_LEG_STEP] * n:
+            out[0], out[1], out[2] = d, par[SCREEN_LEG_STEP] * n, i
+            return 7
+    dx = pose[0] - last_pose[0]
+    dy = pose[1] - last_pose[1]
+    dz = pose[2] - last_pose[2]
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if dist > par[SCREEN_TRANSLATION_STEP] * n:
+        out[0], out[1] = dist, par[SCREEN_TRANSLATION_STEP] * n
+        return 8
+    # geodesic angle of R_lastᵀ R: atan2 of the skew part, accurate near 0
+    Rl = np.empty((3, 3))
+    rotation_into(last_pose[3], last_pose[4], last_pose[5], Rl)
+    Q = np.zeros((3, 3))
+    for a in range(3):
+        for c in range(3):
+            s = 0.0
+            for k in range(3):
+                s += Rl[k, a] * R[k, c]
+            Q[a, c] = s
+    sx = Q[2, 1] - Q[1, 2]
+    sy = Q[0, 2] - Q[2, 0]
+    sz = Q[1, 0] - Q[0, 1]
+    ang = math.atan2(0.5 * math.sqrt(sx * sx + sy * sy + sz * sz),
+                     0.5 * (Q[0, 0] + Q[1, 1] + Q[2, 2] - 1.0))
+    if ang > par[SCREEN_ROTATION_STEP] * n:
+        out[0], out[1] = ang, par[SCREEN_ROTATION_STEP] * n
+        return 9
+    same = 1.0
+    for i in range(6):
+        if pose[i] != trusted[i]:
+            same = 0.0
+    out[3] = same
+    return 0
+
+
+@kernel
+def screen_batch(L: Array, Ld: Array, Ldd: Array, P: Array, T: Array, D: Array,
+                  pose0: Array, len0: Array, b: Array, p: Array, par: Array,
+                  out: Array) -> int:
+    """:func:`screen_kernel` along a trajectory (each row against the one before,
+    row 0 against ``pose0``/``len0``); returns the first failing code, its row in
+    ``out[4]`` (every row counts as trusted: it was checked in full before)."""
+    last_pose = pose0
+    last_len = len0
+    for k in range(P.shape[0]):
+        code = screen_kernel(L[k], Ld[k], Ldd[k], P[k], T[k], D[k], last_pose, last_len,
+                              P[k], b, p, par, out)
+        if code != 0:
+            out[4] = k
+            return code
+        last_pose = P[k]
+        last_len = L[k]
+    out[4] = -1.0
+    return 0
+
+
+@kernel
+def monitor_kernel(lengths: Array, rates: Array, pose: Array, twist: Array, applied: Array,
+                    lengths_d: Array, rates_d: Array, tau: float, out: Array) -> int:
+    """Measurement finiteness and the following error of one tick.
+
+    Returns -2 if a measured value is not finite, else the worst leg of
+    ``max(|e|, |e + τ ė|)`` (``out[0]``; ``out[1] = e`` of that leg) with
+    ``e = l − l_d``, ``ė = l̇ − l̇_d``.  ``out[2]`` is the worst rate lag
+    ``min(|l̇_d|, sgn(l̇_d)(l̇_d − l̇))`` (the commanded leg speed not delivered),
+    ``out[3]`` its leg, ``out[4], out[5]`` that leg's ``l̇_d`` and ``l̇``.
+    """
+    for i in range(6):
+        if not (math.isfinite(lengths[i]) and math.isfinite(rates[i])
+                and math.isfinite(pose[i]) and math.isfinite(twist[i])
+                and math.isfinite(applied[i])):
+            return -2
+    worst = -1.0
+    leg = 0
+    lag_worst = -math.inf
+    for i in range(6):
+        e = lengths[i] - lengths_d[i]
+        ed = rates[i] - rates_d[i]
+        m = max(abs(e), abs(e + tau * ed))
+        if not m <= worst:
+            worst, leg = m, i
+            out[1] = e
+        vd = rates_d[i]
+        lag = min(abs(vd), -ed if vd > 0.0 else (ed if vd < 0.0 else 0.0))
+        if lag > lag_worst:
+            lag_worst = lag
+            out[3] = i
+            out[4] = vd
+            out[5] = rates[i]
+    out[0] = worst
+    out[2] = lag_worst
+    return leg
+
+
+@kernel
+def force_kernel(forces: Array, limit: float, sent: Array, applied: Array, tol: float,
+                  frac: float, have_sent: bool, out: Array) -> int:
+    """Flags: bit 0 a force is non-finite, bit 1 a force exceeds ``limit``, bit 2 an
+    applied force differs from the one sent.  ``out = [saturated leg, mismatch leg,
+    mismatch N]``."""
+    flags = 0
+    out[0] = -1.0
+    out[1] = -1.0
+    out[2] = 0.0
+    for i in range(6):
+        f = forces[i]
+        if not math.isfinite(f):
+            flags |= 1
+        elif abs(f) > limit:
+            flags |= 2
+            out[0] = i
+    if have_sent:
+        worst = 0.0
+        for i in range(6):
+            d = abs(applied[i] - sent[i])
+            if not math.isfinite(d):
+                d = math.inf
+            if d > tol + frac * abs(sent[i]) and d > worst:
+                worst = d
+                out[1] = i
+        if worst > 0.0:
+            flags |= 4
+            out[2] = worst
+    return flags
+
+
+@kernel
+def state_kernel(a: Array, check_norm: bool, bound: float, out: Array) -> int:
+    """0 ok, 1 a value is not finite, 2 a row's norm exceeds ``bound``
+    (``out = [row, norm]``)."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not math.isfinite(a[i, j]):
+                return 1
+    if check_norm:
+        for i in range(a.shape[0]):
+            sq = 0.0
+            for j in range(a.shape[1]):
+                sq += a[i, j] * a[i, j]
+            nrm = math.sqrt(sq)
+            if nrm > bound:
+                out[0] = i
+                out[1] = nrm
+                return 2
+    return 0
+
+
+@kernel
+def reference_pass(lengths: Array, rates: Array, pose: Array, twist: Array, applied: Array,
+                    ref_lengths: Array, ref_rates: Array, ref_accs: Array, ref_pose: Array,
+                    ref_twist: Array, ref_twist_dot: Array, last_pose: Array,
+                    last_lengths: Array, trusted: Array, b: Array, p: Array, par: Array,
+                    tau: float, mout: Array, sout: Array) -> int:
+    """The RUNNING tick's reference checks in one compiled pass: the measurement
+    and following-error monitor (:func:`monitor_kernel` into ``mout``) and the
+    cheap screen of the reference (:func:`screen_kernel` into ``sout``).
+
+    Returns -2 if the measurement is not finite, else the screen's code (0 =
+    the reference passes).  Pure: the supervisor applies the outcome.
+    """
+    leg = monitor_kernel(lengths, rates, pose, twist, applied, ref_lengths, ref_rates, tau,
+                          mout)
+    if leg == -2:
+        return -2
+    sout[4] = leg
+    return screen_kernel(ref_lengths, ref_rates, ref_accs, ref_pose, ref_twist,
+                          ref_twist_dot, last_pose, last_lengths, trusted, b, p, par, sout)
+
+
+@kernel
+def forces_pass(forces: Array, limit: float, sent: Array, applied: Array, tol: float,
+                 frac: float, gains: Array, bound: float, out: Array) -> int:
+    """The RUNNING tick's force checks in one compiled pass: the controller's gains
+    (:func:`state_kernel`: finite, row norms ≤ ``bound``) and the forces
+    (:func:`force_kernel`).  Returns 0 when everything passes, else -1 (the
+    caller takes the general path, which names what failed)."""
+    if gains.shape[0] and state_kernel(gains, True, bound, out) != 0:
+        return -1
+    if force_kernel(forces, limit, sent, applied, tol, frac, True, out) != 0:
+        return -1
+    return 0
+
+
+# ====================================================================== results
+
+
+@dataclass(frozen=True)
+class TickCheck:
+    """Result of :meth:`~stewart.safety.Supervisor.check_reference` (the per-tick screen).
+
+    ok: the reference may reach the controller unchanged; check: name of the
+    first failed check (``"ok"``, a per-tick check, or ``"workspace:<constraint>"``);
+    value, limit: the offending value and its limit (SI; for a workspace
+    constraint the margin, negative outside, and 0); leg: the leg (−1 if
+    none); :attr:`message`: human text (built only when asked for).
+    """
+
+    ok: bool
+    check: str
+    value: float
+    limit: float
+    leg: int
+    text: str = ""
+    detail: Any = None
+
+    @property
+    def message(self) -> str:
+        """What failed, with the value, the limit and what to do."""
+        return self.detail.reason() if self.detail is not None else self.text
+
+
+#: The screen's result for a reference that passes.
+TICK_OK = TickCheck(ok=True, check="ok", value=0.0, limit=0.0, leg=-1, text="ok")
+
+
+@dataclass(frozen=True)
+class Trip:
+    """A monitor's limit was exceeded: what the supervisor records and does
+    (``fault``: FAULT, else SAFE_STOP)."""
+
+    reason: Reason
+    message: str
+    values: dict[str, Any]
+    fault: bool = False
+
+
+class Persistence:
+    """How long a condition has been true: it starts at the first tick it
+    holds (:attr:`since` [s]) and is cleared at the first tick it does not."""
+
+    __slots__ = ("since",)
+
+    def __init__(self) -> None:
+        self.since: float | None = None
+
+    def clear(self) -> None:
+        """The condition does not hold (any more)."""
+        self.since = None
+
+    def held(self, t: float, duration: float) -> bool:
+        """The condition holds at ``t`` [s]: True once it has for ``duration`` [s]."""
+        if self.since is None:
+            self.since = t
+        return t - self.since >= duration - 1e-12
+
+    def elapsed(self, t: float) -> float:
+        """How long it has held at ``t`` [s] (after :meth:`held`)."""
+        assert self.since is not None
+        return t - self.since
+
+
+# ====================================================================== the screen
+
+
+@dataclass(frozen=True)
+class ScreenParams:
+    """The cheap per-tick checks of every reference (SI units)."""
+
+    stroke_min: float
+    stroke_max: float
+    max_speed: float
+    max_acceleration: float
+    max_leg_step: float
+    max_translation_step: float
+    max_rotation_step: float
+    consistency_tolerance: float
+
+    @classmethod
+    def from_limits(cls, limits: SafetyLimits, design: PlatformDesign,
+                    workspace: WorkspaceLimits) -> ScreenParams:
+        return cls(stroke_min=workspace.stroke[0], stroke_max=workspace.stroke[1],
+                   max_speed=limits.leg_speed(design),
+                   max_acceleration=limits.max_leg_acceleration,
+                   max_leg_step=limits.max_leg_step,
+                   max_translation_step=limits.max_translation_step,
+                   max_rotation_step=limits.max_rotation_step,
+                   consistency_tolerance=limits.consistency_tolerance)
+
+    def vector(self) -> Array:
+        """The kernels' parameter array (indices ``SCREEN_*``; one tick's steps)."""
+        par = np.empty(SCREEN_SIZE)
+        par[SCREEN_STROKE_MIN] = self.stroke_min
+        par[SCREEN_STROKE_MAX] = self.stroke_max
+        par[SCREEN_SPEED] = self.max_speed
+        par[SCREEN_ACCELERATION] = self.max_acceleration
+        par[SCREEN_LEG_STEP] = self.max_leg_step
+        par[SCREEN_TRANSLATION_STEP] = self.max_translation_step
+        par[SCREEN_ROTATION_STEP] = self.max_rotation_step
+        par[SCREEN_TOLERANCE] = self.consistency_tolerance
+        par[SCREEN_STEPS] = 1.0
+        return par
+
+
+class ReferenceScreen:
+    """The screen of every reference (monitor ``"reference"``): the cheap checks
+    in one kernel, and the full :func:`~stewart.workspace.check_pose` of a pose
+    that is neither a row of the validated trajectory nor the last one checked.
+
+    ``par``/``info``: the kernels' parameter and output arrays (``info =
+    [value, limit, leg, trusted, row or worst leg]``); ``checked_pose``: the
+    last pose that passed the full check.
+    """
+
+    name = "reference"
+
+    def __init__(self, design: PlatformDesign, limits: SafetyLimits,
+                 workspace: WorkspaceLimits) -> None:
+        self.design = design
+        self.base = design.base_joints
+        self.plat = design.platform_joints
+        self.info = np.zeros(5)
+        self.nan6 = np.full(6, np.nan)
+        self.configure(limits, workspace)
+
+    def configure(self, limits: SafetyLimits, workspace: WorkspaceLimits) -> None:
+        """New limits: new parameters; nothing counts as checked any more."""
+        self.workspace = workspace
+        self.validator = PoseValidator(self.design, workspace)
+        self.params = ScreenParams.from_limits(limits, self.design, workspace)
+        self.par = self.params.vector()
+        self.checked_pose = np.full(6, np.nan)  # checked against the old limits
+
+    def set_steps(self, ticks: int) -> Array:
+        """Allow ``min(max(ticks, 1), 3)`` ticks' steps; returns ``par``."""
+        par = self.par
+        par[SCREEN_STEPS] = float(min(max(ticks, 1), 3))
+        return par
+
+    def check(self, ref: LegReference, prev: LegReference | None, ticks: int,
+              trusted: Array) -> TickCheck:
+        """The screen of ``ref`` after ``prev`` (``trusted``: the validated row of
+        this tick, or NaN)."""
+        par = self.set_steps(ticks)
+        if prev is None:
+            last_pose, last_len = ref.pose, ref.lengths
+        else:
+            last_pose, last_len = prev.pose, prev.lengths
+        info = self.info
+        try:
+            code = screen_kernel(ref.lengths, ref.rates, ref.accelerations, ref.pose,
+                                 ref.twist, ref.twist_dot, last_pose, last_len, trusted,
+                                 self.base, self.plat, par, info)
+        except Exception as exc:  # noqa: BLE001 - wrong shapes/types: not a valid reference
+            return TickCheck(ok=False, check="malformed", value=math.nan, limit=math.nan,
+                             leg=-1, text=f"malformed reference ({exc}); arrays of "
+                             "shape (6,) float64 are required")
+        if code != 0:
+            return self.describe(code, float(info[0]), float(info[1]), int(info[2]))
+        if info[3] == 1.0 or bool((ref.pose == self.checked_pose).all()):
+            return TICK_OK
+        # the full check in one compiled call; the result object (margins, for
+        # the message) only when it fails
+        if self.validator.code(ref.pose) != 0:
+            chk = check_pose(self.design, ref.pose, self.workspace)
+            name = REASONS[int(chk.code)]
+            return TickCheck(ok=False, check=f"workspace:{name}", value=math.nan, limit=0.0,
+                             leg=int(chk.leg), detail=chk)
+        self.checked_pose = np.array(ref.pose, dtype=np.float64)
+        return TICK_OK
+
+    def batch(self, L: Array, Ld: Array, Ldd: Array, P: Array, T: Array, D: Array,
+              pose0: Array, len0: Array) -> int:
+        """:func:`screen_batch` with one tick's steps (row in ``info[4]``)."""
+        return screen_batch(L, Ld, Ldd, P, T, D, pose0, len0, self.base, self.plat,
+                            self.set_steps(1), self.info)
+
+    @staticmethod
+    def describe(code: int, value: float, limit: float, leg: int) -> TickCheck:
+        """The :class:`TickCheck` of a failed kernel check, with its message."""
+        name = CHECK_NAMES[code]
+        if name == "non_finite":
+            msg = (f"leg {leg}: the reference has a non-finite value (length, rate, "
+                   "acceleration, pose, twist or twist_dot); check the reference source")
+        elif name == "stroke_min":
+            msg = (f"leg {leg} desired length {value:.4f} m is below the stroke minimum "
+                   f"{limit:.4f} m")
+        elif name == "stroke_max":
+            msg = (f"leg {leg} desired length {value:.4f} m exceeds the stroke maximum "
+                   f"{limit:.4f} m")
+        elif name == "inconsistent":
+            msg = (f"leg {leg} desired length differs by {value * 1e3:.4f} mm from the inverse "
+                   f"kinematics of the desired pose (tolerance {limit * 1e3:.4f} mm); the "
+                   "reference is corrupt")
+        elif name == "speed":
+            msg = (f"leg {leg} desired rate {value:.4f} m/s exceeds the speed limit "
+                   f"{limit:.4f} m/s; slow the reference down")
+        elif name == "acceleration":
+            msg = (f"leg {leg} desired acceleration {value:.4g} m/s^2 exceeds the limit "
+                   f"{limit:.4g} m/s^2; smooth the reference")
+        elif name == "leg_step":
+            msg = (f"leg {leg} desired length jumps {value * 1e3:.4f} mm in one tick (limit "
+                   f"{limit * 1e3:.4f} mm); the reference is not continuous")
+        elif name == "translation_step":
+            msg = (f"desired position jumps {value * 1e3:.4f} mm in one tick (limit "
+                   f"{limit * 1e3:.4f} mm); the reference is not continuous")
+        else:
+            msg = (f"desired orientation turns {math.degrees(value):.4f} deg in one tick "
+                   f"(limit {math.degrees(limit):.4f} deg); the reference is not continuous")
+        return TickCheck(ok=False, check=name, value=value, limit=limit, leg=leg, text=msg)
+
+
+# ====================================================================== measured motion
+
+
+@dataclass(frozen=True)
+class FollowingParams:
+    """Trip level [m], lookahead ``τ`` [s] and debounce [s] of the following error."""
+
+    limit: float
+    lookahead: float
+    time: float
+
+
+class FollowingMonitor:
+    """``max(|e|, |e + τ ė|)`` above ``limit`` for ``time`` (``fo`` of
+    :func:`monitor_kernel`: ``[monitored, e, ...]``)."""
+
+    name = "following-error"
+
+    def __init__(self, params: FollowingParams) -> None:
+        self.params = params
+        self.timer = Persistence()
+
+    def check(self, t: float, fo: Array, leg: int) -> Trip | None:
+        p = self.params
+        if not fo[0] > p.limit:
+            self.timer.clear()
+            return None
+        timer = self.timer
+        if not timer.held(t, p.time):
+            return None
+        return Trip(Reason.FOLLOWING_ERROR,
+                    f"leg {leg} does not follow: monitored error max(|e|, |e + τ ė|) = "
+                    f"{fo[0] * 1e3:.2f} mm (e = {fo[1] * 1e3:.2f} mm) above "
+                    f"{p.limit * 1e3:.2f} mm for {timer.elapsed(t) * 1e3:.1f} ms; stopping",
+                    {"leg": leg, "monitored_error_m": float(fo[0]),
+                     "error_m": float(fo[1]), "limit_m": p.limit, "onset_s": timer.since})
+
+
+@dataclass(frozen=True)
+class RateFollowingParams:
+    """Trip level of the rate lag [m/s] (None: off) and its debounce [s]."""
+
+    limit: float | None
+    time: float
+
+
+class RateFollowingMonitor:
+    """The rate lag ``min(|l̇_d|, sgn(l̇_d)(l̇_d − l̇))`` above ``limit`` for
+    ``time`` (``fo[2:6]`` of :func:`monitor_kernel`), while ``live``."""
+
+    name = "rate-following-error"
+
+    def __init__(self, params: RateFollowingParams) -> None:
+        self.params = params
+        self.timer = Persistence()
+
+    def check(self, t: float, fo: Array, live: bool) -> Trip | None:
+        p = self.params
+        thr = p.limit
+        if not (thr is not None and live and fo[2] > thr):
+            self.timer.clear()
+            return None
+        timer = self.timer
+        if not timer.held(t, p.time):
+            return None
+        rl = int(fo[3])
+        return Trip(Reason.RATE_FOLLOWING_ERROR,
+                    f"leg {rl} does not move as commanded: it runs at "
+                    f"{fo[5] * 1e3:.1f} mm/s against {fo[4] * 1e3:.1f} mm/s desired "
+                    f"(lag {fo[2] * 1e3:.1f} mm/s above {thr * 1e3:.1f} mm/s for "
+                    f"{timer.elapsed(t) * 1e3:.1f} ms); jammed or weak? stopping",
+                    {"leg": rl, "rate_error_m_s": float(fo[5] - fo[4]),
+                     "rate_lag_m_s": float(fo[2]), "rate_m_s": float(fo[5]),
+                     "rate_desired_m_s": float(fo[4]), "limit_m_s": thr,
+                     "onset_s": timer.since})
+
+
+# ====================================================================== forces
+
+
+@dataclass(frozen=True)
+class ForceLimitParams:
+    """The force limit [N] and how long a command may saturate it [s]."""
+
+    limit: float
+    time: float
+
+
+class ForceLimitMonitor:
+    """A force command beyond ``limit`` (clipped) for ``time`` trips."""
+
+    name = "force-limit"
+
+    def __init__(self, params: ForceLimitParams) -> None:
+        self.params = params
+        self.timer = Persistence()
+
+    def check(self, t: float, saturated: bool, active: bool, leg: int,
+              force: float) -> Trip | None:
+        """``saturated``: a leg (``leg``, command ``force`` [N]) is beyond the limit;
+        timed only while ``active`` (RUNNING)."""
+        if not saturated:
+            self.timer.clear()
+            return None
+        p = self.params
+        timer = self.timer
+        if not active or not timer.held(t, p.time):
+            return None
+        return Trip(Reason.FORCE_LIMIT,
+                    f"leg {leg} force command {force:.1f} N beyond the limit "
+                    f"{p.limit:.1f} N for {timer.elapsed(t) * 1e3:.1f} ms; "
+                    "the controller is saturating (diverging?); stopping",
+                    {"leg": leg, "force_n": force, "limit_n": p.limit,
+                     "onset_s": timer.since})
+
+
+@dataclass(frozen=True)
+class ForceTrackingParams:
+    """Allowed |applied − sent| = ``tolerance`` [N] + ``fraction``·|sent|, for ``time`` [s]."""
+
+    tolerance: float
+    fraction: float
+    time: float
+
+
+class ForceTrackingMonitor:
+    """An actuator whose applied force differs from the force sent trips."""
+
+    name = "actuator-force"
+
+    def __init__(self, params: ForceTrackingParams) -> None:
+        self.params = params
+        self.timer = Persistence()
+
+    def check(self, t: float, mismatch: bool, active: bool, leg: int, applied: float,
+              sent: float, difference: float) -> Trip | None:
+        """``mismatch``: leg ``leg`` applied ``applied`` [N] against ``sent`` [N];
+        timed only while ``active`` (not FAULT)."""
+        if not mismatch:
+            self.timer.clear()
+            return None
+        p = self.params
+        timer = self.timer
+        if not active or not timer.held(t, p.time):
+            return None
+        return Trip(Reason.ACTUATOR_FORCE,
+                    f"leg {leg} actuator applied {applied:.2f} N but was sent "
+                    f"{sent:.2f} N (difference {difference:.2f} N above "
+                    f"{p.tolerance:.1f} N + {p.fraction * 100:.0f} %) for "
+                    f"{timer.elapsed(t) * 1e3:.1f} ms; the actuator is weak or "
+                    "failing; stopping",
+                    {"leg": leg, "applied_n": applied, "sent_n": sent,
+                     "onset_s": timer.since})
+
+
+class ControllerStateMonitor:
+    """The controller's ``state()``: every value finite, each leg's gains row
+    within the gain bound."""
+
+    name = "controller-state"
+
+    def __init__(self, limit: float | None) -> None:
+        self.out = np.zeros(3)
+        self.limit = limit  # SafetyLimits.max_gain_norm
+        self.controller_bound = math.inf
+
+    @property
+    def bound(self) -> float:
+        """Bound on each leg's gain-row norm (inf = unchecked)."""
+        lim = self.limit
+        return lim if lim is not None else self.controller_bound
+
+    def watch(self, controller: Any) -> None:
+        """Use ``controller.gain_bound`` when the limits set none."""
+        bound = float(getattr(controller, "gain_bound", math.inf))
+        self.controller_bound = bound if bound > 0 else math.inf
+
+    def check(self, state: Mapping[str, Any]) -> Trip | None:
+        bound = self.bound
+        fo = self.out
+        for key, value in state.items():
+            arr = value if type(value) is np.ndarray and value.dtype == np.float64 \
+                else np.asarray(value, dtype=np.float64)
+            if key == "gains" and math.isfinite(bound) and arr.size:
+                if arr.ndim != 2 or arr.shape[0] != 6:
+                    arr = arr.reshape(6, -1) if arr.size % 6 == 0 else arr.reshape(1, -1)
+                code = state_kernel(np.ascontiguousarray(arr), True, bound, fo)
+            else:
+                code = 0 if all_finite(arr) else 1
+            if code == 1:
+                return Trip(Reason.NON_FINITE, f"controller state {key!r} is not finite; "
+                            "the controller diverged", {"key": key}, fault=True)
+            if code == 2:
+                leg = int(fo[0])
+                return Trip(Reason.GAIN_LIMIT,
+                            f"leg {leg} gain norm {fo[1]:.4g} exceeds the bound {bound:.4g} "
+                            "(controller gain units); the adaptive law is drifting; stopping",
+                            {"leg": leg, "gain_norm": float(fo[1]), "bound": bound,
+                             "gains": arr[leg].copy()})
+        return None
+
+
+# ====================================================================== timing
+
+
+@dataclass(frozen=True)
+class DeadlineParams:
+    """The tick interval's limits (``SafetyLimits`` fields of the same names)."""
+
+    loop_period: float
+    deadline_periods: float
+    max_overruns: int
+    wall_deadline: float | None
+    max_lateness: float | None
+
+
+class DeadlineMonitor:
+    """The tick timing, in one place (docs/architecture.md): the loop time's
+    interval, the wall clock's interval and how far a paced loop is behind the
+    wall clock (only with a ``clock``)."""
+
+    name = "deadline"
+
+    def __init__(self, params: DeadlineParams, clock: Callable[[], float] | None) -> None:
+        self.params = params
+        self.clock = clock
+        self.overruns = 0
+        self.wall_overruns = 0
+        self.restart()
+
+    def restart(self) -> None:
+        """A new run: the wall clock starts again at its first tick."""
+        self.wall: float | None = None
+        self.lateness_anchor: float | None = None  # wall time of loop time 0 [s]
+        self.late_reported = False
+
+    def rearm(self) -> None:
+        """Forget the missed deadlines."""
+        self.overruns = self.wall_overruns = 0
+
+    def check(self, t: float, prev: float | None, running: bool,
+              react: Callable[[Trip], None]) -> None:
+        """Tick at ``t`` [s] after ``prev``; each problem goes to ``react`` as found."""
+        p = self.params
+        if prev is not None and running:
+            gap = t - prev
+            if gap < 0.0:
+                react(Trip(Reason.INTERNAL_ERROR, f"the loop time went back from "
+                           f"{prev:.6f} s to {t:.6f} s", {"t_prev_s": prev, "t_s": t},
+                           fault=True))
+            elif gap > p.deadline_periods * p.loop_period + 1e-12:
+                self.overruns += 1
+                if self.overruns >= p.max_overruns or gap > 3.0 * p.loop_period:
+                    react(Trip(Reason.DEADLINE, f"tick {gap * 1e3:.3f} ms after the previous "
+                               f"one (deadline {p.deadline_periods * p.loop_period * 1e3:.3f}"
+                               " ms); the control loop is late (or loop_period is wrong)",
+                               {"interval_s": gap, "deadline_s":
+                                p.deadline_periods * p.loop_period}))
+            else:
+                self.overruns = 0
+        if self.clock is not None and p.max_lateness is not None:
+            self._check_lateness(t, p.max_lateness, react)
+        if self.clock is not None and p.wall_deadline is not None:
+            self._check_wall(p.wall_deadline, p.max_overruns, react)
+
+    def _check_lateness(self, t: float, limit: float, react: Callable[[Trip], None]) -> None:
+        """FAULT once when the loop is more than ``limit`` [s] behind the wall
+        clock; time 0 of the wall clock is the first tick (docs/safety.md)."""
+        assert self.clock is not None
+        now = self.clock()
+        if self.lateness_anchor is None:
+            self.lateness_anchor = now - t
+            return
+        late = now - self.lateness_anchor - t
+        if late > limit and not self.late_reported:
+            self.late_reported = True
+            react(Trip(Reason.DEADLINE,
+                       f"the control loop is {late * 1e3:.1f} ms behind the wall clock "
+                       f"at t = {t:.3f} s (limit {limit * 1e3:.0f} ms); the machine "
+                       "cannot keep real time — stopping",
+                       {"lateness_s": late, "limit_s": limit}, fault=True))
+
+    def _check_wall(self, deadline: float, max_overruns: int,
+                    react: Callable[[Trip], None]) -> None:
+        assert self.clock is not None
+        now = self.clock()
+        if self.wall is not None and now - self.wall > deadline:
+            self.wall_overruns += 1
+            if self.wall_overruns >= max_overruns:
+                react(Trip(Reason.DEADLINE, f"{self.wall_overruns} ticks in a row took "
+                           f"longer than the wall-clock deadline {deadline * 1e3:.3f} ms "
+                           f"(last {(now - self.wall) * 1e3:.3f} ms); the loop cannot keep "
+                           "real time", {"interval_s": now - self.wall,
+                                         "deadline_s": deadline}))
+        elif self.wall is not None:
+            self.wall_overruns = 0
+        self.wall = now
+
+
+class StreamWatch:
+    """The age of a live reference stream (monitor ``"stream"``): the time of
+    its newest real sample, stale after ``window`` [s] = ``stale_periods ×
+    stream_period``."""
+
+    name = "stream"
+
+    def __init__(self, window: float) -> None:
+        self.stream: Any = None
+        self.window = window
+
+    def watch(self, stream: Any) -> None:
+        """Feed the watchdog from ``stream`` (see :class:`~stewart.safety.Supervisor`)."""
+        if not (callable(stream) or hasattr(stream, "last_info")
+                or hasattr(getattr(stream, "reference", None), "last_info")):
+            raise InputError("stream must have last_info (SensorReference), "
+                             "reference.last_info (StreamReference) or be a callable "
+                             "returning the time [s] of the newest real sample")
+        self.stream = stream
+
+    def last(self) -> float | None:
+        """Time [s] of the newest real sample (None: none yet, or no stream)."""
+        src = self.stream
+        if src is None:
+            return None
+        if callable(src) and not hasattr(src, "last_info") and not hasattr(src, "reference"):
+            v = src()
+            return None if v is None else float(v)
+        info = getattr(src, "last_info", None)
+        if info is None:
+            inner = getattr(src, "reference", None)
+            info = getattr(inner, "last_info", None)
+        if info is None:
+            return None
+        return float(info.tau_s - info.age_s)

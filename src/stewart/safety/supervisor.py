@@ -1,0 +1,541 @@
+"""The safety supervisor: the parts of :mod:`stewart.safety` composed behind
+the hook protocol of :func:`stewart.loop.run_closed_loop` (docs/safety.md,
+docs/architecture.md).
+
+:class:`Supervisor` owns the lock, the operator actions and ``start``; the
+state machine (:mod:`.states`) records into the event log (:mod:`.events`);
+the per-tick hooks (:mod:`.ticks`) run the monitors (:mod:`.monitors`) and
+fall back on the stop planner (:mod:`.stop`); ``start`` checks the whole
+trajectory with the batch validator (:mod:`.validator`).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .._types import Array
+from ..control.base import Controller, LegReference
+from ..design import PlatformDesign
+from ..errors import InputError, SafetyError
+from ..kernels import all_finite
+from ..trajectory import ReferenceSample
+from ..workspace import WorkspaceLimits, check_pose
+from .events import EventLog, SafetyEvent, print_fault
+from .limits import SafetyLimits
+from .monitors import (
+    ControllerStateMonitor,
+    DeadlineMonitor,
+    DeadlineParams,
+    ReferenceScreen,
+    StreamWatch,
+    TickCheck,
+)
+from .run import RunState
+from .states import STOPPED, Reason, SafetyState, StateMachine, Trigger
+from .stop import HoldController, StopPlanner
+from .ticks import ForcePath, ReferencePath
+from .validator import BatchValidator
+
+if TYPE_CHECKING:
+    from ..plants.base import Measurement
+
+__all__ = ["Supervisor", "armed_supervisor"]
+
+_RUNNING = SafetyState.RUNNING
+
+
+class Supervisor:
+    """The safety supervisor (docs/safety.md): implements the hook protocol of
+    :func:`stewart.loop.run_closed_loop` (``start``, ``filter_reference``,
+    ``filter_forces``, ``events``).
+
+    Parameters
+    ----------
+    design:
+        The platform.
+    limits:
+        :class:`SafetyLimits` (default: the defaults, within the design's).
+    controller:
+        Optional controller whose ``gain_bound`` bounds the gains when
+        ``limits.max_gain_norm`` is None (also :meth:`watch_controller`).
+    stream:
+        Optional live reference whose sample freshness feeds the watchdog: an
+        object with ``last_info`` (:class:`stewart.sensors.reference.SensorReference`),
+        with ``reference.last_info`` (``StreamReference``), or a callable
+        returning the time [s] of the newest real sample (also
+        :meth:`watch_stream`).  A live run (``start`` with one sample) needs one.
+    on_event:
+        Called with every :class:`SafetyEvent` as it is recorded (e.g.
+        :func:`print_fault`).
+    clock:
+        Wall clock [s] (e.g. ``time.perf_counter``) for ``limits.wall_deadline``.
+
+    The state starts DISARMED; :meth:`arm` is the explicit operator action
+    that allows motion.
+    """
+
+    def __init__(self, design: PlatformDesign, limits: SafetyLimits | None = None, *,
+                 controller: Controller | None = None, stream: Any = None,
+                 on_event: Callable[[SafetyEvent], Any] | None = None,
+                 clock: Callable[[], float] | None = None) -> None:
+        if not isinstance(design, PlatformDesign):
+            raise InputError(f"design must be a PlatformDesign, got {type(design).__name__}")
+        self.design = design
+        self._lock = threading.RLock()
+        self._log = EventLog(on_event)
+        self._run = run = RunState()
+        self._machine = machine = StateMachine(self._log, run.now, self._begin_stop)
+        self._estop = False
+        self._gains = ControllerStateMonitor(None)
+        if controller is not None:
+            self.watch_controller(controller)
+        self._stream = StreamWatch(math.inf)
+        if stream is not None:
+            self.watch_stream(stream)
+        lim = limits if limits is not None else SafetyLimits()
+        if not isinstance(lim, SafetyLimits):
+            raise InputError(f"limits must be SafetyLimits, got {type(lim).__name__}")
+        lim.check_within(design)
+        ws = self._workspace_of(lim)
+        self._gains.limit = lim.max_gain_norm
+        self._stream.window = lim.stale_periods * lim.stream_period
+        self._screen = ReferenceScreen(design, lim, ws)
+        self._planner = StopPlanner(design, run, machine, lim, ws)
+        self._deadline = DeadlineMonitor(self._deadline_params(lim), clock)
+        self._validator = BatchValidator(design, self._screen)
+        self._refs = ReferencePath(run, machine, self._planner, self._screen, self._deadline,
+                                   self._stream, self._log, lim)
+        self._forces = ForcePath(run, machine, self._planner, self._gains, lim,
+                                 lim.force(design))
+        self._limits = lim
+        self.workspace = ws
+
+    # ------------------------------------------------------------ configuration
+
+    def _workspace_of(self, limits: SafetyLimits) -> WorkspaceLimits:
+        return limits.workspace if limits.workspace is not None \
+            else WorkspaceLimits.from_design(self.design)
+
+    @staticmethod
+    def _deadline_params(lim: SafetyLimits) -> DeadlineParams:
+        return DeadlineParams(loop_period=lim.loop_period, deadline_periods=lim.deadline_periods,
+                              max_overruns=lim.max_overruns, wall_deadline=lim.wall_deadline,
+                              max_lateness=lim.max_lateness)
+
+    def _install_limits(self, limits: SafetyLimits) -> None:
+        if not isinstance(limits, SafetyLimits):
+            raise InputError(f"limits must be SafetyLimits, got {type(limits).__name__}")
+        limits.check_within(self.design)
+        ws = self._workspace_of(limits)
+        self._limits = limits
+        self.workspace = ws
+        self._gains.limit = limits.max_gain_norm
+        self._stream.window = limits.stale_periods * limits.stream_period
+        self._screen.configure(limits, ws)
+        self._planner.configure(limits, ws)
+        self._deadline.params = self._deadline_params(limits)
+        self._refs.configure(limits)
+        self._forces.configure(limits, limits.force(self.design))
+
+    @property
+    def limits(self) -> SafetyLimits:
+        """The limits in force."""
+        return self._limits
+
+    @property
+    def state(self) -> SafetyState:
+        """The current state."""
+        return self._machine.state
+
+    @property
+    def estopped(self) -> bool:
+        """True while the software e-stop is latched."""
+        return self._estop
+
+    @property
+    def moving(self) -> bool:
+        """True while RUNNING, holding a pausable HOLD, or decelerating in a stop."""
+        state = self._machine.state
+        if state in (SafetyState.RUNNING, SafetyState.HOLD):
+            return True
+        return state in STOPPED and self._planner.stopping(self._run.t)
+
+    @property
+    def gain_bound(self) -> float:
+        """Effective bound on each leg's gain-row norm (inf = unchecked)."""
+        return self._gains.bound
+
+    @property
+    def hold_controller(self) -> HoldController:
+        """The supervisor's own leg controller (HOLD, SAFE_STOP, FAULT)."""
+        return self._planner.hold_controller
+
+    @property
+    def events(self) -> list[SafetyEvent]:
+        """Every event recorded, in order."""
+        return self._log.events
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """How often each reason was recorded (and ``refused_ticks``)."""
+        return self._log.counters
+
+    @property
+    def on_event(self) -> Callable[[SafetyEvent], Any] | None:
+        """Called with every event as it is recorded."""
+        return self._log.on_event
+
+    @on_event.setter
+    def on_event(self, callback: Callable[[SafetyEvent], Any] | None) -> None:
+        self._log.on_event = callback
+
+    def watch_controller(self, controller: Any) -> None:
+        """Use ``controller.gain_bound`` as the gain bound (if the limits set none)."""
+        self._gains.watch(controller)
+
+    def watch_stream(self, stream: Any) -> None:
+        """Feed the watchdog from a live reference (see the class parameters)."""
+        self._stream.watch(stream)
+
+    def set_limits(self, limits: SafetyLimits) -> None:
+        """Change the limits; only while not moving (raises :class:`SafetyError`)."""
+        with self._lock:
+            if self.moving:
+                raise SafetyError(
+                    f"limits can only change while the platform is not moving (state "
+                    f"{self.state.value}); stop (estop or wait for SAFE_STOP) first")
+            old = self._limits
+            self._install_limits(limits)
+            plan = self._planner.plan
+            if plan is not None:
+                chk = check_pose(self.design, plan.final_pose, self.workspace)
+                if not chk.all_valid:
+                    self._install_limits(old)
+                    raise SafetyError("the held pose would violate the new limits: "
+                                      + chk.reason() + "; the limits were not changed")
+            self._machine.record(Reason.LIMITS_CHANGED, self.state, "limits changed",
+                                 {"limits": limits.to_json_dict(self.design)}, force=True)
+
+    # ------------------------------------------------------------ events
+
+    def _begin_stop(self) -> None:
+        self._planner.begin_stop()
+
+    def _fault_now(self, reason: Reason, message: str,
+                   values: dict[str, Any] | None = None) -> None:
+        self._machine.fire(Trigger.FAULT, reason, message, values)
+
+    def events_to_json(self, path: str | Path) -> Path:
+        """Write the event log as JSON to ``path``."""
+        return self._log.to_json(path)
+
+    def summary(self) -> dict[str, Any]:
+        """State, counters and the first fault (JSON-friendly)."""
+        first = self._log.first_fault()
+        return {"state": self.state.value, "estopped": self._estop,
+                "n_events": len(self.events), "counters": dict(self.counters),
+                "first_fault": None if first is None else first.to_dict(),
+                "limits": self._limits.to_json_dict(self.design)}
+
+    # ------------------------------------------------------------ operator actions
+
+    def arm(self) -> None:
+        """Allow motion (explicit operator action).
+
+        From DISARMED, or from SAFE_STOP/FAULT once at rest and with the e-stop
+        released.  Motion then needs a fresh reference: a new :meth:`start` for
+        a trajectory, or a stream sample newer than this call.
+        """
+        with self._lock:
+            machine = self._machine
+            if self._estop:
+                raise SafetyError("the e-stop is latched: release_estop() first, then arm()")
+            if machine.state is SafetyState.ARMED:
+                return
+            if machine.state in STOPPED and self.moving:
+                raise SafetyError(f"cannot arm while the {machine.state.value} deceleration "
+                                  "is still running; wait until the platform is at rest")
+            if not machine.allows(Trigger.ARM):
+                raise SafetyError(f"cannot arm in state {machine.state.value}")
+            machine.fire(Trigger.ARM, Reason.ARMED, "armed by the operator; motion needs a "
+                         "fresh reference")
+            self._rearm()
+            self._refs.clear_timers()
+            self._forces.clear_timers()
+            self._deadline.rearm()
+
+    def _rearm(self) -> None:
+        """After arm()/reset(): faults are recorded anew; motion needs a fresh
+        reference (a trajectory a new start(), a stream a sample newer than now)."""
+        self._machine.active.clear()
+        run = self._run
+        run.need_start = run.mode != "live"
+        run.armed_at = run.now()
+
+    def disarm(self) -> None:
+        """ARMED → DISARMED."""
+        with self._lock:
+            self._machine.fire(Trigger.DISARM, Reason.DISARMED, "disarmed by the operator")
+
+    def reset(self) -> None:
+        """Return to DISARMED while not moving; nothing moves (the hold stays)."""
+        with self._lock:
+            if self.moving:
+                raise SafetyError(f"cannot reset while moving (state {self.state.value}); "
+                                  "stop first")
+            self._machine.fire(Trigger.RESET, Reason.RESET, "reset by the operator; the "
+                               "platform keeps its pose; arm() and a fresh reference are "
+                               "needed to move")
+            self._rearm()
+
+    def estop(self, message: str = "software e-stop") -> None:
+        """Software e-stop: from every state to SAFE_STOP (FAULT stays FAULT), latched."""
+        with self._lock:
+            self._estop = True
+            machine = self._machine
+            if machine.state in STOPPED:
+                # already stopping or stopped: the deceleration under way is kept
+                machine.record(Reason.ESTOP, machine.state, message + f" (already "
+                               f"{machine.state.value})", force=True)
+                return
+            machine.fire(Trigger.ESTOP, Reason.ESTOP, message)
+
+    def release_estop(self) -> None:
+        """Unlatch the e-stop; nothing moves (arm() and a fresh reference are needed)."""
+        with self._lock:
+            if self._estop:
+                self._estop = False
+                self._machine.record(Reason.ESTOP_RELEASED, self.state, "e-stop released; "
+                                     "the platform stays stopped until arm() and a fresh "
+                                     "reference", force=True)
+
+    def fault(self, message: str, *, reason: Reason = Reason.INTERNAL_ERROR,
+              values: dict[str, Any] | None = None) -> None:
+        """Enter FAULT because of an internal error found outside the supervisor."""
+        with self._lock:
+            self._fault_now(reason, message, values)
+
+    def record_exception(self, t: float, exc: BaseException) -> None:
+        """Record an exception that ended a run (e.g. a plant divergence) as FAULT."""
+        with self._lock:
+            self._run.t = float(t) if math.isfinite(float(t)) else self._run.t
+            from ..errors import PlantDivergenceError
+            reason = Reason.PLANT_ERROR if isinstance(exc, PlantDivergenceError) \
+                else Reason.INTERNAL_ERROR
+            self.fault(f"{type(exc).__name__}: {exc}", reason=reason,
+                       values={"exception": type(exc).__name__})
+
+    @property
+    def controller_active(self) -> bool:
+        """True while the controller is in charge (RUNNING).
+
+        Outside RUNNING the hold controller acts and the loop does not call the
+        controller, so its state (adaptive gains, integrators) stays frozen: an
+        adaptive law must not adapt against a hold reference it does not act
+        on (it would, e.g., raise its D gain beyond the stability limit while
+        the reference stops, and diverge when motion resumes)."""
+        return self._machine.state is _RUNNING
+
+    def controller_failed(self, t: float, exc: BaseException) -> None:
+        """The controller raised at ``t`` [s]: FAULT (the hold controller takes
+        over) instead of ending the run."""
+        self.fault(f"the controller failed at t = {t:.4f} s: {exc}",
+                   values={"exception": type(exc).__name__})
+
+    # ------------------------------------------------------------ checks
+
+    def validate_pose(self, pose: ArrayLike) -> bool:
+        """Full check of one pose (the validator of a live stream's samples)."""
+        p = np.asarray(pose, dtype=np.float64)
+        if p.shape != (6,):
+            return False
+        return self._screen.validator(p)
+
+    def check_reference(self, reference: LegReference,
+                        previous: LegReference | None = None, *,
+                        ticks: int = 1) -> TickCheck:
+        """The screen a per-tick reference gets (without changing any state).
+
+        ``previous`` is the reference of the tick before (default the last one
+        accepted); ``ticks`` multiplies the step limits.  The pose is checked
+        in full unless it is a row of the validated trajectory.
+        """
+        prev = previous if previous is not None else self._run.last_ok
+        return self._screen.check(reference, prev, ticks, trusted=self._run.nan6)
+
+    def screen_reference(self, t: ArrayLike, sample: ReferenceSample) -> ReferenceSample:
+        """The desired poses where they enter the loop, before any kinematics.
+
+        A trajectory (``t`` (N,), arrays (N, 6)) with a non-finite value is
+        refused before motion (TRAJECTORY_REFUSED, :class:`SafetyError` naming
+        the sample and its time); a non-finite live sample (``t`` scalar) puts
+        the supervisor in FAULT and is replaced by the pose it holds.  A finite
+        sample passes as it is (the same object).
+        """
+        parts: list[Array] = [np.asarray(a, dtype=np.float64)
+                              for a in (sample.pose, sample.twist, sample.twist_dot)]
+        if all_finite(parts[0]) and all_finite(parts[1]) and all_finite(parts[2]):
+            return sample
+        tt = np.asarray(t, dtype=np.float64)
+        if tt.ndim == 0:
+            return self._live_sample_fault(float(tt), parts)
+        msg, values = self._validator.non_finite_sample(tt, parts)
+        with self._lock:
+            self._machine.record(Reason.TRAJECTORY_REFUSED, self.state, msg, values,
+                                 force=True)
+        raise SafetyError("trajectory refused before motion: " + msg)
+
+    def _live_sample_fault(self, t: float, parts: list[Array]) -> ReferenceSample:
+        """A live sample is not finite: FAULT, and the held pose instead."""
+        with self._lock:
+            bad = [n for n, a in zip(("pose", "twist", "twist_dot"), parts, strict=True)
+                   if not all_finite(a)]
+            if self.state is not SafetyState.FAULT:
+                run = self._run
+                run.t = t if run.t is None or t >= run.t else run.t
+                self._fault_now(Reason.NON_FINITE,
+                                f"the live reference is not finite ({', '.join(bad)}) at "
+                                f"t = {t:.4f} s; holding", {"fields": bad})
+            ref = self._planner.reference(t)
+            return ReferenceSample(pose=np.array(ref.pose), twist=np.zeros(6),
+                                   twist_dot=np.zeros(6))
+
+    # ------------------------------------------------------------ hook protocol
+
+    def _refuse(self, msg: str, values: dict[str, Any] | None = None,
+                prefix: str = "trajectory refused before motion: ") -> SafetyError:
+        self._machine.record(Reason.TRAJECTORY_REFUSED, self.state, msg, values, force=True)
+        return SafetyError(prefix + msg)
+
+    def start(self, t0: float, measurement: Measurement,
+              reference_batch: ReferenceSample) -> None:
+        """Check the whole reference before motion (validate before move).
+
+        ``reference_batch``: the precomputed trajectory, one row per control
+        tick from ``t0`` (pose, twist, twist_dot (N, 6)), or one sample (6,)
+        of a live reference.  Raises :class:`SafetyError` (and records
+        TRAJECTORY_REFUSED) if anything is invalid; nothing moves then.
+        """
+        with self._lock:
+            run = self._run
+            run.t = float(t0)
+            self._deadline.restart()
+            if self._estop:
+                raise SafetyError("the e-stop is latched: release_estop() and arm() first")
+            if self.state is not SafetyState.ARMED:
+                raise SafetyError(f"the supervisor is {self.state.value}, not ARMED: call "
+                                  "arm() (an explicit operator action) before starting")
+            run.meas = measurement
+            meas_arrays = (measurement.pose, measurement.twist, measurement.leg_lengths,
+                           measurement.leg_rates)
+            if not all(all_finite(np.asarray(a, dtype=np.float64)) for a in meas_arrays):
+                self._fault_now(Reason.NON_FINITE, "the measurement before start is not "
+                                "finite; the plant or its sensors are broken")
+                raise SafetyError("refused to start: the measurement is not finite")
+            run.last_finite_meas = measurement
+            here = np.array(measurement.pose, dtype=np.float64)
+            chk = check_pose(self.design, here, self.workspace)
+            if not chk.all_valid:
+                raise self._refuse("the platform is outside the limits before start: "
+                                   + chk.reason(), prefix="refused to start: ")
+            here_ref = self._planner.rest_reference(here)
+            rows = self._validator.rows(reference_batch)
+            if isinstance(rows, str):
+                raise self._refuse(rows)
+            P, T, D, live = rows
+            problem = self._validator.check(float(t0), P, T, D, here_ref, self._limits)
+            if problem is not None:
+                raise self._refuse(*problem)
+            self._begin(float(t0), here_ref, P, live)
+
+    def _begin(self, t0: float, here: LegReference, P: Array, live: bool) -> None:
+        """The trajectory ``P`` (or a live sample) passed: hold ``here``, then start."""
+        run = self._run
+        run.last_ok = here
+        run.out = here
+        run.since_ok = 1
+        run.sent = None
+        self._refs.clear_timers()
+        self._forces.clear_timers()
+        self._planner.begin_hold(here.pose)
+        if live:
+            if self._stream.stream is None:
+                raise SafetyError(
+                    "a live reference needs a watchdog: give the supervisor the live "
+                    "reference (Supervisor(..., stream=ref) or watch_stream(ref))")
+            run.mode = "live"
+            run.batch_pose = None
+            run.need_start = False
+            self._machine.record(Reason.WAITING, self.state, "live reference checked; "
+                                 "waiting for fresh stream samples", force=True)
+            return
+        run.mode = "batch"
+        P.setflags(write=False)
+        run.batch_pose = P
+        run.batch_t0 = t0
+        run.need_start = False
+        self._machine.fire(Trigger.START, Reason.STARTED,
+                           f"trajectory of {P.shape[0]} samples checked in full; motion "
+                           "starts", {"n_samples": int(P.shape[0])})
+
+    def filter_reference(self, t: float, measurement: Measurement,
+                         reference: LegReference) -> LegReference:
+        """The reference the controller gets this tick (the hook of the loop).
+
+        RUNNING: ``reference`` itself if it passes the screen, else the
+        refused/clamped replacement; otherwise the hold/stop reference.
+        """
+        with self._lock:
+            tf = self._finite_time(t)
+            refs = self._refs
+            if self._machine.state is _RUNNING:
+                out = refs.fast(tf, measurement, reference)
+                if out is not None:
+                    return out
+            return refs.filter(tf, measurement, reference)
+
+    def filter_forces(self, t: float, measurement: Measurement, forces: Array,
+                      controller_state: Mapping[str, Any]) -> Array:
+        """The forces sent to the plant this tick [N], (6,) (the hook of the loop).
+
+        RUNNING: the controller's forces, clipped to the force limit (the same
+        array if nothing is clipped); every other state: the hold controller's.
+        """
+        with self._lock:
+            tf = self._finite_time(t)
+            fp = self._forces
+            if self._machine.state is _RUNNING:
+                out = fp.fast(measurement, forces, controller_state)
+                if out is not None:
+                    return out
+            return fp.filter(tf, measurement, forces, controller_state)
+
+    def _finite_time(self, t: float) -> float:
+        """``t`` [s], or (a FAULT, and) the last good time if it is not finite."""
+        tf = float(t)
+        if math.isfinite(tf):
+            return tf
+        if self.state is not SafetyState.FAULT:
+            self._fault_now(Reason.NON_FINITE, f"the loop time {tf} is not finite; the "
+                            "control loop is broken")
+        return self._run.t if self._run.t is not None else 0.0
+
+
+def armed_supervisor(design: PlatformDesign, *, controller: Controller | None = None,
+                     limits: SafetyLimits | None = None,
+                     on_event: Callable[[SafetyEvent], Any] | None = print_fault,
+                     stream: Any = None, clock: Callable[[], float] | None = None
+                     ) -> Supervisor:
+    """A supervisor that prints faults and is armed (for commands whose very
+    invocation is the operator's explicit request to move, e.g. ``stewart run``)."""
+    sup = Supervisor(design, limits, controller=controller, on_event=on_event, stream=stream,
+                     clock=clock)
+    sup.arm()
+    return sup
