@@ -29,7 +29,10 @@ def test_the_module_list_is_complete() -> None:
                  "stewart.safety", "stewart.sensors.calibration", "stewart.commands.run",
                  "stewart.cli", "stewart.experiments", "stewart.checks", "stewart.kernels",
                  "stewart.plants.mjcf", "stewart.plants.mujoco_model",
-                 "stewart.plants.divergence"):
+                 "stewart.plants.divergence", "stewart.safety.states", "stewart.safety.events",
+                 "stewart.safety.limits", "stewart.safety.monitors", "stewart.safety.stop",
+                 "stewart.safety.validator", "stewart.safety.run", "stewart.safety.ticks",
+                 "stewart.safety.supervisor"):
         assert name in MODULES, name
     assert not any(m.endswith("__main__") for m in MODULES)
 

@@ -51,6 +51,93 @@ __all__ = ["Supervisor", "armed_supervisor"]
 _RUNNING = SafetyState.RUNNING
 
 
+class _Parts:
+    """The supervisor's parts, built for one design and reconfigured together
+    when the limits change (their run state and timers stay)."""
+
+    def __init__(self, design: PlatformDesign, clock: Callable[[], float] | None) -> None:
+        self.design = design
+        self.log = EventLog()
+        self.run = run = RunState()
+        self.machine = StateMachine(self.log, run.now, self._begin_stop)
+        self.gains = ControllerStateMonitor(None)
+        self.stream = StreamWatch(math.inf)
+        self.clock = clock
+        self.built = False
+
+    def _begin_stop(self) -> None:
+        self.planner.begin_stop()
+
+    def install(self, limits: SafetyLimits) -> SafetyLimits:
+        """Check ``limits`` (within the design's) and give every part its own."""
+        if not isinstance(limits, SafetyLimits):
+            raise InputError(f"limits must be SafetyLimits, got {type(limits).__name__}")
+        design = self.design
+        limits.check_within(design)
+        ws = limits.workspace if limits.workspace is not None \
+            else WorkspaceLimits.from_design(design)
+        self.gains.limit = limits.max_gain_norm
+        self.stream.window = limits.stale_periods * limits.stream_period
+        deadline = DeadlineParams(loop_period=limits.loop_period,
+                                  deadline_periods=limits.deadline_periods,
+                                  max_overruns=limits.max_overruns,
+                                  wall_deadline=limits.wall_deadline,
+                                  max_lateness=limits.max_lateness)
+        if not self.built:
+            self.built = True
+            self.screen = ReferenceScreen(design, limits, ws)
+            self.planner = StopPlanner(design, self.run, self.machine, limits, ws)
+            self.deadline = DeadlineMonitor(deadline, self.clock)
+            self.validator = BatchValidator(design, self.screen)
+            self.refs = ReferencePath(self.run, self.machine, self.planner, self.screen,
+                                      self.deadline, self.stream, self.log, limits)
+            self.forces = ForcePath(self.run, self.machine, self.planner, self.gains, limits,
+                                    limits.force(design))
+            return limits
+        self.screen.configure(limits, ws)
+        self.planner.configure(limits, ws)
+        self.deadline.params = deadline
+        self.refs.configure(limits)
+        self.forces.configure(limits, limits.force(design))
+        return limits
+
+    def rearm(self) -> None:
+        """arm(): the timed monitors and the missed deadlines start again."""
+        self.refs.clear_timers()
+        self.forces.clear_timers()
+        self.deadline.rearm()
+
+    def begin(self, t0: float, here: LegReference, P: Array, live: bool) -> None:
+        """The trajectory ``P`` (or a live sample) passed: hold ``here``, then start."""
+        run = self.run
+        run.last_ok = here
+        run.out = here
+        run.since_ok = 1
+        run.sent = None
+        self.refs.clear_timers()
+        self.forces.clear_timers()
+        self.planner.begin_hold(here.pose)
+        if live:
+            if self.stream.stream is None:
+                raise SafetyError(
+                    "a live reference needs a watchdog: give the supervisor the live "
+                    "reference (Supervisor(..., stream=ref) or watch_stream(ref))")
+            run.mode = "live"
+            run.batch_pose = None
+            run.need_start = False
+            self.machine.record(Reason.WAITING, self.machine.state, "live reference checked; "
+                                 "waiting for fresh stream samples", force=True)
+            return
+        run.mode = "batch"
+        P.setflags(write=False)
+        run.batch_pose = P
+        run.batch_t0 = t0
+        run.need_start = False
+        self.machine.fire(Trigger.START, Reason.STARTED,
+                           f"trajectory of {P.shape[0]} samples checked in full; motion "
+                           "starts", {"n_samples": int(P.shape[0])})
+
+
 class Supervisor:
     """The safety supervisor (docs/safety.md): implements the hook protocol of
     :func:`stewart.loop.run_closed_loop` (``start``, ``filter_reference``,
@@ -89,60 +176,26 @@ class Supervisor:
             raise InputError(f"design must be a PlatformDesign, got {type(design).__name__}")
         self.design = design
         self._lock = threading.RLock()
-        self._log = EventLog(on_event)
-        self._run = run = RunState()
-        self._machine = machine = StateMachine(self._log, run.now, self._begin_stop)
+        self._p = parts = _Parts(design, clock)
+        self._log = parts.log
+        self._run = parts.run
+        self._machine = parts.machine
         self._estop = False
-        self._gains = ControllerStateMonitor(None)
+        self._log.on_event = on_event
         if controller is not None:
             self.watch_controller(controller)
-        self._stream = StreamWatch(math.inf)
         if stream is not None:
             self.watch_stream(stream)
-        lim = limits if limits is not None else SafetyLimits()
-        if not isinstance(lim, SafetyLimits):
-            raise InputError(f"limits must be SafetyLimits, got {type(lim).__name__}")
-        lim.check_within(design)
-        ws = self._workspace_of(lim)
-        self._gains.limit = lim.max_gain_norm
-        self._stream.window = lim.stale_periods * lim.stream_period
-        self._screen = ReferenceScreen(design, lim, ws)
-        self._planner = StopPlanner(design, run, machine, lim, ws)
-        self._deadline = DeadlineMonitor(self._deadline_params(lim), clock)
-        self._validator = BatchValidator(design, self._screen)
-        self._refs = ReferencePath(run, machine, self._planner, self._screen, self._deadline,
-                                   self._stream, self._log, lim)
-        self._forces = ForcePath(run, machine, self._planner, self._gains, lim,
-                                 lim.force(design))
-        self._limits = lim
-        self.workspace = ws
+        self._limits = parts.install(limits if limits is not None else SafetyLimits())
+        self.workspace = parts.screen.workspace
+        self._refs = parts.refs
+        self._forces = parts.forces
 
     # ------------------------------------------------------------ configuration
 
-    def _workspace_of(self, limits: SafetyLimits) -> WorkspaceLimits:
-        return limits.workspace if limits.workspace is not None \
-            else WorkspaceLimits.from_design(self.design)
-
-    @staticmethod
-    def _deadline_params(lim: SafetyLimits) -> DeadlineParams:
-        return DeadlineParams(loop_period=lim.loop_period, deadline_periods=lim.deadline_periods,
-                              max_overruns=lim.max_overruns, wall_deadline=lim.wall_deadline,
-                              max_lateness=lim.max_lateness)
-
     def _install_limits(self, limits: SafetyLimits) -> None:
-        if not isinstance(limits, SafetyLimits):
-            raise InputError(f"limits must be SafetyLimits, got {type(limits).__name__}")
-        limits.check_within(self.design)
-        ws = self._workspace_of(limits)
-        self._limits = limits
-        self.workspace = ws
-        self._gains.limit = limits.max_gain_norm
-        self._stream.window = limits.stale_periods * limits.stream_period
-        self._screen.configure(limits, ws)
-        self._planner.configure(limits, ws)
-        self._deadline.params = self._deadline_params(limits)
-        self._refs.configure(limits)
-        self._forces.configure(limits, limits.force(self.design))
+        self._limits = self._p.install(limits)
+        self.workspace = self._p.screen.workspace
 
     @property
     def limits(self) -> SafetyLimits:
@@ -165,17 +218,17 @@ class Supervisor:
         state = self._machine.state
         if state in (SafetyState.RUNNING, SafetyState.HOLD):
             return True
-        return state in STOPPED and self._planner.stopping(self._run.t)
+        return state in STOPPED and self._p.planner.stopping(self._run.t)
 
     @property
     def gain_bound(self) -> float:
         """Effective bound on each leg's gain-row norm (inf = unchecked)."""
-        return self._gains.bound
+        return self._p.gains.bound
 
     @property
     def hold_controller(self) -> HoldController:
         """The supervisor's own leg controller (HOLD, SAFE_STOP, FAULT)."""
-        return self._planner.hold_controller
+        return self._p.planner.hold_controller
 
     @property
     def events(self) -> list[SafetyEvent]:
@@ -198,11 +251,11 @@ class Supervisor:
 
     def watch_controller(self, controller: Any) -> None:
         """Use ``controller.gain_bound`` as the gain bound (if the limits set none)."""
-        self._gains.watch(controller)
+        self._p.gains.watch(controller)
 
     def watch_stream(self, stream: Any) -> None:
         """Feed the watchdog from a live reference (see the class parameters)."""
-        self._stream.watch(stream)
+        self._p.stream.watch(stream)
 
     def set_limits(self, limits: SafetyLimits) -> None:
         """Change the limits; only while not moving (raises :class:`SafetyError`)."""
@@ -213,7 +266,7 @@ class Supervisor:
                     f"{self.state.value}); stop (estop or wait for SAFE_STOP) first")
             old = self._limits
             self._install_limits(limits)
-            plan = self._planner.plan
+            plan = self._p.planner.plan
             if plan is not None:
                 chk = check_pose(self.design, plan.final_pose, self.workspace)
                 if not chk.all_valid:
@@ -224,9 +277,6 @@ class Supervisor:
                                  {"limits": limits.to_json_dict(self.design)}, force=True)
 
     # ------------------------------------------------------------ events
-
-    def _begin_stop(self) -> None:
-        self._planner.begin_stop()
 
     def _fault_now(self, reason: Reason, message: str,
                    values: dict[str, Any] | None = None) -> None:
@@ -267,9 +317,7 @@ class Supervisor:
             machine.fire(Trigger.ARM, Reason.ARMED, "armed by the operator; motion needs a "
                          "fresh reference")
             self._rearm()
-            self._refs.clear_timers()
-            self._forces.clear_timers()
-            self._deadline.rearm()
+            self._p.rearm()
 
     def _rearm(self) -> None:
         """After arm()/reset(): faults are recorded anew; motion needs a fresh
@@ -356,7 +404,7 @@ class Supervisor:
         p = np.asarray(pose, dtype=np.float64)
         if p.shape != (6,):
             return False
-        return self._screen.validator(p)
+        return self._p.screen.validator(p)
 
     def check_reference(self, reference: LegReference,
                         previous: LegReference | None = None, *,
@@ -368,7 +416,7 @@ class Supervisor:
         in full unless it is a row of the validated trajectory.
         """
         prev = previous if previous is not None else self._run.last_ok
-        return self._screen.check(reference, prev, ticks, trusted=self._run.nan6)
+        return self._p.screen.check(reference, prev, ticks, trusted=self._run.nan6)
 
     def screen_reference(self, t: ArrayLike, sample: ReferenceSample) -> ReferenceSample:
         """The desired poses where they enter the loop, before any kinematics.
@@ -384,28 +432,10 @@ class Supervisor:
         if all_finite(parts[0]) and all_finite(parts[1]) and all_finite(parts[2]):
             return sample
         tt = np.asarray(t, dtype=np.float64)
-        if tt.ndim == 0:
-            return self._live_sample_fault(float(tt), parts)
-        msg, values = self._validator.non_finite_sample(tt, parts)
         with self._lock:
-            self._machine.record(Reason.TRAJECTORY_REFUSED, self.state, msg, values,
-                                 force=True)
-        raise SafetyError("trajectory refused before motion: " + msg)
-
-    def _live_sample_fault(self, t: float, parts: list[Array]) -> ReferenceSample:
-        """A live sample is not finite: FAULT, and the held pose instead."""
-        with self._lock:
-            bad = [n for n, a in zip(("pose", "twist", "twist_dot"), parts, strict=True)
-                   if not all_finite(a)]
-            if self.state is not SafetyState.FAULT:
-                run = self._run
-                run.t = t if run.t is None or t >= run.t else run.t
-                self._fault_now(Reason.NON_FINITE,
-                                f"the live reference is not finite ({', '.join(bad)}) at "
-                                f"t = {t:.4f} s; holding", {"fields": bad})
-            ref = self._planner.reference(t)
-            return ReferenceSample(pose=np.array(ref.pose), twist=np.zeros(6),
-                                   twist_dot=np.zeros(6))
+            if tt.ndim == 0:
+                return self._refs.live_sample_fault(float(tt), parts)
+            raise self._refs.refuse_sample(tt, parts)
 
     # ------------------------------------------------------------ hook protocol
 
@@ -426,7 +456,7 @@ class Supervisor:
         with self._lock:
             run = self._run
             run.t = float(t0)
-            self._deadline.restart()
+            self._p.deadline.restart()
             if self._estop:
                 raise SafetyError("the e-stop is latched: release_estop() and arm() first")
             if self.state is not SafetyState.ARMED:
@@ -445,45 +475,15 @@ class Supervisor:
             if not chk.all_valid:
                 raise self._refuse("the platform is outside the limits before start: "
                                    + chk.reason(), prefix="refused to start: ")
-            here_ref = self._planner.rest_reference(here)
-            rows = self._validator.rows(reference_batch)
+            here_ref = self._p.planner.rest_reference(here)
+            rows = self._p.validator.rows(reference_batch)
             if isinstance(rows, str):
                 raise self._refuse(rows)
             P, T, D, live = rows
-            problem = self._validator.check(float(t0), P, T, D, here_ref, self._limits)
+            problem = self._p.validator.check(float(t0), P, T, D, here_ref, self._limits)
             if problem is not None:
                 raise self._refuse(*problem)
-            self._begin(float(t0), here_ref, P, live)
-
-    def _begin(self, t0: float, here: LegReference, P: Array, live: bool) -> None:
-        """The trajectory ``P`` (or a live sample) passed: hold ``here``, then start."""
-        run = self._run
-        run.last_ok = here
-        run.out = here
-        run.since_ok = 1
-        run.sent = None
-        self._refs.clear_timers()
-        self._forces.clear_timers()
-        self._planner.begin_hold(here.pose)
-        if live:
-            if self._stream.stream is None:
-                raise SafetyError(
-                    "a live reference needs a watchdog: give the supervisor the live "
-                    "reference (Supervisor(..., stream=ref) or watch_stream(ref))")
-            run.mode = "live"
-            run.batch_pose = None
-            run.need_start = False
-            self._machine.record(Reason.WAITING, self.state, "live reference checked; "
-                                 "waiting for fresh stream samples", force=True)
-            return
-        run.mode = "batch"
-        P.setflags(write=False)
-        run.batch_pose = P
-        run.batch_t0 = t0
-        run.need_start = False
-        self._machine.fire(Trigger.START, Reason.STARTED,
-                           f"trajectory of {P.shape[0]} samples checked in full; motion "
-                           "starts", {"n_samples": int(P.shape[0])})
+            self._p.begin(float(t0), here_ref, P, live)
 
     def filter_reference(self, t: float, measurement: Measurement,
                          reference: LegReference) -> LegReference:

@@ -17,8 +17,9 @@ import numpy as np
 
 from .._types import Array
 from ..control.base import LegReference
-from ..errors import StewartError
+from ..errors import SafetyError, StewartError
 from ..kernels import all_finite
+from ..trajectory import ReferenceSample
 from ..workspace import bisect_to_valid, check_pose
 from .events import EventLog
 from .limits import SafetyLimits
@@ -46,11 +47,12 @@ from .monitors import (
 from .run import RunState
 from .states import MOVING, STOPPED, Reason, SafetyState, StateMachine, Trigger
 from .stop import StopPlanner
+from .validator import BatchValidator
 
 if TYPE_CHECKING:
     from ..plants.base import Measurement
 
-__all__ = ["react", "ReferencePath", "ForcePath"]
+__all__ = ["react", "ReferencePath", "RefusePolicy", "ForcePath"]
 
 _RUNNING = SafetyState.RUNNING
 
@@ -76,6 +78,7 @@ class ReferencePath:
         self.log = log
         self.mout = np.zeros(6)  # monitor_kernel's output
         self.limits = limits
+        self.policy = RefusePolicy(run, machine, planner, screen, log, limits)
         self.following = FollowingMonitor(self._following(limits))
         self.rate = RateFollowingMonitor(self._rate(limits))
 
@@ -92,6 +95,7 @@ class ReferencePath:
     def configure(self, limits: SafetyLimits) -> None:
         """New limits for the following monitors (their timers keep running)."""
         self.limits = limits
+        self.policy.limits = limits
         self.following.params = self._following(limits)
         self.rate.params = self._rate(limits)
 
@@ -102,6 +106,29 @@ class ReferencePath:
         """Forget how long the following monitors' conditions have held."""
         self.following.timer.clear()
         self.rate.timer.clear()
+
+    def refuse_sample(self, t: Array, parts: list[Array]) -> SafetyError:
+        """A trajectory (times ``t``) with a non-finite sample: recorded
+        (TRAJECTORY_REFUSED); the error to raise."""
+        msg, values = BatchValidator.non_finite_sample(t, parts)
+        self.machine.record(Reason.TRAJECTORY_REFUSED, self.machine.state, msg, values,
+                            force=True)
+        return SafetyError("trajectory refused before motion: " + msg)
+
+    def live_sample_fault(self, t: float, parts: list[Array]) -> ReferenceSample:
+        """A live sample at ``t`` [s] is not finite: FAULT, and the held pose instead."""
+        bad = [n for n, a in zip(("pose", "twist", "twist_dot"), parts, strict=True)
+               if not all_finite(a)]
+        machine = self.machine
+        if machine.state is not SafetyState.FAULT:
+            run = self.run
+            run.t = t if run.t is None or t >= run.t else run.t
+            machine.fire(Trigger.FAULT, Reason.NON_FINITE,
+                         f"the live reference is not finite ({', '.join(bad)}) at "
+                         f"t = {t:.4f} s; holding", {"fields": bad})
+        ref = self.planner.reference(t)
+        return ReferenceSample(pose=np.array(ref.pose), twist=np.zeros(6),
+                               twist_dot=np.zeros(6))
 
     def fast(self, t: float, meas: Measurement, ref: LegReference) -> LegReference | None:
         """RUNNING, and every check passes: the general path's outcome with one
@@ -237,10 +264,68 @@ class ReferencePath:
         if res.ok:
             run.accept(ref)
             return ref
-        return self._replace(t, ref, res)
+        return self.policy.replace(t, ref, res)
 
-    def _replace(self, t: float, ref: LegReference, res: TickCheck) -> LegReference:
-        """Refuse or clamp an invalid reference (RUNNING)."""
+    def _holding_reference(self, t: float, ref: LegReference) -> LegReference:
+        lim = self.limits
+        planner = self.planner
+        held = t - planner.hold_since
+        if held > lim.hold_timeout:
+            self.machine.fire(Trigger.HOLD_TIMEOUT, Reason.HOLD_TIMEOUT,
+                              f"held for {held:.3f} s without a usable reference "
+                              f"(timeout {lim.hold_timeout:.3f} s); stopping until re-armed",
+                              {"held_s": held})
+            return planner.reference(t)
+        hold = planner.reference(t)
+        if lim.auto_resume and self._fresh(t):
+            res = self.screen.check(ref, hold, 1, self.run.trusted_row(t, lim.loop_period))
+            if res.ok:
+                self.machine.fire(Trigger.RESUME, Reason.RESUMED,
+                                  "the reference stream is back and continuous with the "
+                                  "held pose; resuming")
+                self.run.accept(ref)
+                return ref
+        return hold
+
+    def _fresh(self, t: float) -> bool:
+        run = self.run
+        if run.mode != "live":
+            return run.mode == "batch" and not run.need_start
+        last = self.stream.last()
+        return last is not None and last > run.armed_at and t - last <= self.stream.window
+
+    def _armed_reference(self, t: float, ref: LegReference) -> LegReference:
+        hold = self.planner.reference(t)
+        run = self.run
+        if run.mode == "live" and not run.need_start and self._fresh(t):
+            res = self.screen.check(ref, hold, 1, run.nan6)
+            machine = self.machine
+            if res.ok:
+                machine.fire(Trigger.START, Reason.STARTED, "fresh stream sample continuous "
+                             "with the held pose; motion starts")
+                run.accept(ref)
+                return ref
+            machine.record(Reason.WAITING, machine.state, f"fresh reference not accepted yet: "
+                           f"{res.message}; bring the reference to the held pose "
+                           f"{np.round(hold.pose, 4).tolist()} [m, rad]", {"check": res.check})
+        return hold
+
+class RefusePolicy:
+    """What replaces an invalid reference while RUNNING (``SafetyLimits.policy``):
+    the last valid reference held at rest (``"refuse"``), or the farthest valid
+    pose towards it (``"clamp"``); a non-finite one is a FAULT."""
+
+    def __init__(self, run: RunState, machine: StateMachine, planner: StopPlanner,
+                 screen: ReferenceScreen, log: EventLog, limits: SafetyLimits) -> None:
+        self.run = run
+        self.machine = machine
+        self.planner = planner
+        self.screen = screen
+        self.log = log
+        self.limits = limits
+
+    def replace(self, t: float, ref: LegReference, res: TickCheck) -> LegReference:
+        """Refuse or clamp the invalid reference ``ref`` (RUNNING; ``res``: why)."""
         machine = self.machine
         if res.check in ("non_finite", "malformed"):
             machine.fire(Trigger.FAULT, Reason.NON_FINITE, res.message,
@@ -292,50 +377,6 @@ class ReferencePath:
                     return cand
             alpha *= 0.5
         return None
-
-    def _holding_reference(self, t: float, ref: LegReference) -> LegReference:
-        lim = self.limits
-        planner = self.planner
-        held = t - planner.hold_since
-        if held > lim.hold_timeout:
-            self.machine.fire(Trigger.HOLD_TIMEOUT, Reason.HOLD_TIMEOUT,
-                              f"held for {held:.3f} s without a usable reference "
-                              f"(timeout {lim.hold_timeout:.3f} s); stopping until re-armed",
-                              {"held_s": held})
-            return planner.reference(t)
-        hold = planner.reference(t)
-        if lim.auto_resume and self._fresh(t):
-            res = self.screen.check(ref, hold, 1, self.run.trusted_row(t, lim.loop_period))
-            if res.ok:
-                self.machine.fire(Trigger.RESUME, Reason.RESUMED,
-                                  "the reference stream is back and continuous with the "
-                                  "held pose; resuming")
-                self.run.accept(ref)
-                return ref
-        return hold
-
-    def _fresh(self, t: float) -> bool:
-        run = self.run
-        if run.mode != "live":
-            return run.mode == "batch" and not run.need_start
-        last = self.stream.last()
-        return last is not None and last > run.armed_at and t - last <= self.stream.window
-
-    def _armed_reference(self, t: float, ref: LegReference) -> LegReference:
-        hold = self.planner.reference(t)
-        run = self.run
-        if run.mode == "live" and not run.need_start and self._fresh(t):
-            res = self.screen.check(ref, hold, 1, run.nan6)
-            machine = self.machine
-            if res.ok:
-                machine.fire(Trigger.START, Reason.STARTED, "fresh stream sample continuous "
-                             "with the held pose; motion starts")
-                run.accept(ref)
-                return ref
-            machine.record(Reason.WAITING, machine.state, f"fresh reference not accepted yet: "
-                           f"{res.message}; bring the reference to the held pose "
-                           f"{np.round(hold.pose, 4).tolist()} [m, rad]", {"check": res.check})
-        return hold
 
 
 class ForcePath:
