@@ -65,6 +65,9 @@ class _PassThrough:
     def screen_reference(self, t, sample):  # type: ignore[no-untyped-def]
         return sample
 
+    def start(self, t0, measurement, reference_batch) -> None:  # type: ignore[no-untyped-def]
+        return None
+
     def controller_failed(self, t, exc) -> None:  # type: ignore[no-untyped-def]
         raise exc
 
@@ -72,9 +75,6 @@ class _PassThrough:
         return None
 
     def estop(self, message: str = "") -> None:
-        return None
-
-    def start(self, t0, measurement, reference_batch) -> None:  # type: ignore[no-untyped-def]
         return None
 
     def filter_reference(self, t, measurement, reference):  # type: ignore[no-untyped-def]
@@ -166,14 +166,14 @@ def main() -> int:
         null.append(time.perf_counter() - t0)
         ctrl = cfg.controller.build(design, dt=cfg.dt)
         sup = Supervisor(design)
-        sup.arm()
+        sup.arm()  # the loop itself guards the controller (controller_active)
         t0 = time.perf_counter()
         run_closed_loop(cfg, progress=False, supervisor=sup, controller=ctrl)
         supervised.append(time.perf_counter() - t0)
     a, n0, b = (statistics.median(x) for x in (plain, null, supervised))
     report("run_closed_loop without supervisor", a)
     report("run_closed_loop with a pass-through supervisor", n0)
-    report("run_closed_loop with the supervisor (the loop guards the controller)", b)
+    report("run_closed_loop with the supervisor (guarded controller)", b)
     loop_side = statistics.median([(y - x) / cfg.ticks for x, y in zip(plain, null,
                                                                           strict=True)])
     per_tick = statistics.median([(y - x) / cfg.ticks for x, y in zip(null, supervised,
