@@ -37,6 +37,7 @@ from .monitors import (
     StreamWatch,
     TickCheck,
 )
+from .operator import OperatorActions
 from .run import RunState
 from .states import STOPPED, Reason, SafetyState, StateMachine, Trigger
 from .stop import HoldController, StopPlanner
@@ -46,12 +47,12 @@ from .validator import BatchValidator
 if TYPE_CHECKING:
     from ..plants.base import Measurement
 
-__all__ = ["Supervisor", "armed_supervisor"]
+__all__ = ["Supervisor", "SupervisorParts", "armed_supervisor"]
 
 _RUNNING = SafetyState.RUNNING
 
 
-class _Parts:
+class SupervisorParts:
     """The supervisor's parts, built for one design and reconfigured together
     when the limits change (their run state and timers stay)."""
 
@@ -106,6 +107,46 @@ class _Parts:
         self.refs.clear_timers()
         self.forces.clear_timers()
         self.deadline.rearm()
+
+    def _refuse(self, msg: str, values: dict[str, Any] | None = None,
+                prefix: str = "trajectory refused before motion: ") -> SafetyError:
+        self.machine.record(Reason.TRAJECTORY_REFUSED, self.machine.state, msg, values,
+                            force=True)
+        return SafetyError(prefix + msg)
+
+    def start(self, t0: float, measurement: Measurement, reference_batch: ReferenceSample,
+              limits: SafetyLimits, estopped: bool, workspace: WorkspaceLimits) -> None:
+        """Supervisor.start's checks (validate before move); raises SafetyError."""
+        run = self.run
+        run.t = t0
+        self.deadline.restart()
+        if estopped:
+            raise SafetyError("the e-stop is latched: release_estop() and arm() first")
+        if self.machine.state is not SafetyState.ARMED:
+            raise SafetyError(f"the supervisor is {self.machine.state.value}, not ARMED: call "
+                              "arm() (an explicit operator action) before starting")
+        run.meas = measurement
+        meas_arrays = (measurement.pose, measurement.twist, measurement.leg_lengths,
+                       measurement.leg_rates)
+        if not all(all_finite(np.asarray(a, dtype=np.float64)) for a in meas_arrays):
+            self.machine.fire(Trigger.FAULT, Reason.NON_FINITE, "the measurement before start "
+                              "is not finite; the plant or its sensors are broken")
+            raise SafetyError("refused to start: the measurement is not finite")
+        run.last_finite_meas = measurement
+        here = np.array(measurement.pose, dtype=np.float64)
+        chk = check_pose(self.design, here, workspace)
+        if not chk.all_valid:
+            raise self._refuse("the platform is outside the limits before start: "
+                               + chk.reason(), prefix="refused to start: ")
+        here_ref = self.planner.rest_reference(here)
+        rows = self.validator.rows(reference_batch)
+        if isinstance(rows, str):
+            raise self._refuse(rows)
+        P, T, D, live = rows
+        problem = self.validator.check(t0, P, T, D, here_ref, limits)
+        if problem is not None:
+            raise self._refuse(*problem)
+        self.begin(t0, here_ref, P, live)
 
     def begin(self, t0: float, here: LegReference, P: Array, live: bool) -> None:
         """The trajectory ``P`` (or a live sample) passed: hold ``here``, then start."""
@@ -176,11 +217,11 @@ class Supervisor:
             raise InputError(f"design must be a PlatformDesign, got {type(design).__name__}")
         self.design = design
         self._lock = threading.RLock()
-        self._p = parts = _Parts(design, clock)
+        self._p = parts = SupervisorParts(design, clock)
         self._log = parts.log
         self._run = parts.run
         self._machine = parts.machine
-        self._estop = False
+        self._ops = OperatorActions(parts, lambda: self.moving)
         self._log.on_event = on_event
         if controller is not None:
             self.watch_controller(controller)
@@ -210,7 +251,7 @@ class Supervisor:
     @property
     def estopped(self) -> bool:
         """True while the software e-stop is latched."""
-        return self._estop
+        return self._ops.estopped
 
     @property
     def moving(self) -> bool:
@@ -289,7 +330,7 @@ class Supervisor:
     def summary(self) -> dict[str, Any]:
         """State, counters and the first fault (JSON-friendly)."""
         first = self._log.first_fault()
-        return {"state": self.state.value, "estopped": self._estop,
+        return {"state": self.state.value, "estopped": self._ops.estopped,
                 "n_events": len(self.events), "counters": dict(self.counters),
                 "first_fault": None if first is None else first.to_dict(),
                 "limits": self._limits.to_json_dict(self.design)}
@@ -297,72 +338,32 @@ class Supervisor:
     # ------------------------------------------------------------ operator actions
 
     def arm(self) -> None:
-        """Allow motion (explicit operator action).
-
-        From DISARMED, or from SAFE_STOP/FAULT once at rest and with the e-stop
-        released.  Motion then needs a fresh reference: a new :meth:`start` for
-        a trajectory, or a stream sample newer than this call.
-        """
+        """Allow motion (explicit operator action): from DISARMED, or from
+        SAFE_STOP/FAULT once at rest with the e-stop released; motion then needs
+        a fresh reference (:meth:`OperatorActions.arm`)."""
         with self._lock:
-            machine = self._machine
-            if self._estop:
-                raise SafetyError("the e-stop is latched: release_estop() first, then arm()")
-            if machine.state is SafetyState.ARMED:
-                return
-            if machine.state in STOPPED and self.moving:
-                raise SafetyError(f"cannot arm while the {machine.state.value} deceleration "
-                                  "is still running; wait until the platform is at rest")
-            if not machine.allows(Trigger.ARM):
-                raise SafetyError(f"cannot arm in state {machine.state.value}")
-            machine.fire(Trigger.ARM, Reason.ARMED, "armed by the operator; motion needs a "
-                         "fresh reference")
-            self._rearm()
-            self._p.rearm()
-
-    def _rearm(self) -> None:
-        """After arm()/reset(): faults are recorded anew; motion needs a fresh
-        reference (a trajectory a new start(), a stream a sample newer than now)."""
-        self._machine.active.clear()
-        run = self._run
-        run.need_start = run.mode != "live"
-        run.armed_at = run.now()
+            self._ops.arm()
 
     def disarm(self) -> None:
         """ARMED → DISARMED."""
         with self._lock:
-            self._machine.fire(Trigger.DISARM, Reason.DISARMED, "disarmed by the operator")
+            self._ops.disarm()
 
     def reset(self) -> None:
         """Return to DISARMED while not moving; nothing moves (the hold stays)."""
         with self._lock:
-            if self.moving:
-                raise SafetyError(f"cannot reset while moving (state {self.state.value}); "
-                                  "stop first")
-            self._machine.fire(Trigger.RESET, Reason.RESET, "reset by the operator; the "
-                               "platform keeps its pose; arm() and a fresh reference are "
-                               "needed to move")
-            self._rearm()
+            self._ops.reset()
 
     def estop(self, message: str = "software e-stop") -> None:
-        """Software e-stop: from every state to SAFE_STOP (FAULT stays FAULT), latched."""
+        """Software e-stop: from every state to SAFE_STOP (FAULT stays FAULT),
+        latched; safe to call from any thread."""
         with self._lock:
-            self._estop = True
-            machine = self._machine
-            if machine.state in STOPPED:
-                # already stopping or stopped: the deceleration under way is kept
-                machine.record(Reason.ESTOP, machine.state, message + f" (already "
-                               f"{machine.state.value})", force=True)
-                return
-            machine.fire(Trigger.ESTOP, Reason.ESTOP, message)
+            self._ops.estop(message)
 
     def release_estop(self) -> None:
         """Unlatch the e-stop; nothing moves (arm() and a fresh reference are needed)."""
         with self._lock:
-            if self._estop:
-                self._estop = False
-                self._machine.record(Reason.ESTOP_RELEASED, self.state, "e-stop released; "
-                                     "the platform stays stopped until arm() and a fresh "
-                                     "reference", force=True)
+            self._ops.release_estop()
 
     def fault(self, message: str, *, reason: Reason = Reason.INTERNAL_ERROR,
               values: dict[str, Any] | None = None) -> None:
@@ -439,11 +440,6 @@ class Supervisor:
 
     # ------------------------------------------------------------ hook protocol
 
-    def _refuse(self, msg: str, values: dict[str, Any] | None = None,
-                prefix: str = "trajectory refused before motion: ") -> SafetyError:
-        self._machine.record(Reason.TRAJECTORY_REFUSED, self.state, msg, values, force=True)
-        return SafetyError(prefix + msg)
-
     def start(self, t0: float, measurement: Measurement,
               reference_batch: ReferenceSample) -> None:
         """Check the whole reference before motion (validate before move).
@@ -454,36 +450,8 @@ class Supervisor:
         TRAJECTORY_REFUSED) if anything is invalid; nothing moves then.
         """
         with self._lock:
-            run = self._run
-            run.t = float(t0)
-            self._p.deadline.restart()
-            if self._estop:
-                raise SafetyError("the e-stop is latched: release_estop() and arm() first")
-            if self.state is not SafetyState.ARMED:
-                raise SafetyError(f"the supervisor is {self.state.value}, not ARMED: call "
-                                  "arm() (an explicit operator action) before starting")
-            run.meas = measurement
-            meas_arrays = (measurement.pose, measurement.twist, measurement.leg_lengths,
-                           measurement.leg_rates)
-            if not all(all_finite(np.asarray(a, dtype=np.float64)) for a in meas_arrays):
-                self._fault_now(Reason.NON_FINITE, "the measurement before start is not "
-                                "finite; the plant or its sensors are broken")
-                raise SafetyError("refused to start: the measurement is not finite")
-            run.last_finite_meas = measurement
-            here = np.array(measurement.pose, dtype=np.float64)
-            chk = check_pose(self.design, here, self.workspace)
-            if not chk.all_valid:
-                raise self._refuse("the platform is outside the limits before start: "
-                                   + chk.reason(), prefix="refused to start: ")
-            here_ref = self._p.planner.rest_reference(here)
-            rows = self._p.validator.rows(reference_batch)
-            if isinstance(rows, str):
-                raise self._refuse(rows)
-            P, T, D, live = rows
-            problem = self._p.validator.check(float(t0), P, T, D, here_ref, self._limits)
-            if problem is not None:
-                raise self._refuse(*problem)
-            self._p.begin(float(t0), here_ref, P, live)
+            self._p.start(float(t0), measurement, reference_batch, self._limits,
+                          self._ops.estopped, self.workspace)
 
     def filter_reference(self, t: float, measurement: Measurement,
                          reference: LegReference) -> LegReference:
