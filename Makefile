@@ -34,6 +34,7 @@ pytest: $(STAMP)
 
 slow: $(STAMP) system-deps
 	$(PY) -m pytest -m slow
+	FUZZ_SCALE=10 $(PY) -m pytest tests/test_fuzz_inputs.py
 
 validate: $(STAMP)
 	$(VENV)/bin/stewart validate --out out/validate
