@@ -29,7 +29,9 @@ def test_the_module_list_is_complete() -> None:
                  "stewart.safety", "stewart.sensors.calibration", "stewart.commands.run",
                  "stewart.cli", "stewart.experiments", "stewart.checks", "stewart.kernels",
                  "stewart.plants.mjcf", "stewart.plants.mujoco_model",
-                 "stewart.plants.divergence"):
+                 "stewart.plants.divergence", "stewart.teleop", "stewart.commands.teleop",
+                 "stewart.teleop_report", "stewart.sensors.sources",
+                 "stewart.sensors.live"):
         assert name in MODULES, name
     assert not any(m.endswith("__main__") for m in MODULES)
 

@@ -15,12 +15,25 @@ The chain, one way (docs/architecture.md):
      paced to the wall clock   (robust adaptive) (watchdog,   (validated, C¹)
                                                   limits, stop)
 
-* **Sources** (``port``): ``"emulated"`` (the pure-Python firmware model on a
-  pty, the default), ``"hil"`` (the real firmware ELF on simavr, paced to the
-  wall clock), a device path (``/dev/ttyACM0``) or a pyserial URL.  Serial
-  faults (``sensor-dropout``, ``stuck-counter``, ``corrupt-frames``) are
-  injected into the byte stream the link reads, so the real link and the real
-  watchdog see them.
+Where the parts live:
+
+* :mod:`stewart.sensors.sources` — the sources (``port``): ``"emulated"`` (the
+  pure-Python firmware model on a pty, the default), ``"hil"`` (the real
+  firmware ELF on simavr, paced to the wall clock), a device path
+  (``/dev/ttyACM0``) or a pyserial URL.  Serial faults (``sensor-dropout``,
+  ``stuck-counter``, ``corrupt-frames``) are injected into the byte stream the
+  link reads, so the real link and the real watchdog see them.
+* :mod:`stewart.sensors.live` — the live reference
+  (:class:`~stewart.sensors.live.TeleopReference`, also importable from here),
+  the session clock and the link reader.
+* this module — the session (:class:`TeleopSession`, set up complete by
+  :func:`run_teleop`), the operator's commands, the status tap, the warm-up
+  and the result (:meth:`TeleopResult.save` writes the files);
+  :mod:`stewart.teleop_report` builds the reports.
+* :mod:`stewart.commands.teleop` — the console: status line, event lines,
+  operator commands from stdin, Ctrl-C; it follows and steers a session only
+  through :class:`TeleopHooks`.
+
 * **Clock.** The loop runs on simulated time ``t`` [s] from 0, paced to the
   wall clock by :func:`stewart.loop.run_closed_loop` (``realtime=True``).  The
   link stamps samples on ``time.monotonic``; the *anchor* ``A`` is the
@@ -46,7 +59,8 @@ The chain, one way (docs/architecture.md):
   controller: a silent or stale stream → HOLD within 3 periods → SAFE_STOP
   after ``hold_timeout`` (0.5 s); following error, forces, gains, non-finite
   values → SAFE_STOP/FAULT.  The controller is guarded (it acts only while
-  RUNNING).  Every event is printed as it happens and saved.
+  RUNNING).  Every event goes to the hooks' ``on_event`` as it happens and
+  is saved.
 * **Output** (``out_dir``): ``figure7.png`` (:mod:`stewart.plots.figure7`),
   ``timeseries.csv``, ``summary.json`` (the loop's summary plus a
   ``"teleop"`` section: real-time factor, tick jitter, sensor statistics,
@@ -60,20 +74,18 @@ millimetres and newtons, labelled.
 
 from __future__ import annotations
 
-import collections
 import contextlib
-import csv
 import gc
 import json
 import math
-import signal
+import queue
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from types import FrameType
 from typing import TYPE_CHECKING, Any, Literal, TextIO
 
 import numpy as np
@@ -83,50 +95,49 @@ from ._types import Array
 from .control.adaptive import RobustAdaptivePIDParams
 from .control.base import Controller, ControllerParams
 from .design import PlatformDesign, paper_design
-from .errors import InputError, LinkError, SafetyError, SensorError
-from .faults import FaultSpec, apply_injections, parse_fault
+from .errors import InputError, LinkError, SafetyError
+from .faults import FaultSpec, Injected, apply_injections, fault_kind, parse_fault
 from .plants.base import Plant
-from .safety import Reason, SafetyEvent, SafetyLimits, SafetyState, Supervisor, events_to_json
+from .safety import SafetyEvent, SafetyLimits, SafetyState, Supervisor, events_to_json
 from .sensors.calibration import Calibration, nominal_calibration
-from .sensors.emulator import TiltFunction, cone_tilt, paper_tilt, still_tilt
-from .sensors.link import (
-    LinkConfig,
-    LinkEvent,
-    LinkStatus,
-    PollResult,
-    Sample,
-    SensorLink,
-    open_serial,
+from .sensors.emulator import cone_tilt
+from .sensors.link import LinkConfig, LinkEvent, LinkStatus, SensorLink
+from .sensors.live import LinkReader, Reader, SampleRow, SessionClock, TeleopReference
+from .sensors.reference import ReferenceConfig, SensorReference
+from .sensors.sources import (
+    MOTION_FORMULAS,
+    MOTIONS,
+    SensorSource,
+    SensorTruth,
+    open_source,
+    serial_opener,
 )
-from .sensors.reference import PushResult, ReferenceConfig, SensorReference
 from .sensors.tilt import PoseMapConfig, TiltConfig, TiltToPose
+from .teleop_report import teleop_report, write_sensor_csv
 from .trajectory import ReferenceSample
 
 if TYPE_CHECKING:
-    from .loop import SimulationResult, TickSnapshot
+    from .loop import LoopConfig, SimulationResult, TickSnapshot
     from .sensors.link import SerialPort
 
 __all__ = [
     "MOTIONS",
+    "MOTION_FORMULAS",
     "TeleopConfig",
+    "TeleopHooks",
+    "TeleopSession",
+    "SessionPlan",
+    "SessionOutcome",
+    "LinkLog",
     "TeleopResult",
     "TeleopReference",
+    "StatusObserver",
+    "StatusSnapshot",
+    "Operator",
     "run_teleop",
     "cone_tilt",
     "OPERATOR_HELP",
 ]
-
-
-#: Motions of a simulated sensor (``--motion``): tilt(t [s]) -> (roll, pitch) [rad].
-MOTIONS: dict[str, TiltFunction] = {"paper": paper_tilt, "cone": cone_tilt,
-                                    "still": still_tilt}
-
-#: What each motion is, for the summary and the docs.
-MOTION_FORMULAS = {"paper": "roll = pi/6 sin(2 t), pitch = 0 (the paper's eq. 33)",
-                   "cone": "roll = 15 deg sin(2 t), pitch = 15 deg cos(2 t)",
-                   "still": "roll = 0, pitch = 0"}
-
-Reader = Literal["thread", "poll"]
 
 
 # ====================================================================== configuration
@@ -253,289 +264,136 @@ class TeleopConfig:
         return self.seconds if self.seconds is not None else self.max_seconds
 
 
-# ====================================================================== sources
+# ====================================================================== hooks
 
 
-class _Source:
-    """An open sensor source: the device to open and, if simulated, its truth."""
-
-    kind: str = "serial"
-    device: str = ""
-    motion: str | None = None
-
-    def truth_offset(self) -> float | None:
-        """Monotonic time [s] at which the simulated sensor's motion time is 0."""
-        return None
-
-    def refine(self) -> None:
-        """Improve the truth clock estimate (called now and then from a thread)."""
-
-    def close(self) -> None:
-        """Stop the emulator / harness."""
+def _discard(text: str) -> None:
+    """The default ``on_event``: a session without a front end prints nothing."""
 
 
-class _SerialSource(_Source):
-    def __init__(self, port: str) -> None:
-        self.kind = "serial"
-        self.device = port
+@dataclass(frozen=True, kw_only=True)
+class TeleopHooks:
+    """How a front end (the CLI's console, a test, a GUI) follows and steers a
+    session; the library itself writes to no terminal (docs/architecture.md).
 
-
-class _EmulatedSource(_Source):
-    def __init__(self, motion: str) -> None:
-        from .sensors.emulator import EMULATED_PART, EmulatorConfig, SensorEmulator
-
-        self.kind = "emulated"
-        self.motion = motion
-        # a child process, like the HIL's simavr: an emulator thread here would
-        # compete with the control loop for the interpreter lock
-        self._emu = SensorEmulator(EmulatorConfig(model=EMULATED_PART, tilt=MOTIONS[motion]),
-                                   isolation="process")
-        self._emu.start()
-        self._t0 = self._emu.start_time_monotonic
-        self.device = self._emu.port
-
-    def truth_offset(self) -> float | None:
-        return self._t0
-
-    def close(self) -> None:
-        self._emu.stop()
-
-
-class _HilSource(_Source):
-    def __init__(self, motion: str) -> None:
-        from .sensors.device import DeviceProcess
-        from .sensors.emulator import EMULATED_PART
-        from .sensors.hil import HilConfig
-
-        self.kind = "hil"
-        self.motion = motion
-        # The harness's feeder (ADC voltages every 10 ms of emulated time) runs
-        # in a child process with it: not a thread beside the control loop.
-        self._h = DeviceProcess("hil", HilConfig(model=EMULATED_PART, tilt=MOTIONS[motion],
-                                                 realtime=True, trace_uart=False))
-        self._h.start()
-        self.device = self._h.get("pty_path")
-        self._offset = math.inf
-        self._lock = threading.Lock()
-        self.refine()
-
-    def truth_offset(self) -> float | None:
-        with self._lock:
-            return None if not math.isfinite(self._offset) else self._offset
-
-    def refine(self) -> None:
-        # The harness reports the emulated time it reached (an "AT" line, read by
-        # its feeder thread); reading it later can only make monotonic − emulated
-        # larger than the true offset, so the minimum converges to it.
-        try:
-            t_emu = float(self._h.get("emulated_time_s"))
-        except SensorError:  # stopped (the session is ending): the estimate stands
-            return
-        now = time.monotonic()
-        if t_emu > 0.0:
-            with self._lock:
-                self._offset = min(self._offset, now - t_emu)
-
-    def close(self) -> None:
-        self._h.stop()
-
-
-def _open_source(port: str, motion: str) -> _Source:
-    if port == "emulated":
-        return _EmulatedSource(motion)
-    if port == "hil":
-        return _HilSource(motion)
-    return _SerialSource(port)
-
-
-def _base_opener(config: LinkConfig) -> SerialPort:
-    return open_serial(config.port, baudrate=config.baudrate, timeout_s=0.01)
-
-
-# ====================================================================== the live reference
-
-
-def _smoothstep(u: float) -> float:
-    """3u² − 2u³ on [0, 1] (C¹), 0 below, 1 above."""
-    if u <= 0.0:
-        return 0.0
-    if u >= 1.0:
-        return 1.0
-    return u * u * (3.0 - 2.0 * u)
-
-
-@dataclass(frozen=True, slots=True)
-class _SampleRow:
-    """One sensor sample as it went through the chain (for sensor.csv)."""
-
-    t_s: float            # knot time, loop clock [s]
-    t_arrival_s: float    # arrival, loop clock [s]
-    t_ingest_s: float     # loop time of the tick that ingested it [s]
-    seq: int
-    counts: tuple[float, float, float]
-    accel_g: tuple[float, float, float]
-    roll_rad: float       # unfiltered tilt, eqs. 31-32 (NaN if gated out)
-    pitch_rad: float
-    knot_roll_rad: float  # the knot stored in the reference (NaN if gated out)
-    knot_pitch_rad: float
-    action: str           # PushResult.action, or "gated"
-
-
-class TeleopReference:
-    """The live reference of a session: link samples in, a C¹ reference out.
-
-    ``fetch()`` returns the samples that arrived since the last call (a drained
-    deque filled by the reader thread, or a non-blocking link poll).  Each
-    :meth:`sample` (once per control tick, loop time ``t`` [s]) ingests them —
-    calibration, :class:`~stewart.sensors.tilt.TiltToPose`, the engage blend,
-    :class:`~stewart.sensors.reference.SensorReference` (validation, rate
-    limit, interpolation) — and samples the reference at ``t``.  Its
-    ``last_info`` feeds the supervisor's stream watchdog.
-
-    The first call (from the supervisor's ``start``, before the loop's clock
-    runs) only returns the initial pose; the second fixes the anchor (see the
-    module doc).  Samples stamped before the anchor are discarded.
-
-    :meth:`request_reengage` (any thread) makes the next tick start a fresh
-    :class:`SensorReference` (from ``make_reference``) at rest at a given pose
-    and blend from there to the sensor again: after a SAFE_STOP the re-armed
-    supervisor then gets a reference continuous with the pose it holds.
+    Attributes
+    ----------
+    on_event: every line worth showing as it happens — the injected faults,
+        link and supervisor events, the operator's replies.  Called from any
+        thread (the control thread too): hand off, never block.
+    commands: operator commands (``"e"``, ``"a"``, ``"q"``, see
+        :data:`OPERATOR_HELP`) put by any thread; served by the session's
+        operator thread while it runs.
+    running: entered (``with running(session):``) around arming and the
+        real-time loop, with the session set up: a front end reads its status
+        (:attr:`TeleopSession.status`, :attr:`TeleopSession.link_status`) and
+        may stop it (:meth:`TeleopSession.request_stop`, e.g. on Ctrl-C).
     """
 
-    def __init__(self, *, calibration: Calibration, tilt_to_pose: TiltToPose,
-                 home_pose: Array, engage_time_s: float, n_ticks: int,
-                 fetch: Callable[[], Sequence[Sample]] | None = None) -> None:
-        self.calibration = calibration
-        self.tilt_to_pose = tilt_to_pose
-        self.home: Array = np.array(home_pose, dtype=np.float64)
-        self.engage_time_s = float(engage_time_s)
-        self.fetch: Callable[[], Sequence[Sample]] = fetch or (lambda: ())
-        self.reference: SensorReference | None = None
-        self.anchor: float | None = None
-        self.stop_requested = False
-        self._calls = 0
-        self._engage_t0: float | None = None
-        self.lateness = np.zeros(n_ticks + 2)
-        self.ticks = 0
-        self.rows: list[_SampleRow] = []
-        self.samples_in = 0
-        self.discarded_before_start = 0
-        self.gated = 0
-        self.counts = {"accepted": 0, "rate-limited": 0, "clamped": 0, "held": 0}
-        self.make_reference: Callable[[Array], SensorReference] | None = None
-        self._reengage: Array | None = None
-        self.reengagements: list[float] = []
-        self.hold_knots_before = 0  # hold knots of the references replaced so far
+    on_event: Callable[[str], None] = _discard
+    commands: queue.SimpleQueue[str] | None = None
+    running: Callable[[TeleopSession], AbstractContextManager[None]] | None = None
 
-    def attach(self, reference: SensorReference) -> None:
-        """Use ``reference`` (made once the supervisor exists: it validates)."""
-        self.reference = reference
 
-    def request_reengage(self, pose: Array) -> None:
-        """From the next tick on: a new reference at rest at ``pose`` [m, rad] (6,),
-        blending to the sensor over ``engage_time_s`` (needs ``make_reference``)."""
-        if self.make_reference is None:
-            raise InputError("request_reengage needs make_reference (a SensorReference "
-                             "factory)")
-        self._reengage = np.array(pose, dtype=np.float64)
+# ====================================================================== operator
 
-    @property
-    def last_info(self) -> Any:
-        """The reference's freshness (``ReferenceInfo``), for the watchdog."""
-        return None if self.reference is None else self.reference.last_info
 
-    @property
-    def hold_knots_current(self) -> int:
-        """Hold knots the current reference appended (a sample came too late)."""
-        info = self.last_info
-        return 0 if info is None else int(info.hold_knots)
+OPERATOR_HELP = ("operator commands (type a letter, then Enter): e = e-stop, a = arm (releases "
+                 "the e-stop; the platform re-engages from the pose it holds), q = quit")
 
-    @property
-    def hold_knots(self) -> int:
-        """Hold knots appended over the session (late samples, and silences)."""
-        return self.hold_knots_before + self.hold_knots_current
 
-    def session_time(self) -> float:
-        """Loop time now [s] (−1 before the loop's first tick)."""
-        a = self.anchor
-        return -1.0 if a is None else time.monotonic() - a
+class Operator:
+    """The operator's commands during a session (a queue, or a script at loop times).
 
-    def _ingest(self, ref: SensorReference, a: float, samples: Sequence[Sample],
-                t: float) -> None:
-        """Push ``samples`` into ``ref``; ``a`` is the anchor [s], ``t`` the tick [s]."""
-        for s in samples:
-            t_knot = float(s.t_s) - a
-            if t_knot < -0.01:
-                self.discarded_before_start += 1
+    ``e``: software e-stop (SAFE_STOP, latched).  ``a``: release the e-stop and
+    re-arm — allowed only at rest in SAFE_STOP/FAULT (or DISARMED); the
+    reference restarts at the held pose and blends to the sensor, so motion
+    resumes only through a fresh reference continuous with the held pose.
+    ``q``: end the session at the next tick.  :meth:`start` serves ``commands``
+    and ``script`` (``[(t [s], "e"), ...]``, run within ≈ 50 ms of ``t``) in a
+    daemon thread; replies go to ``say``.
+    """
+
+    def __init__(self, sup: Supervisor, tele: TeleopReference, tap: StatusObserver,
+                 say: Callable[[str], None], *, commands: queue.SimpleQueue[str] | None = None,
+                 script: Sequence[tuple[float, str]] = ()) -> None:
+        self.sup = sup
+        self.tele = tele
+        self.tap = tap
+        self.say = say
+        self.log: list[tuple[float, str]] = []
+        self._commands = commands
+        self._script = sorted((float(t), str(c)) for t, c in script)
+        self._done = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def command(self, text: str) -> None:
+        c = text.strip().lower()[:1]
+        self.log.append((self.tele.session_time(), c))
+        if c == "e":
+            self.sup.estop("operator e-stop")
+        elif c == "a":
+            self._arm()
+        elif c == "q":
+            self.tele.stop_requested = True
+        else:
+            self.say(OPERATOR_HELP)
+
+    def _arm(self) -> None:
+        state = self.sup.state
+        if state in (SafetyState.RUNNING, SafetyState.ARMED, SafetyState.HOLD):
+            self.say(f"stewart teleop: already {state.value}; nothing to arm")
+            return
+        if self.sup.moving:
+            self.say("stewart teleop: cannot arm while the platform decelerates; wait "
+                     "until it is at rest")
+            return
+        if self.sup.estopped:
+            self.sup.release_estop()
+        self.tele.request_reengage(np.array(self.tap.pose_out, dtype=np.float64))
+        try:
+            self.sup.arm()
+        except SafetyError as exc:
+            self.say(f"stewart teleop: cannot arm: {exc}")
+
+    def start(self) -> None:
+        """Serve the commands and the script (no thread if there are neither)."""
+        if self._commands is None and not self._script:
+            return
+        self._thread = threading.Thread(target=self._serve, name="stewart-teleop-operator",
+                                        daemon=True)
+        self._thread.start()
+
+    def _serve(self) -> None:
+        script = list(self._script)
+        while not self._done.is_set():
+            now = self.tele.session_time()
+            while script and now >= script[0][0]:
+                self.command(script.pop(0)[1])
+            if self._commands is None:
+                if not script:
+                    return
+                self._done.wait(0.05)
                 continue
-            self.samples_in += 1
-            accel = self.calibration.accel_from_counts(s.counts)
-            desired = self.tilt_to_pose.update(t_knot, accel)
-            counts = (float(s.counts[0]), float(s.counts[1]), float(s.counts[2]))
-            acc = (float(accel[0]), float(accel[1]), float(accel[2]))
-            if desired is None:
-                self.gated += 1
-                self.rows.append(_SampleRow(t_knot, float(s.t_arrival_s) - a, t, int(s.seq),
-                                            counts, acc, math.nan, math.nan, math.nan,
-                                            math.nan, "gated"))
-                continue
-            if self._engage_t0 is None:
-                self._engage_t0 = t_knot
-            w = _smoothstep((t_knot - self._engage_t0) / self.engage_time_s)
-            pose = self.home + w * (desired.pose - self.home)
-            res: PushResult = ref.push(t_knot, pose)
-            self.counts[res.action] += 1
-            self.rows.append(_SampleRow(t_knot, float(s.t_arrival_s) - a, t, int(s.seq), counts,
-                                        acc, desired.tilt.roll_rad, desired.tilt.pitch_rad,
-                                        float(res.pose[3]), float(res.pose[4]), res.action))
-
-    def sample(self, t: Any) -> ReferenceSample:
-        """The reference at loop time ``t`` [s] (scalar)."""
-        ref = self.reference
-        if ref is None:
-            raise InputError("TeleopReference.sample before attach(); give it the "
-                             "SensorReference first")
-        tt = float(t)
-        self._calls += 1
-        if self._calls == 1:
-            # supervisor.start(): the loop's clock is not running yet
-            return ref.sample(tt)
-        now = time.monotonic()
-        if self.anchor is None:
-            self.anchor = now - tt
-        if self.stop_requested:
-            # Ctrl-C: end the run at a tick boundary (run_closed_loop catches it)
-            raise KeyboardInterrupt
-        # measured for the report; the supervisor checks it (SafetyLimits.max_lateness)
-        if self.ticks < self.lateness.size:
-            self.lateness[self.ticks] = now - self.anchor - tt
-        self.ticks += 1
-        pose = self._reengage
-        if pose is not None and self.make_reference is not None:
-            # swapped here, on the control thread, between two samples
-            self._reengage = None
             try:
-                new = self.make_reference(pose)
-            except InputError:
-                new = None  # the pose fails the validator: keep holding, nothing moves
-            if new is not None:
-                self.hold_knots_before += self.hold_knots_current
-                ref = self.reference = new
-                self.home = np.asarray(pose, dtype=np.float64)
-                self._engage_t0 = None
-                self.reengagements.append(tt)
-        samples = self.fetch()
-        if samples:
-            self._ingest(ref, self.anchor, samples, tt)
-        return ref.sample(tt)
+                text = self._commands.get(timeout=0.05 if script else 0.1)
+            except queue.Empty:
+                continue
+            self.command(text)
+
+    def stop(self) -> None:
+        self._done.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
 
 
-# ====================================================================== supervisor tap
+# ====================================================================== status tap
 
 
 @dataclass(frozen=True, slots=True)
-class _Snapshot:
-    """What the status line shows (published by the control thread)."""
+class StatusSnapshot:
+    """What a status line shows (published by the control thread)."""
 
     t_s: float
     state: str
@@ -549,7 +407,7 @@ class _Snapshot:
 @kernel
 def _max_abs_difference(a: Array, b: Array) -> float:
     """max |a − b| over two (6,) arrays (NaN if any is NaN): a few µs less per
-    tick than the numpy expression, which the status line pays twice a tick."""
+    tick than the numpy expression, which the status tap pays twice a tick."""
     m = 0.0
     for i in range(a.shape[0]):
         d = abs(a[i] - b[i])
@@ -558,10 +416,11 @@ def _max_abs_difference(a: Array, b: Array) -> float:
     return m
 
 
-class _StatusObserver:
-    """The status line's loop observer (:class:`stewart.loop.Observer`): keeps the
-    largest leg error and force since the last line and publishes a
-    :class:`_Snapshot` every ``every`` ticks (a few µs a tick)."""
+class StatusObserver:
+    """The session's loop observer (:class:`stewart.loop.Observer`): keeps the
+    largest leg error and force since the last snapshot, the last desired pose
+    (where a re-arm re-engages from) and publishes a :class:`StatusSnapshot`
+    every ``every`` ticks (a few µs a tick)."""
 
     def __init__(self, reference: TeleopReference | _WarmUpTicks, *, every: int = 50) -> None:
         self.ref = reference
@@ -572,7 +431,7 @@ class _StatusObserver:
         self._zeros = np.zeros(6)
         #: the last desired pose the controller was given [m, rad] (6,)
         self.pose_out: Array = np.asarray(reference.home, dtype=np.float64)
-        self.snapshot: _Snapshot | None = None
+        self.snapshot: StatusSnapshot | None = None
 
     def on_tick(self, snap: TickSnapshot) -> None:
         e = _max_abs_difference(snap.leg_lengths, snap.leg_lengths_desired)
@@ -586,327 +445,15 @@ class _StatusObserver:
         if self._k >= self.every:
             n = self.ref.ticks
             late = float(self.ref.lateness[n - 1]) if 0 < n <= self.ref.lateness.size else 0.0
-            self.snapshot = _Snapshot(t_s=snap.t_s, state=snap.state,
-                                      desired=(float(snap.pose_desired[3]),
-                                               float(snap.pose_desired[4])),
-                                      actual=(float(snap.pose[3]), float(snap.pose[4])),
-                                      max_error_m=self._err, max_force_n=self._force,
-                                      lateness_s=late)
+            self.snapshot = StatusSnapshot(t_s=snap.t_s, state=snap.state,
+                                           desired=(float(snap.pose_desired[3]),
+                                                    float(snap.pose_desired[4])),
+                                           actual=(float(snap.pose[3]), float(snap.pose[4])),
+                                           max_error_m=self._err, max_force_n=self._force,
+                                           lateness_s=late)
             self._k = 0
             self._err = 0.0
             self._force = 0.0
-
-
-# ====================================================================== link reader
-
-
-class _LinkReader:
-    """Reads the link: in its own thread (``thread``) or per tick (``poll``).
-
-    ``thread``: the reader thread only does the I/O (:meth:`SensorLink.read_chunk`,
-    blocking on the port with one fixed timeout) and queues the raw chunks;
-    the control thread decodes them in :meth:`fetch` (:meth:`SensorLink.ingest`,
-    ~14 bytes per sample).  The reader then holds the interpreter lock only for
-    a read: the control loop releases it in every ``mj_step`` and would
-    otherwise wait for a whole decode to get it back — on the slower machines
-    of our kind that cost ticks of 2–5 ms (docs/performance.md).  ``poll``
-    polls the link without waiting (``poll(timeout_s=0)``) once per tick.
-    Link events and a periodic :class:`LinkStatus` go to the printer.
-    """
-
-    def __init__(self, link: SensorLink, mode: Reader,
-                 on_event: Callable[[LinkEvent], None]) -> None:
-        self.link = link
-        self.mode = mode
-        self.on_event = on_event
-        self._chunks: collections.deque[tuple[float, bytes]] = collections.deque()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self.status: LinkStatus = link.status
-        self._status_at = 0.0
-        self.error: BaseException | None = None
-        self.polls = 0
-
-    def _publish(self, res: PollResult) -> list[Sample]:
-        self.polls += 1
-        for ev in res.events:
-            self.on_event(ev)
-        now = time.monotonic()
-        if now - self._status_at > 0.1:
-            self.status = self.link.status
-            self._status_at = now
-        return res.samples
-
-    def _run(self) -> None:
-        # Block on the port for up to one frame period (2–20 ms), with one fixed
-        # timeout (pyserial reconfigures the port on each change): the thread
-        # wakes when bytes arrive, not to poll.
-        timeout = min(max(self.link.period_s, 0.002), 0.02)
-        try:
-            while not self._stop.is_set():
-                chunk = self.link.read_chunk(timeout)
-                if chunk[1]:
-                    self._chunks.append(chunk)
-        except BaseException as exc:  # noqa: BLE001 - reported; the watchdog sees the silence
-            self.error = exc
-            self.on_event(LinkEvent(t_s=time.monotonic(), kind="reader-failed",
-                                    message=f"the link reader stopped: {type(exc).__name__}: "
-                                            f"{exc}; the stream is silent"))
-
-    def start(self) -> None:
-        if self.mode == "thread":
-            self._thread = threading.Thread(target=self._run, name="stewart-teleop-link",
-                                            daemon=True)
-            self._thread.start()
-
-    def fetch(self) -> list[Sample]:
-        """Samples since the last call (never blocks on the port)."""
-        if self.error is not None and self.mode == "poll":
-            return []
-        try:
-            if self.mode == "poll":
-                return self._publish(self.link.poll(0.0))
-            chunks = self._chunks
-            got: list[tuple[float, bytes]] = []
-            while chunks:
-                got.append(chunks.popleft())
-            return self._publish(self.link.ingest(got))
-        except (LinkError, InputError) as exc:
-            self.error = exc
-            self.on_event(LinkEvent(t_s=time.monotonic(), kind="reader-failed",
-                                    message=f"the link failed: {exc}; the stream is silent"))
-            return []
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
-
-
-# ====================================================================== status line
-
-
-def _deg(x: float) -> str:
-    return f"{math.degrees(x):+6.1f}"
-
-
-class _Printer:
-    """Prints events as they happen and the status line (stderr).
-
-    On a terminal the status line is redrawn in place every
-    ``interval_s``; otherwise a plain line is printed every second.  Events
-    (supervisor and link) are printed on their own lines as they arrive.
-    """
-
-    def __init__(self, stream: TextIO, *, interval_s: float, enabled: bool,
-                 status: Callable[[], str | None], tick: Callable[[], None]) -> None:
-        self.stream = stream
-        self.tty = bool(getattr(stream, "isatty", lambda: False)())
-        self.interval_s = interval_s if self.tty else 1.0
-        self.enabled = enabled
-        self._status = status
-        self._tick = tick
-        self._events: collections.deque[str] = collections.deque()
-        self._wake = threading.Event()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._drawn = False
-        self.lines = 0
-
-    def event(self, text: str) -> None:
-        self._events.append(text)
-        self._wake.set()
-
-    def _write(self, text: str) -> None:
-        try:
-            self.stream.write(text)
-            self.stream.flush()
-        except (OSError, ValueError):
-            pass
-
-    def _flush_events(self) -> None:
-        while self._events:
-            text = self._events.popleft()
-            if self.enabled:
-                prefix = "\r\x1b[K" if self.tty and self._drawn else ""
-                self._write(prefix + text + "\n")
-                self._drawn = False
-                self.lines += 1
-
-    def _draw(self) -> None:
-        line = self._status()
-        if line is None or not self.enabled:
-            return
-        if self.tty:
-            self._write("\r\x1b[K" + line)
-            self._drawn = True
-        else:
-            self._write(line + "\n")
-        self.lines += 1
-
-    def _run(self) -> None:
-        next_draw = time.monotonic() + self.interval_s
-        while not self._stop.is_set():
-            self._wake.wait(timeout=max(0.0, min(0.05, next_draw - time.monotonic())))
-            self._wake.clear()
-            self._tick()
-            self._flush_events()
-            if time.monotonic() >= next_draw:
-                self._draw()
-                next_draw += self.interval_s
-                if next_draw < time.monotonic():
-                    next_draw = time.monotonic() + self.interval_s
-        self._flush_events()
-        if self.tty and self._drawn and self.enabled:
-            self._write("\n")
-
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="stewart-teleop-status",
-                                        daemon=True)
-        self._thread.start()
-
-    def stop(self) -> None:
-        self._stop.set()
-        self._wake.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        else:
-            self._flush_events()
-
-
-def _status_line(snap: _Snapshot | None, link: LinkStatus, rate_hz: float) -> str | None:
-    if snap is None:
-        return None
-    seq = link.sequence
-    return (f"t {snap.t_s:7.2f} s | link {link.state.value} {rate_hz:5.1f} Hz lost {seq.lost} "
-            f"bad {link.decoder.rejected} | roll {_deg(snap.desired[0])}/{_deg(snap.actual[0])}"
-            f" pitch {_deg(snap.desired[1])}/{_deg(snap.actual[1])} deg (desired/actual) | "
-            f"max|e| {snap.max_error_m * 1e3:5.2f} mm | max|F| {snap.max_force_n:5.1f} N | "
-            f"{snap.state} | late {snap.lateness_s * 1e3:4.1f} ms")
-
-
-# ====================================================================== operator
-
-
-OPERATOR_HELP = ("operator commands (type a letter, then Enter): e = e-stop, a = arm (releases "
-                 "the e-stop; the platform re-engages from the pose it holds), q = quit")
-
-
-class _Operator:
-    """The operator's commands during a session (stdin lines or a script).
-
-    ``e``: software e-stop (SAFE_STOP, latched).  ``a``: release the e-stop and
-    re-arm — allowed only at rest in SAFE_STOP/FAULT (or DISARMED); the
-    reference restarts at the held pose and blends to the sensor, so motion
-    resumes only through a fresh reference continuous with the held pose.
-    ``q``: end the session at the next tick.
-    """
-
-    def __init__(self, sup: Supervisor, tele: TeleopReference, tap: _StatusObserver,
-                 say: Callable[[str], None]) -> None:
-        self.sup = sup
-        self.tele = tele
-        self.tap = tap
-        self.say = say
-        self.log: list[tuple[float, str]] = []
-
-    def command(self, text: str) -> None:
-        c = text.strip().lower()[:1]
-        self.log.append((self.tele.session_time(), c))
-        if c == "e":
-            self.sup.estop("operator e-stop")
-        elif c == "a":
-            state = self.sup.state
-            if state in (SafetyState.RUNNING, SafetyState.ARMED, SafetyState.HOLD):
-                self.say(f"stewart teleop: already {state.value}; nothing to arm")
-                return
-            if self.sup.moving:
-                self.say("stewart teleop: cannot arm while the platform decelerates; wait "
-                         "until it is at rest")
-                return
-            if self.sup.estopped:
-                self.sup.release_estop()
-            self.tele.request_reengage(np.array(self.tap.pose_out, dtype=np.float64))
-            try:
-                self.sup.arm()
-            except SafetyError as exc:
-                self.say(f"stewart teleop: cannot arm: {exc}")
-        elif c == "q":
-            self.tele.stop_requested = True
-        else:
-            self.say(OPERATOR_HELP)
-
-
-def _stdin_commands(op: _Operator) -> None:
-    """Feed stdin lines to the operator (a daemon thread; ends with stdin)."""
-    try:
-        for line in sys.stdin:
-            op.command(line)
-    except (OSError, ValueError):
-        pass
-
-
-# ====================================================================== result
-
-
-@dataclass(frozen=True, kw_only=True, eq=False)
-class TeleopResult:
-    """What a session produced.
-
-    Attributes
-    ----------
-    result: the loop's :class:`~stewart.loop.SimulationResult` (None if the
-        session was refused or interrupted before the loop started).
-    final_state: the supervisor's state at the end.
-    events: the supervisor's events.
-    link_events: what the link reported (opened, trusted, silent, ...).
-    report: the ``"teleop"`` section of summary.json (real time, sensor,
-        supervisor, tracking).
-    paths: files written (name -> path).
-    refused: why the supervisor refused to start, or None.
-    """
-
-    result: SimulationResult | None
-    final_state: SafetyState
-    events: list[SafetyEvent]
-    link_events: list[LinkEvent]
-    report: dict[str, Any]
-    paths: dict[str, Path]
-    refused: str | None = None
-
-    @property
-    def stopped(self) -> bool:
-        """True if the supervisor ended in SAFE_STOP or FAULT (or refused)."""
-        return self.refused is not None or self.final_state in (SafetyState.SAFE_STOP,
-                                                                 SafetyState.FAULT)
-
-
-def _stats_ms(x: Array) -> dict[str, float | None]:
-    if x.size == 0:
-        return {"median": None, "p99": None, "max": None, "min": None, "std": None}
-    return {"median": float(np.median(x)) * 1e3, "p99": float(np.percentile(x, 99)) * 1e3,
-            "max": float(np.max(x)) * 1e3, "min": float(np.min(x)) * 1e3,
-            "std": float(np.std(x)) * 1e3}
-
-
-def _estimate_lag(t: Array, actual: Array, t_ref: Array, ref: Array,
-                  max_lag_s: float = 0.2) -> tuple[float, float]:
-    """Delay [s] ≥ 0 and RMS residual [rad] of ``actual(t) ≈ ref(t − lag)``
-    (grid search at 1 ms, refined by a parabola)."""
-    lags = np.arange(0.0, max_lag_s + 1e-9, 1e-3)
-    rms = np.array([np.sqrt(np.mean((actual - np.interp(t - lag, t_ref, ref)) ** 2))
-                    for lag in lags])
-    k = int(np.argmin(rms))
-    lag = float(lags[k])
-    if 0 < k < len(lags) - 1:
-        a, b, c = rms[k - 1], rms[k], rms[k + 1]
-        den = a - 2 * b + c
-        if den > 0:
-            lag += 0.5 * (a - c) / den * 1e-3
-    res = float(np.sqrt(np.mean((actual - np.interp(t - lag, t_ref, ref)) ** 2)))
-    return lag, res
 
 
 # ====================================================================== warm-up
@@ -968,7 +515,7 @@ def _warm_up(design: PlatformDesign, controller_params: ControllerParams, plant:
                      rate_hz=rate_hz)
     # cast: loop.Supervisor declares ``events`` as a settable Sequence, which a
     # list[SafetyEvent] attribute does not satisfy under mypy (invariance)
-    status = _StatusObserver(_WarmUpTicks(np.asarray(design.home_pose)))
+    status = StatusObserver(_WarmUpTicks(np.asarray(design.home_pose)))
     run_closed_loop(cfg, progress=False, supervisor=sup, live_reference=still, plant=plant,
                     controller=controller, observers=[status])
     return sup
@@ -977,42 +524,285 @@ def _warm_up(design: PlatformDesign, controller_params: ControllerParams, plant:
 # ====================================================================== the session
 
 
-@contextlib.contextmanager
-def _sigint_stops(ref: TeleopReference, printer: _Printer) -> Iterator[None]:
-    """First Ctrl-C: stop at the next tick boundary; a second one interrupts."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.getsignal(signal.SIGINT)
+@dataclass(frozen=True, kw_only=True, eq=False)
+class SessionPlan:
+    """A session before any device is opened: the loop, plant and controller
+    (with the faults that wrap them), the sensor chain's settings."""
 
-    def handler(signum: int, frame: FrameType | None) -> None:
-        if ref.stop_requested or ref.anchor is None:
-            raise KeyboardInterrupt
-        ref.stop_requested = True
-        printer.event("stewart teleop: stopping at the next tick (Ctrl-C again to abort)")
-
-    signal.signal(signal.SIGINT, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    config: TeleopConfig
+    loop: LoopConfig
+    plant: Plant              # to run (faults applied)
+    controller: Controller    # to run (faults applied)
+    opener: Callable[[LinkConfig], SerialPort]
+    reference_faults: tuple[FaultSpec, ...]  # wrap the live reference, once it exists
+    calibration: Calibration
+    calibrated: bool
+    tilt_to_pose: TiltToPose
 
 
-def _truth(motion: str | None, offset: float | None, anchor: float | None,
-           t_loop: Array) -> tuple[Array, Array] | None:
-    """True roll, pitch [rad] of a simulated sensor at loop times ``t_loop`` [s]."""
-    if motion is None or offset is None or anchor is None:
-        return None
-    fn = MOTIONS[motion]
-    tm = np.asarray(t_loop, dtype=np.float64) + (anchor - offset)
-    rp = np.array([fn(float(x)) for x in tm]).reshape(-1, 2)
-    return rp[:, 0], rp[:, 1]
+def _plan(config: TeleopConfig, clock: SessionClock,
+          on_event: Callable[[str], None]) -> SessionPlan:
+    """Plant, controller and faults first: the warm-up needs them, and a fault
+    that does not apply fails before any port is opened.  Then the warm-up."""
+    from .loop import LoopConfig, make_plant
+
+    design = config.design
+    duration = config.duration_s
+    log_every = config.log_every if config.log_every is not None else \
+        (1 if duration <= 300.0 else 10)
+    loop_cfg = LoopConfig(design=design, controller=config.controller, plant=config.plant,
+                          duration=duration, rate_hz=config.rate_hz, log_every=log_every)
+    calibrated = config.calibration is not None
+    tilt_cfg = config.tilt if config.tilt is not None else \
+        TiltConfig(magnitude_tolerance_g=0.15 if calibrated else 0.5)
+    mapping = PoseMapConfig(home_pose=tuple(float(v) for v in design.home_pose),
+                            roll_limit_rad=config.roll_limit_rad,
+                            pitch_limit_rad=config.pitch_limit_rad)
+    plant = make_plant(loop_cfg)
+    controller = config.controller.build(design, dt=loop_cfg.dt)
+    run_plant: Plant = plant
+    run_controller: Controller = controller
+    opener: Callable[[LinkConfig], SerialPort] = serial_opener
+    specs = tuple(s if isinstance(s, FaultSpec) else parse_fault(s) for s in config.injections)
+    for k, spec in enumerate(specs):  # the seeds apply_injections gives them
+        if fault_kind(spec.name) == "reference":
+            continue
+        step = apply_injections([spec], dt=loop_cfg.dt, plant=run_plant,
+                                controller=run_controller, opener=opener,
+                                clock=clock.session_time, seed=k)
+        run_plant = step.plant if step.plant is not None else run_plant
+        run_controller = step.controller if step.controller is not None else run_controller
+        opener = step.opener if step.opener is not None else opener
+    for line in Injected(specs=specs, plant=None, controller=None, reference=None,
+                         opener=None).describe():
+        on_event(f"stewart teleop: {line}")
+    _warm_up(design, config.controller, plant, controller, config.rate_hz)
+    return SessionPlan(config=config, loop=loop_cfg, plant=run_plant, controller=run_controller,
+                 opener=opener,
+                 reference_faults=tuple(s for s in specs if fault_kind(s.name) == "reference"),
+                 calibration=(config.calibration if config.calibration is not None
+                              else nominal_calibration()),
+                 calibrated=calibrated, tilt_to_pose=TiltToPose(tilt=tilt_cfg, mapping=mapping))
+
+
+class LinkLog:
+    """Keeps the link's events and passes each on as a line (loop time once known)."""
+
+    def __init__(self, clock: SessionClock, on_event: Callable[[str], None]) -> None:
+        self.clock = clock
+        self.on_event = on_event
+        self.events: list[LinkEvent] = []
+
+    def add(self, ev: LinkEvent) -> None:
+        self.events.append(ev)
+        a = self.clock.anchor
+        when = ev.t_s - a if a is not None else math.nan
+        text = f"[link t={when:.4f} s] {ev.kind}: {ev.message}" if math.isfinite(when) \
+            else f"[link] {ev.kind}: {ev.message}"
+        self.on_event(text)
+
+
+@dataclass(frozen=True)
+class _ReferenceFactory:
+    """A :class:`SensorReference` at rest at a pose, every knot validated by the
+    supervisor (the live reference's first and every re-engaged one)."""
+
+    input_rate_hz: float
+    latency_margin_s: float
+    validate: Callable[[Array], Any]
+
+    def __call__(self, pose: Array) -> SensorReference:
+        return SensorReference(ReferenceConfig(input_rate_hz=self.input_rate_hz,
+                                               latency_margin_s=self.latency_margin_s,
+                                               initial_pose=tuple(float(v) for v in pose)),
+                               validate=self.validate)
+
+
+@dataclass(frozen=True, slots=True)
+class SessionOutcome:
+    """How :meth:`TeleopSession.run` ended."""
+
+    result: SimulationResult | None
+    refused: str | None
+    cpu_start_s: float  # process CPU time when the loop started [s]
+
+
+class TeleopSession:
+    """One live session, set up: the source started, the link trusted and read by
+    its reader, the supervisor, the live reference it validates, the status tap
+    and the operator — everything given to the constructor, nothing wired
+    afterwards (:func:`run_teleop` builds them in dependency order).
+
+    :meth:`run` once, then :meth:`close` (or use it as a context manager) and
+    :meth:`result`.  A front end reads :attr:`status`, :attr:`link_status`
+    and :attr:`samples_received` from any thread.
+    """
+
+    def __init__(self, plan: SessionPlan, *, hooks: TeleopHooks, source: SensorSource,
+                 link: SensorLink, reader: LinkReader, link_log: LinkLog,
+                 stream_rate_hz: float, supervisor: Supervisor, reference: TeleopReference,
+                 live_reference: Any, status: StatusObserver, operator: Operator) -> None:
+        self.plan = plan
+        self.config = plan.config
+        self.hooks = hooks
+        self.source = source
+        self.link = link
+        self.reader = reader
+        self.link_log = link_log
+        self.stream_rate_hz = float(stream_rate_hz)
+        self.supervisor = supervisor
+        self.reference = reference
+        self.live_reference = live_reference  # the reference, or the faults wrapping it
+        self.tap = status
+        self.operator = operator
+
+    # ---- what a front end reads (any thread)
+
+    @property
+    def status(self) -> StatusSnapshot | None:
+        """The last snapshot of the control loop (None before the first)."""
+        return self.tap.snapshot
+
+    @property
+    def link_status(self) -> LinkStatus:
+        """The link's counters and state (refreshed every 0.1 s)."""
+        return self.reader.status
+
+    @property
+    def samples_received(self) -> int:
+        """Trusted samples the live reference took in so far (gated ones too)."""
+        return self.reference.samples_in + self.reference.gated
+
+    @property
+    def started(self) -> bool:
+        """True once the loop's clock runs (its first tick fixed the anchor)."""
+        return self.reference.anchor is not None
+
+    @property
+    def stop_requested(self) -> bool:
+        return self.reference.stop_requested
+
+    def request_stop(self) -> None:
+        """End the loop at the next tick boundary (any thread)."""
+        self.reference.stop_requested = True
+
+    # ---- running
+
+    def run(self) -> SessionOutcome:
+        """Arm the supervisor and run the real-time loop until ``seconds``, a stop
+        request (``q``, Ctrl-C) or divergence."""
+        from .loop import run_closed_loop
+
+        running = self.hooks.running
+        self.operator.start()
+        result: SimulationResult | None = None
+        refused: str | None = None
+        with running(self) if running is not None else contextlib.nullcontext():
+            self.supervisor.arm()
+            cpu0 = time.process_time()
+            try:
+                result = run_closed_loop(
+                    self.plan.loop, progress=False, supervisor=self.supervisor,
+                    live_reference=self.live_reference, realtime=True, plant=self.plan.plant,
+                    controller=self.plan.controller, observers=[self.tap])
+            except SafetyError as exc:
+                refused = str(exc)
+            except KeyboardInterrupt:
+                result = None
+        return SessionOutcome(result=result, refused=refused, cpu_start_s=cpu0)
+
+    def close(self) -> None:
+        """Stop the reader, close the link, stop the source and the operator."""
+        self.reader.stop()
+        self.link.close()
+        self.source.close()
+        self.operator.stop()
+
+    def __enter__(self) -> TeleopSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def result(self, outcome: SessionOutcome, *, wall_session_s: float) -> TeleopResult:
+        """What the session produced (after :meth:`close`)."""
+        cpu_s = time.process_time() - outcome.cpu_start_s
+        sup = self.supervisor
+        report = teleop_report(self, outcome.result, wall_session_s=wall_session_s,
+                               cpu_s=cpu_s)
+        return TeleopResult(result=outcome.result, final_state=sup.state,
+                            events=list(sup.events), link_events=list(self.link_log.events),
+                            report=report, paths={}, refused=outcome.refused,
+                            port=self.config.port, sensor_rows=tuple(self.reference.rows),
+                            truth=self.source.truth(self.reference.anchor))
+
+
+def _trusted_stream(link: SensorLink, config: TeleopConfig) -> float:
+    """Open the link, wait for a trusted sample, set or query the rate [Hz]."""
+    link.open()
+    link.read_samples(1, timeout_s=config.trust_timeout_s)
+    if config.sensor_rate_hz is not None:
+        link.set_rate(int(config.sensor_rate_hz))
+    else:
+        with contextlib.suppress(LinkError):
+            link.query(timeout_s=1.0)
+    return float(link.rate_hz)
+
+
+def _open_session(plan: SessionPlan, clock: SessionClock, hooks: TeleopHooks,
+                  operator_script: Sequence[tuple[float, str]]) -> TeleopSession:
+    """Open the devices and build the session in dependency order (what was
+    opened is closed again if a step fails)."""
+    config = plan.config
+    design = config.design
+    with contextlib.ExitStack() as undo:
+        source = open_source(config.port, config.motion)
+        undo.callback(source.close)
+        link = SensorLink(LinkConfig(port=source.device), opener=plan.opener)
+        undo.callback(link.close)
+        stream_rate = _trusted_stream(link, config)
+        # From here on one reader owns the link; keep reading while the rest is
+        # set up (a pause here would look like a silent sensor).  Samples older
+        # than the loop's first tick are discarded by TeleopReference.
+        link_log = LinkLog(clock, hooks.on_event)
+        reader = LinkReader(link, config.reader, link_log.add)
+        for ev in list(link.events):
+            link_log.add(ev)
+        link.poll(0.0)  # events so far are in the history just passed on
+        reader.start()
+        undo.callback(reader.stop)
+        base_limits = config.limits if config.limits is not None else SafetyLimits(
+            wall_deadline=0.02)
+        limits = base_limits.replace(stream_period=1.0 / stream_rate,
+                                     loop_period=plan.loop.dt,
+                                     max_lateness=config.max_lateness_s)
+        sup = Supervisor(design, limits, on_event=lambda ev: hooks.on_event(str(ev)),
+                         clock=time.perf_counter)
+        tele = TeleopReference(
+            calibration=plan.calibration, tilt_to_pose=plan.tilt_to_pose,
+            home_pose=np.asarray(design.home_pose), engage_time_s=config.engage_time_s,
+            n_ticks=plan.loop.ticks, fetch=reader.fetch, clock=clock,
+            make_reference=_ReferenceFactory(min(max(stream_rate, 1.0), 500.0),
+                                             config.latency_margin_s, sup.validate_pose))
+        live = apply_injections(plan.reference_faults, dt=plan.loop.dt,
+                                reference=tele).reference
+        sup.watch_stream(tele)
+        tap = StatusObserver(tele)
+        operator = Operator(sup, tele, tap, hooks.on_event, commands=hooks.commands,
+                            script=operator_script)
+        session = TeleopSession(plan, hooks=hooks, source=source, link=link, reader=reader,
+                                link_log=link_log, stream_rate_hz=stream_rate,
+                                supervisor=sup, reference=tele, live_reference=live,
+                                status=tap, operator=operator)
+        undo.pop_all()
+    return session
 
 
 def run_teleop(config: TeleopConfig, *, out_dir: str | Path | None = None,
                stream: TextIO | None = None, quiet: bool = False,
                console: bool | None = None,
-               operator_script: Sequence[tuple[float, str]] = ()) -> TeleopResult:
+               operator_script: Sequence[tuple[float, str]] = (),
+               hooks: TeleopHooks | None = None) -> TeleopResult:
     """Run one live session (see the module doc) and save it to ``out_dir``.
 
     Parameters
@@ -1026,6 +816,9 @@ def run_teleop(config: TeleopConfig, *, out_dir: str | Path | None = None,
         quit, see :data:`OPERATOR_HELP`); None = when stdin is a terminal.
     operator_script: operator commands at loop times, ``[(t [s], "e"), ...]``
         (demos and tests; run within ≈ 50 ms of ``t``).
+    hooks: how a front end follows and steers the session; None = the
+        console of ``stewart teleop`` (:class:`stewart.commands.teleop.TeleopConsole`)
+        on ``stream`` as ``quiet`` and ``console`` say (which apply only then).
 
     Returns
     -------
@@ -1041,338 +834,100 @@ def run_teleop(config: TeleopConfig, *, out_dir: str | Path | None = None,
     DependencyError: pyserial, MuJoCo or (for ``hil``) the AVR toolchain is missing.
     InputError: a fault that does not apply, or a bad setting.
     """
-    from .loop import LoopConfig, make_plant, run_closed_loop
+    if hooks is None:
+        from .commands.teleop import TeleopConsole  # the console is the command's
 
-    out_stream = stream if stream is not None else sys.stderr
-    design = config.design
-    duration = config.duration_s
-    log_every = config.log_every if config.log_every is not None else \
-        (1 if duration <= 300.0 else 10)
-    loop_cfg = LoopConfig(design=design, controller=config.controller, plant=config.plant,
-                          duration=duration, rate_hz=config.rate_hz, log_every=log_every)
-    calibration = config.calibration if config.calibration is not None else nominal_calibration()
-    calibrated = config.calibration is not None
-    tilt_cfg = config.tilt if config.tilt is not None else \
-        TiltConfig(magnitude_tolerance_g=0.15 if calibrated else 0.5)
-    mapping = PoseMapConfig(home_pose=tuple(float(v) for v in design.home_pose),
-                            roll_limit_rad=config.roll_limit_rad,
-                            pitch_limit_rad=config.pitch_limit_rad)
-
-    # Plant and controller first: the warm-up needs them, and a fault that does
-    # not apply should fail before any port is opened.
-    plant = make_plant(loop_cfg)
-    controller = config.controller.build(design, dt=loop_cfg.dt)
-    tele = TeleopReference(calibration=calibration,
-                           tilt_to_pose=TiltToPose(tilt=tilt_cfg, mapping=mapping),
-                           home_pose=np.asarray(design.home_pose),
-                           engage_time_s=config.engage_time_s, n_ticks=loop_cfg.ticks)
-    injected = apply_injections(config.injections, dt=loop_cfg.dt, plant=plant,
-                                controller=controller, reference=tele, opener=_base_opener,
-                                clock=tele.session_time)
-    _warm_up(design, config.controller, plant, controller, config.rate_hz)
-
-    link_events: list[LinkEvent] = []
-    holder: dict[str, Any] = {}
-
-    def status() -> str | None:
-        tap = holder.get("tap")
-        reader = holder.get("reader")
-        if tap is None or reader is None:
-            return None
-        return _status_line(tap.snapshot, reader.status,
-                            holder.get("frame_rate", reader.status.rate_hz))
-
-    src_ref: dict[str, _Source] = {}
-
-    script = sorted((float(t), str(c)) for t, c in operator_script)
-
-    def tick() -> None:
-        op = holder.get("operator")
-        if op is not None:
-            now = tele.session_time()
-            while script and now >= script[0][0]:
-                op.command(script.pop(0)[1])
-        src = src_ref.get("source")
-        if src is not None:
-            src.refine()
-        reader = holder.get("reader")
-        if reader is not None:
-            n, t = tele.samples_in + tele.gated, time.monotonic()
-            n0, t0 = holder.get("rate_mark", (n, t))
-            if t - t0 >= 1.0:
-                holder["frame_rate"] = (n - n0) / (t - t0)
-                holder["rate_mark"] = (n, t)
-            elif "rate_mark" not in holder:
-                holder["rate_mark"] = (n, t)
-
-    printer = _Printer(out_stream, interval_s=config.status_interval_s, enabled=not quiet,
-                       status=status, tick=tick)
-
-    def on_link_event(ev: LinkEvent) -> None:
-        link_events.append(ev)
-        when = ev.t_s - tele.anchor if tele.anchor is not None else math.nan
-        text = f"[link t={when:.4f} s] {ev.kind}: {ev.message}" if math.isfinite(when) \
-            else f"[link] {ev.kind}: {ev.message}"
-        printer.event(text)
-
-    def on_safety_event(ev: SafetyEvent) -> None:
-        printer.event(str(ev))
-
-    for line in injected.describe():
-        printer.event(f"stewart teleop: {line}")
-    printer.start()
-    source = None
-    link: SensorLink | None = None
-    reader: _LinkReader | None = None
-    result: SimulationResult | None = None
-    refused: str | None = None
-    sup: Supervisor | None = None
-    stream_rate = math.nan
+        use_console = console if console is not None else \
+            (not quiet and bool(getattr(sys.stdin, "isatty", lambda: False)()))
+        with TeleopConsole(stream if stream is not None else sys.stderr,
+                           interval_s=config.status_interval_s, enabled=not quiet,
+                           stdin=use_console) as front:
+            return run_teleop(config, out_dir=out_dir, operator_script=operator_script,
+                              hooks=front.hooks())
+    clock = SessionClock()
+    plan = _plan(config, clock, hooks.on_event)
     # collections then skip the (large) set-up heap: no millisecond pauses in the loop
     gc.collect()
     gc.freeze()
     wall_session = time.perf_counter()
     try:
-        source = _open_source(config.port, config.motion)
-        src_ref["source"] = source
-        link = SensorLink(LinkConfig(port=source.device), opener=injected.opener)
-        link.open()
-        link.read_samples(1, timeout_s=config.trust_timeout_s)
-        if config.sensor_rate_hz is not None:
-            link.set_rate(int(config.sensor_rate_hz))
-        else:
-            with contextlib.suppress(LinkError):
-                link.query(timeout_s=1.0)
-        stream_rate = float(link.rate_hz)
-        # From here on one reader owns the link; keep reading while the rest is
-        # set up (a pause here would look like a silent sensor).  Samples older
-        # than the loop's first tick are discarded by TeleopReference.
-        reader = _LinkReader(link, config.reader, on_link_event)
-        holder["reader"] = reader
-        tele.fetch = reader.fetch
-        for ev in list(link.events):
-            on_link_event(ev)
-        link.poll(0.0)  # events so far are in the history just printed
-        reader.start()
-        base_limits = config.limits if config.limits is not None else SafetyLimits(
-            wall_deadline=0.02)
-        limits = base_limits.replace(stream_period=1.0 / stream_rate,
-                                     loop_period=loop_cfg.dt,
-                                     max_lateness=config.max_lateness_s)
-        sup = Supervisor(design, limits, on_event=on_safety_event, clock=time.perf_counter)
-        input_rate = min(max(stream_rate, 1.0), 500.0)
-        validator = sup.validate_pose
-
-        def make_reference(pose: Array) -> SensorReference:
-            return SensorReference(ReferenceConfig(input_rate_hz=input_rate,
-                                                   latency_margin_s=config.latency_margin_s,
-                                                   initial_pose=tuple(float(v) for v in pose)),
-                                   validate=validator)
-
-        tele.make_reference = make_reference
-        tele.attach(make_reference(np.asarray(design.home_pose)))
-        sup.watch_stream(tele)
-        tap = _StatusObserver(tele)
-        holder["tap"] = tap
-        operator = _Operator(sup, tele, tap, printer.event)
-        holder["operator"] = operator
-        use_console = console if console is not None else \
-            (not quiet and bool(getattr(sys.stdin, "isatty", lambda: False)()))
-        if use_console:
-            printer.event(OPERATOR_HELP)
-            threading.Thread(target=_stdin_commands, args=(operator,), daemon=True,
-                             name="stewart-teleop-console").start()
-        sup.arm()
-        holder["cpu0"] = time.process_time()
-        try:
-            with _sigint_stops(tele, printer):
-                result = run_closed_loop(
-                    loop_cfg, progress=False, supervisor=sup,
-                    live_reference=injected.reference if injected.reference is not None
-                    else tele, realtime=True, plant=injected.plant,
-                    controller=injected.controller if injected.controller is not None
-                    else controller, observers=[tap])
-        except SafetyError as exc:
-            refused = str(exc)
-        except KeyboardInterrupt:
-            refused = None
-            result = None
+        with _open_session(plan, clock, hooks, operator_script) as session:
+            outcome = session.run()
     finally:
         gc.unfreeze()
-        if reader is not None:
-            reader.stop()
-        if link is not None:
-            link.close()
-        if source is not None:
-            source.close()
-        printer.stop()
-    wall_session = time.perf_counter() - wall_session
-    cpu_s = time.process_time() - holder["cpu0"] if "cpu0" in holder else math.nan
-
-    if sup is None or link is None or source is None or reader is None:
-        raise SensorError("the session ended before the sensor and the supervisor were set up")
-    report = _report(config, tele, link, reader, source, sup, result, link_events,
-                     calibrated, stream_rate, wall_session, cpu_s,
-                     holder["operator"].log if "operator" in holder else [])
-    paths: dict[str, Path] = {}
+    res = session.result(outcome, wall_session_s=time.perf_counter() - wall_session)
     if out_dir is not None:
-        paths = _save(Path(out_dir), config, tele, source, sup, result, report)
-    return TeleopResult(result=result, final_state=sup.state, events=list(sup.events),
-                        link_events=link_events, report=report, paths=paths, refused=refused)
+        res = replace(res, paths=res.save(out_dir))
+    return res
 
 
-def _report(config: TeleopConfig, tele: TeleopReference, link: SensorLink, reader: _LinkReader,
-            source: _Source, sup: Supervisor, result: SimulationResult | None,
-            link_events: list[LinkEvent], calibrated: bool, stream_rate: float,
-            wall_session: float, cpu_s: float,
-            operator_log: Sequence[tuple[float, str]]) -> dict[str, Any]:
-    """The ``"teleop"`` section of summary.json."""
-    n = min(tele.ticks, tele.lateness.size)
-    late = tele.lateness[:n]
-    # the first ticks run while the loop is still catching up with its own start
-    steady = late[min(n, 100):]
-    rows = tele.rows
-    delivery = np.array([r.t_ingest_s - r.t_s for r in rows if math.isfinite(r.t_s)])
-    st = link.status
-    kinds = collections.Counter(ev.kind for ev in link_events)
-    rep: dict[str, Any] = {
-        "source": {"port": config.port, "kind": source.kind, "device": source.device,
-                   "sensor_rate_hz": stream_rate,
-                   "calibration": config.calibration_source if calibrated else "nominal "
-                   "(datasheet values)", "reader": config.reader},
-        "realtime": {
-            "wall_session_s": wall_session,
-            "loop_wall_s": None if result is None else result.wall_time_s,
-            "simulated_s": None if result is None else result.summary()["simulated_s"],
-            "realtime_factor": None if result is None else result.summary()["realtime_factor"],
-            "ticks": int(n),
-            # CPU of the whole process (loop, reader, printer, an in-process
-            # emulator) per tick: the headroom left in the 1 ms period
-            "cpu_per_tick_ms": cpu_s / n * 1e3 if n else None,
-            # the control thread's own work per tick (the pacing's sleeps
-            # excluded), against the control period
-            "loop_busy_per_tick_ms": None if result is None or
-            result.metadata.get("busy_per_tick_s") is None
-            else result.metadata["busy_per_tick_s"] * 1e3,
-            "tick_lateness_ms": _stats_ms(late),
-            "tick_lateness_after_100_ticks_ms": _stats_ms(steady),
-            "max_lateness_limit_ms": config.max_lateness_s * 1e3,
-            "knot_delivery_delay_ms": _stats_ms(delivery),
-        },
-        "sensor": {"samples": len(rows), "gated": tele.gated,
-                   "hold_knots": tele.hold_knots,
-                   "latency_margin_s": config.latency_margin_s,
-                   "discarded_before_start": tele.discarded_before_start,
-                   "knots": dict(tele.counts), "frames_lost": st.sequence.lost,
-                   "frames_rejected_crc": st.decoder.rejected,
-                   "duplicates": st.sequence.duplicates, "silences": st.silences,
-                   "reconnects": st.reconnects, "link_events": dict(kinds)},
-        "supervisor": sup.summary(),
-        "injections": [str(s) for s in config.injections],
-        "operator": [{"t_s": t, "command": c} for t, c in operator_log],
-        "reengaged_at_s": list(tele.reengagements),
-        "anchor_monotonic_s": tele.anchor,
-        "engage_time_s": config.engage_time_s,
-    }
-    truth_offset = source.truth_offset()
-    if source.motion is not None:
-        rep["truth"] = {"motion": source.motion, "formula": MOTION_FORMULAS[source.motion],
-                        "motion_time_minus_loop_time_s":
-                            None if tele.anchor is None or truth_offset is None
-                            else tele.anchor - truth_offset}
-    if result is not None and result.time.size:
-        rep["tracking"] = _tracking(config, tele, source, sup, result)
-    return rep
+# ====================================================================== result
 
 
-def _tracking(config: TeleopConfig, tele: TeleopReference, source: _Source, sup: Supervisor,
-              result: SimulationResult) -> dict[str, Any]:
-    """Actual vs desired roll/pitch, and (simulated sources) desired vs the true tilt,
-    over the RUNNING part after the engage ramp."""
-    t = result.time
-    run_from = config.engage_time_s + 0.1
-    starts = [e.time for e in sup.events if e.reason is Reason.STARTED]
-    if starts:
-        run_from += float(starts[0])
-    stops = [e.time for e in sup.events if e.to_state is not SafetyState.RUNNING
-             and e.from_state is SafetyState.RUNNING]
-    run_to = float(stops[0]) if stops else float(t[-1])
-    sel = (t >= run_from) & (t <= run_to)
-    out: dict[str, Any] = {"window_s": [run_from, run_to]}
-    if np.count_nonzero(sel) < 10:
-        return out
-    d = result.pose_desired[sel]
-    a = result.pose[sel]
-    out["actual_minus_desired_deg"] = {
-        "roll_rms": float(np.degrees(np.sqrt(np.mean((a[:, 3] - d[:, 3]) ** 2)))),
-        "roll_max": float(np.degrees(np.max(np.abs(a[:, 3] - d[:, 3])))),
-        "pitch_rms": float(np.degrees(np.sqrt(np.mean((a[:, 4] - d[:, 4]) ** 2)))),
-        "pitch_max": float(np.degrees(np.max(np.abs(a[:, 4] - d[:, 4])))),
-    }
-    truth = _truth(source.motion, source.truth_offset(), tele.anchor, t)
-    if truth is not None:
-        ts = t[sel]
-        lag_r, res_r = _estimate_lag(ts, d[:, 3], t, truth[0])
-        lag_p, res_p = _estimate_lag(ts, d[:, 4], t, truth[1])
-        out["desired_vs_truth"] = {"roll_lag_ms": lag_r * 1e3, "roll_residual_deg":
-                                   math.degrees(res_r), "pitch_lag_ms": lag_p * 1e3,
-                                   "pitch_residual_deg": math.degrees(res_p)}
-    return out
+@dataclass(frozen=True, kw_only=True, eq=False)
+class TeleopResult:
+    """What a session produced.
 
+    Attributes
+    ----------
+    result: the loop's :class:`~stewart.loop.SimulationResult` (None if the
+        session was refused or interrupted before the loop started).
+    final_state: the supervisor's state at the end.
+    events: the supervisor's events.
+    link_events: what the link reported (opened, trusted, silent, ...).
+    report: the ``"teleop"`` section of summary.json (real time, sensor,
+        supervisor, tracking).
+    paths: files written (name -> path).
+    refused: why the supervisor refused to start, or None.
+    port: the session's ``port`` (for the figure's title).
+    sensor_rows: every trusted sample as it went through the chain (sensor.csv).
+    truth: a simulated sensor's true tilt, or None.
+    """
 
-def _save(out: Path, config: TeleopConfig, tele: TeleopReference, source: _Source,
-          sup: Supervisor, result: SimulationResult | None, report: dict[str, Any]
-          ) -> dict[str, Path]:
-    out.mkdir(parents=True, exist_ok=True)
-    paths: dict[str, Path] = {}
-    if result is not None:
-        from .plots.figure7 import plot_figure7
+    result: SimulationResult | None
+    final_state: SafetyState
+    events: list[SafetyEvent]
+    link_events: list[LinkEvent]
+    report: dict[str, Any]
+    paths: dict[str, Path]
+    refused: str | None = None
+    port: str = ""
+    sensor_rows: tuple[SampleRow, ...] = ()
+    truth: SensorTruth | None = None
 
-        paths.update(result.save(out))
-        summary_path = paths["summary"]
-        doc = json.loads(summary_path.read_text(encoding="utf-8"))
-        doc["teleop"] = report
-        summary_path.write_text(json.dumps(doc, indent=2, default=str) + "\n",
-                                encoding="utf-8")
-        title = (f"stewart teleop --port {config.port}: {result.metadata.get('controller')} on "
-                 f"{result.metadata.get('plant')}, final state {sup.state.value}")
-        plot_figure7(result, out / "figure7.png", title=title)
-        paths["figure"] = out / "figure7.png"
-    else:
-        summary_path = out / "summary.json"
-        summary_path.write_text(json.dumps({"teleop": report}, indent=2, default=str) + "\n",
-                                encoding="utf-8")
-        paths["summary"] = summary_path
-    paths["events"] = events_to_json(sup.events, out / "events.json")
-    paths["sensor"] = _save_sensor_csv(out / "sensor.csv", tele, source)
-    return paths
+    @property
+    def stopped(self) -> bool:
+        """True if the supervisor ended in SAFE_STOP or FAULT (or refused)."""
+        return self.refused is not None or self.final_state in (SafetyState.SAFE_STOP,
+                                                                 SafetyState.FAULT)
 
+    def save(self, out_dir: str | Path) -> dict[str, Path]:
+        """Write figure7.png, timeseries.csv and summary.json (with the
+        ``"teleop"`` section; without a loop result only summary.json),
+        events.json and sensor.csv to ``out_dir``; returns name -> path."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        paths: dict[str, Path] = {}
+        result = self.result
+        if result is not None:
+            from .plots.figure7 import plot_figure7
 
-SENSOR_COLUMNS = ("t_s", "t_arrival_s", "t_ingest_s", "seq", "counts_x", "counts_y",
-                  "counts_z", "accel_x_g", "accel_y_g", "accel_z_g", "sensor_roll_rad",
-                  "sensor_pitch_rad", "knot_roll_rad", "knot_pitch_rad", "action",
-                  "truth_roll_rad", "truth_pitch_rad")
-
-
-def _save_sensor_csv(path: Path, tele: TeleopReference, source: _Source) -> Path:
-    rows = tele.rows
-    t = np.array([r.t_s for r in rows])
-    truth = _truth(source.motion, source.truth_offset(), tele.anchor, t) if rows else None
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        fh.write("# stewart teleop sensor log: one row per trusted sample\n"
-                 "# t_s: sample time on the loop clock [s] (the knot time); t_arrival_s: when "
-                 "its bytes were read; t_ingest_s: the tick that used it\n"
-                 "# counts [ADC counts]; accel [g]; sensor_roll/pitch: eqs. 31-32, unfiltered "
-                 "[rad]; knot_roll/pitch: what the reference got [rad] (action: accepted, "
-                 "rate-limited, clamped, held, gated)\n"
-                 "# truth_roll/pitch: the simulated sensor's true tilt [rad] (empty for real "
-                 "hardware)\n")
-        w = csv.writer(fh)
-        w.writerow(SENSOR_COLUMNS)
-        for k, r in enumerate(rows):
-            tr = ("", "") if truth is None else (f"{truth[0][k]:.7f}", f"{truth[1][k]:.7f}")
-            w.writerow([f"{r.t_s:.6f}", f"{r.t_arrival_s:.6f}", f"{r.t_ingest_s:.6f}", r.seq,
-                        *(f"{c:.4f}" for c in r.counts), *(f"{a:.5f}" for a in r.accel_g),
-                        f"{r.roll_rad:.7f}", f"{r.pitch_rad:.7f}", f"{r.knot_roll_rad:.7f}",
-                        f"{r.knot_pitch_rad:.7f}", r.action, *tr])
-    return path
+            paths.update(result.save(out))
+            summary_path = paths["summary"]
+            doc = json.loads(summary_path.read_text(encoding="utf-8"))
+            doc["teleop"] = self.report
+            summary_path.write_text(json.dumps(doc, indent=2, default=str) + "\n",
+                                    encoding="utf-8")
+            title = (f"stewart teleop --port {self.port}: {result.metadata.get('controller')} "
+                     f"on {result.metadata.get('plant')}, final state "
+                     f"{self.final_state.value}")
+            plot_figure7(result, out / "figure7.png", title=title)
+            paths["figure"] = out / "figure7.png"
+        else:
+            summary_path = out / "summary.json"
+            summary_path.write_text(json.dumps({"teleop": self.report}, indent=2,
+                                               default=str) + "\n", encoding="utf-8")
+            paths["summary"] = summary_path
+        paths["events"] = events_to_json(self.events, out / "events.json")
+        paths["sensor"] = write_sensor_csv(out / "sensor.csv", self.sensor_rows, self.truth)
+        return paths

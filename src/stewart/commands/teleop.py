@@ -18,14 +18,26 @@ FAULT at the end).
 from __future__ import annotations
 
 import argparse
+import collections
+import contextlib
 import math
+import queue
+import signal
 import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from types import FrameType
+from typing import TYPE_CHECKING, Any, TextIO
 
 from . import positive_float, sensor_rate_hz
 
-__all__ = ["register"]
+if TYPE_CHECKING:
+    from ..sensors.link import LinkStatus
+    from ..teleop import StatusSnapshot, TeleopHooks, TeleopSession
+
+__all__ = ["register", "TeleopConsole", "Printer", "status_line"]
 
 EPILOG = """\
 examples:
@@ -127,9 +139,11 @@ def _teleop(args: argparse.Namespace) -> int:
                           reader=args.reader)
     if args.seconds is None:
         print("stewart teleop: running until Ctrl-C", file=sys.stderr)
-    session = run_teleop(config, out_dir=args.out, quiet=args.quiet)
+    use_stdin = not args.quiet and bool(getattr(sys.stdin, "isatty", lambda: False)())
+    with TeleopConsole(sys.stderr, interval_s=config.status_interval_s, enabled=not args.quiet,
+                       stdin=use_stdin) as front:
+        session = run_teleop(config, out_dir=args.out, hooks=front.hooks())
     rep = session.report
-    rt = rep["realtime"]
     print(f"stewart teleop: {config.controller.name} on the {config.plant} plant, sensor "
           f"{rep['source']['kind']} ({rep['source']['device']}) at "
           f"{rep['source']['sensor_rate_hz']:.2f} Hz")
@@ -137,9 +151,27 @@ def _teleop(args: argparse.Namespace) -> int:
         print(f"  no motion: {session.refused or 'interrupted before the loop started'}")
         print(f"  wrote {', '.join(str(p) for p in session.paths.values())}")
         return 3 if session.refused else 130
+    summary = session.result.summary()
+    _print_summary(summary, rep)
+    faults = [e for e in session.events if e.is_fault]
+    print(f"  supervisor: final state {session.final_state.value}, {len(session.events)} "
+          f"events, {len(faults)} faults")
+    print(f"  wrote {', '.join(str(p) for p in session.paths.values())}")
+    code = exit_code(failed=session.result.diverged_reason is not None,
+                     stopped=session.stopped, diverged=bool(summary["diverged"]))
+    if code == 3:
+        print("stewart teleop: the supervisor STOPPED the platform (see the events above); "
+              "exit code 3", file=sys.stderr)
+    elif code == 1:
+        print("stewart teleop: the run DIVERGED", file=sys.stderr)
+    return code
+
+
+def _print_summary(summary: dict[str, Any], rep: dict[str, Any]) -> None:
+    """The loop's summary table, then the real-time, sensor and tracking figures."""
     from .run import format_summary
 
-    summary = session.result.summary()
+    rt = rep["realtime"]
     print(format_summary(summary))
     late = rt["tick_lateness_after_100_ticks_ms"]
     print(f"  real time: factor {rt['realtime_factor']:.4f}, tick lateness median "
@@ -156,15 +188,213 @@ def _teleop(args: argparse.Namespace) -> int:
         a = track["actual_minus_desired_deg"]
         print(f"  actual vs desired: roll RMS {a['roll_rms']:.3f} deg (max {a['roll_max']:.3f}), "
               f"pitch RMS {a['pitch_rms']:.3f} deg (max {a['pitch_max']:.3f})")
-    faults = [e for e in session.events if e.is_fault]
-    print(f"  supervisor: final state {session.final_state.value}, {len(session.events)} "
-          f"events, {len(faults)} faults")
-    print(f"  wrote {', '.join(str(p) for p in session.paths.values())}")
-    code = exit_code(failed=session.result.diverged_reason is not None,
-                     stopped=session.stopped, diverged=bool(summary["diverged"]))
-    if code == 3:
-        print("stewart teleop: the supervisor STOPPED the platform (see the events above); "
-              "exit code 3", file=sys.stderr)
-    elif code == 1:
-        print("stewart teleop: the run DIVERGED", file=sys.stderr)
-    return code
+
+
+# ====================================================================== the console
+
+
+class TeleopConsole:
+    """The terminal front end of a session (:class:`stewart.teleop.TeleopHooks`).
+
+    Event lines and the status line go to ``stream`` through a :class:`Printer`
+    thread (``enabled=False``: nothing is printed); with ``stdin`` the operator's
+    lines are read from stdin into the session's command queue; while the loop
+    runs, the first Ctrl-C stops it at the next tick boundary and a second one
+    interrupts.  Use it as a context manager around the session.
+    """
+
+    def __init__(self, stream: TextIO, *, interval_s: float, enabled: bool,
+                 stdin: bool) -> None:
+        self.printer = Printer(stream, interval_s=interval_s, enabled=enabled,
+                               status=self._status, tick=self._tick)
+        self.commands: queue.SimpleQueue[str] | None = queue.SimpleQueue() if stdin else None
+        self._session: TeleopSession | None = None
+        self._rate_mark: tuple[int, float] | None = None
+        self._frame_rate: float | None = None
+
+    def hooks(self) -> TeleopHooks:
+        """The hooks that connect a session to this console."""
+        from ..teleop import TeleopHooks
+
+        return TeleopHooks(on_event=self.printer.event, commands=self.commands,
+                           running=self.running)
+
+    def __enter__(self) -> TeleopConsole:
+        self.printer.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.printer.stop()
+
+    @contextlib.contextmanager
+    def running(self, session: TeleopSession) -> Iterator[None]:
+        """Around the session's loop: follow it, read stdin, handle Ctrl-C."""
+        from ..teleop import OPERATOR_HELP
+
+        self._session = session
+        if self.commands is not None:
+            self.printer.event(OPERATOR_HELP)
+            threading.Thread(target=_stdin_lines, args=(self.commands,), daemon=True,
+                             name="stewart-teleop-console").start()
+        try:
+            with _sigint_stops(session, self.printer):
+                yield
+        finally:
+            # the loop is over: no more status lines (events still print, at exit)
+            self.printer.stop()
+
+    def _status(self) -> str | None:
+        s = self._session
+        if s is None:
+            return None
+        link = s.link_status
+        return status_line(s.status, link,
+                           self._frame_rate if self._frame_rate is not None else link.rate_hz)
+
+    def _tick(self) -> None:
+        # the measured frame rate over the last second (the printer's thread)
+        s = self._session
+        if s is None:
+            return
+        n, t = s.samples_received, time.monotonic()
+        if self._rate_mark is None:
+            self._rate_mark = (n, t)
+            return
+        n0, t0 = self._rate_mark
+        if t - t0 >= 1.0:
+            self._frame_rate = (n - n0) / (t - t0)
+            self._rate_mark = (n, t)
+
+
+def _stdin_lines(commands: queue.SimpleQueue[str]) -> None:
+    """Queue stdin lines as operator commands (a daemon thread; ends with stdin)."""
+    try:
+        for line in sys.stdin:
+            commands.put(line)
+    except (OSError, ValueError):
+        pass
+
+
+@contextlib.contextmanager
+def _sigint_stops(session: TeleopSession, printer: Printer) -> Iterator[None]:
+    """First Ctrl-C: stop at the next tick boundary; a second one interrupts."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGINT)
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        if session.stop_requested or not session.started:
+            raise KeyboardInterrupt
+        session.request_stop()
+        printer.event("stewart teleop: stopping at the next tick (Ctrl-C again to abort)")
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _deg(x: float) -> str:
+    return f"{math.degrees(x):+6.1f}"
+
+
+class Printer:
+    """Prints events as they happen and the status line (on ``stream``, stderr for
+    the command).
+
+    On a terminal the status line is redrawn in place every
+    ``interval_s``; otherwise a plain line is printed every second.  Events
+    (supervisor and link) are printed on their own lines as they arrive.
+    """
+
+    def __init__(self, stream: TextIO, *, interval_s: float, enabled: bool,
+                 status: Callable[[], str | None], tick: Callable[[], None]) -> None:
+        self.stream = stream
+        self.tty = bool(getattr(stream, "isatty", lambda: False)())
+        self.interval_s = interval_s if self.tty else 1.0
+        self.enabled = enabled
+        self._status = status
+        self._tick = tick
+        self._events: collections.deque[str] = collections.deque()
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._drawn = False
+        self.lines = 0
+
+    def event(self, text: str) -> None:
+        self._events.append(text)
+        self._wake.set()
+
+    def _write(self, text: str) -> None:
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except (OSError, ValueError):
+            pass
+
+    def _flush_events(self) -> None:
+        while self._events:
+            text = self._events.popleft()
+            if self.enabled:
+                prefix = "\r\x1b[K" if self.tty and self._drawn else ""
+                self._write(prefix + text + "\n")
+                self._drawn = False
+                self.lines += 1
+
+    def _draw(self) -> None:
+        line = self._status()
+        if line is None or not self.enabled:
+            return
+        if self.tty:
+            self._write("\r\x1b[K" + line)
+            self._drawn = True
+        else:
+            self._write(line + "\n")
+        self.lines += 1
+
+    def _run(self) -> None:
+        next_draw = time.monotonic() + self.interval_s
+        while not self._stop.is_set():
+            self._wake.wait(timeout=max(0.0, min(0.05, next_draw - time.monotonic())))
+            self._wake.clear()
+            self._tick()
+            self._flush_events()
+            if time.monotonic() >= next_draw:
+                self._draw()
+                next_draw += self.interval_s
+                if next_draw < time.monotonic():
+                    next_draw = time.monotonic() + self.interval_s
+        self._flush_events()
+        if self.tty and self._drawn and self.enabled:
+            self._write("\n")
+            self._drawn = False
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="stewart-teleop-status",
+                                        daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        else:
+            self._flush_events()
+
+
+def status_line(snap: StatusSnapshot | None, link: LinkStatus, rate_hz: float) -> str | None:
+    """The status line (docs/teleop.md, "The status line"); None before the
+    loop's first snapshot."""
+    if snap is None:
+        return None
+    seq = link.sequence
+    return (f"t {snap.t_s:7.2f} s | link {link.state.value} {rate_hz:5.1f} Hz lost {seq.lost} "
+            f"bad {link.decoder.rejected} | roll {_deg(snap.desired[0])}/{_deg(snap.actual[0])}"
+            f" pitch {_deg(snap.desired[1])}/{_deg(snap.actual[1])} deg (desired/actual) | "
+            f"max|e| {snap.max_error_m * 1e3:5.2f} mm | max|F| {snap.max_force_n:5.1f} N | "
+            f"{snap.state} | late {snap.lateness_s * 1e3:4.1f} ms")
