@@ -9,7 +9,9 @@ Modules (docs/protocol.md):
 * :mod:`~stewart.sensors.tilt` — eqs. (31)–(32), filtering, mapping to a desired pose;
 * :mod:`~stewart.sensors.reference` — the C¹ 1 kHz reference with the validity check;
 * :mod:`~stewart.sensors.emulator` — a pure-Python firmware stand-in on a pty;
-* :mod:`~stewart.sensors.hil` — the real firmware on simavr, on a pty.
+* :mod:`~stewart.sensors.hil` — the real firmware on simavr, on a pty;
+* :mod:`~stewart.sensors.sources` — a live session's sources (emulated, hil, a device);
+* :mod:`~stewart.sensors.live` — a live session's reference, clock and link reader.
 
 pyserial is imported only when a link is opened.
 """
