@@ -32,7 +32,10 @@ def test_the_module_list_is_complete() -> None:
                  "stewart.plants.divergence", "stewart.safety.states", "stewart.safety.events",
                  "stewart.safety.limits", "stewart.safety.monitors", "stewart.safety.stop",
                  "stewart.safety.validator", "stewart.safety.run", "stewart.safety.ticks",
-                 "stewart.safety.supervisor"):
+                 "stewart.safety.supervisor", "stewart.safety.operator", "stewart.teleop",
+                 "stewart.commands.teleop", "stewart.teleop_report", "stewart.sensors.sources",
+                 "stewart.sensors.live", "stewart.runs", "stewart.memory",
+                 "stewart.fault_specs", "stewart.sensors.device"):
         assert name in MODULES, name
     assert not any(m.endswith("__main__") for m in MODULES)
 
