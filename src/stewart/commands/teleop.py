@@ -10,9 +10,10 @@ supervisor and link events are printed as they happen.  At the end (after
 ``summary.json``, ``events.json`` and ``sensor.csv`` are written to ``--out``.
 See docs/teleop.md.
 
-Exit code: 0 done (also after Ctrl-C); 1 the run diverged (or an error, e.g.
-the port cannot be opened); 3 the supervisor stopped the platform (SAFE_STOP or
-FAULT at the end).
+Exit code: 0 done (also after Ctrl-C, the normal end; a run that diverged is
+a result, see summary.json); 1 an error (e.g. the port cannot be opened); 2 a
+usage error; 3 the supervisor stopped the platform (SAFE_STOP or FAULT at the
+end).
 """
 
 from __future__ import annotations
@@ -52,12 +53,13 @@ status line: t [s] | link state, frame rate [Hz], frames lost, bad frames (CRC) 
   the last line) | supervisor state | how late the last tick ran [ms]
 operator commands (on a terminal; type the letter, then Enter): e = software e-stop,
   a = arm again after a stop (the platform re-engages from the pose it holds), q = quit
-exit code: 0 done (also after Ctrl-C), 1 diverged (or an error), 3 stopped by the supervisor"""
+exit code: 0 done (also after Ctrl-C; a diverged run is a result), 1 error, 2 usage error,
+  3 stopped by the supervisor"""
 
 
 def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> None:
     """Add the ``teleop`` command to the CLI."""
-    from ..faults import add_inject_argument
+    from ..fault_specs import add_inject_argument
     from .run import add_controller_arguments
     from .sensor import PORT_HELP
 
