@@ -537,7 +537,9 @@ def test_position_workspace_errors(paper: PlatformDesign) -> None:
         position_workspace(paper, resolution=0.0)
     with pytest.raises(InputError, match=r"bounds must be finite"):
         position_workspace(paper, bounds=((0, 1), (0, 1), (1, 0)))
-    with pytest.raises(InputError, match=r"needs .* grid points \(limit 5e7\)"):
+    # the memory budget (stewart.memory) refuses a grid that would not fit, up front
+    with pytest.raises(InputError, match=r"would need about .* GiB of memory, more than the "
+                                         r"budget"):
         position_workspace(paper, resolution=1e-4)
     with pytest.raises(InputError, match=r"orientation must be finite"):
         position_workspace(paper, orientation=(0, np.nan, 0))

@@ -36,26 +36,24 @@ def sensor_rate_hz(value: str) -> int:
     return v
 
 
-def positive_int(value: str) -> int:
-    """argparse type: an integer ≥ 1 (jobs, counts)."""
+def _integer_at_least(value: str, minimum: int) -> int:
     try:
         v = int(value)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"{value!r} is not an integer") from exc
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{v} must be an integer >= 1")
+    if v < minimum:
+        raise argparse.ArgumentTypeError(f"{v} must be an integer >= {minimum}")
     return v
+
+
+def positive_int(value: str) -> int:
+    """argparse type: an integer ≥ 1 (jobs, counts)."""
+    return _integer_at_least(value, 1)
 
 
 def non_negative_int(value: str) -> int:
     """argparse type: an integer ≥ 0 (seeds)."""
-    try:
-        v = int(value)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"{value!r} is not an integer") from exc
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{v} must be an integer >= 0")
-    return v
+    return _integer_at_least(value, 0)
 
 
 def control_rate_hz(value: str) -> float:
