@@ -165,6 +165,11 @@ def test_teleop_emulated_runs_in_real_time_and_the_platform_follows_the_sensor(
     for name in ("figure7.png", "timeseries.csv", "summary.json", "events.json", "sensor.csv"):
         assert (out / name).is_file(), name
     assert (out / "figure7.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # a run folder like stewart run's: written aside, swapped in, with its manifest
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "complete" and manifest["command"][:2] == ["stewart", "teleop"]
+    assert {f["path"] for f in manifest["files"]} == {p.name for p in out.iterdir()} - {
+        "manifest.json"}
     doc = json.loads((out / "summary.json").read_text())
     rep = doc["teleop"]
     if not _real_time_held(rep, _events(out), _table(out / "sensor.csv")):

@@ -83,7 +83,12 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     p.add_argument("--plant", choices=("mujoco", "model"), default="mujoco",
                    help="independent MuJoCo multibody plant or the analytic model")
     p.add_argument("--design", type=Path, default=None, help="platform design TOML")
-    p.add_argument("--out", type=Path, default=Path("out/teleop"), help="output directory")
+    p.add_argument("--out", type=Path, default=Path("out/teleop"),
+                   help="the run folder (written aside and moved into place whole, with a "
+                        "manifest.json; an earlier run folder there is replaced)")
+    p.add_argument("--force", action="store_true",
+                   help="replace --out even if it is a non-empty folder that is not a run "
+                        "folder")
     p.add_argument("--rate", type=sensor_rate_hz, default=None, metavar="HZ",
                    help="set the firmware's sample rate, 1-500 Hz (none: leave it; it boots "
                         "at 100 Hz)")
@@ -107,10 +112,14 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
 def _teleop(args: argparse.Namespace) -> int:
     from ..design import load_design, paper_design
     from ..errors import InputError
+    from ..runs import RunFolder
     from ..sensors.calibration import Calibration
     from ..teleop import TeleopConfig, run_teleop
     from .run import controller_from_args, exit_code
 
+    # every output path is checked before any work (README, "run folders")
+    folder = RunFolder(args.out, command=getattr(args, "argv", ["stewart", *sys.argv[1:]]),
+                       force=args.force)
     design = load_design(args.design) if args.design is not None else paper_design()
     calibration = Calibration.load(args.calibration) if args.calibration else None
     if calibration is None and args.port not in ("emulated", "hil"):
@@ -142,29 +151,38 @@ def _teleop(args: argparse.Namespace) -> int:
     if args.seconds is None:
         print("stewart teleop: running until Ctrl-C", file=sys.stderr)
     use_stdin = not args.quiet and bool(getattr(sys.stdin, "isatty", lambda: False)())
-    with TeleopConsole(sys.stderr, interval_s=config.status_interval_s, enabled=not args.quiet,
-                       stdin=use_stdin) as front:
-        session = run_teleop(config, out_dir=args.out, hooks=front.hooks())
+    with folder as run:
+        with TeleopConsole(sys.stderr, interval_s=config.status_interval_s,
+                           enabled=not args.quiet, stdin=use_stdin) as front:
+            session = run_teleop(config, out_dir=run.path, hooks=front.hooks())
+        if session.result is None:
+            run.status = "failed" if session.refused else "interrupted"
+        return _report(session, config, Path(args.out), exit_code)
+
+
+def _report(session: Any, config: Any, out: Path, exit_code: Any) -> int:
+    """Print what the session did; the exit code (README, "exit codes")."""
     rep = session.report
     print(f"stewart teleop: {config.controller.name} on the {config.plant} plant, sensor "
           f"{rep['source']['kind']} ({rep['source']['device']}) at "
           f"{rep['source']['sensor_rate_hz']:.2f} Hz")
     if session.result is None:
         print(f"  no motion: {session.refused or 'interrupted before the loop started'}")
-        print(f"  wrote {', '.join(str(p) for p in session.paths.values())}")
+        print(f"  wrote {', '.join(str(out / p.name) for p in session.paths.values())}")
         return 3 if session.refused else 130
     summary = session.result.summary()
     _print_summary(summary, rep)
     faults = [e for e in session.events if e.is_fault]
     print(f"  supervisor: final state {session.final_state.value}, {len(session.events)} "
           f"events, {len(faults)} faults")
-    print(f"  wrote {', '.join(str(p) for p in session.paths.values())}")
+    print(f"  wrote {', '.join(str(out / p.name) for p in session.paths.values())}, "
+          f"{out / 'manifest.json'}")
     code = exit_code(failed=session.result.diverged_reason is not None,
                      stopped=session.stopped, diverged=bool(summary["diverged"]))
     if code == 3:
         print("stewart teleop: the supervisor STOPPED the platform (see the events above); "
               "exit code 3", file=sys.stderr)
-    elif code == 1:
+    elif summary["diverged"]:
         print("stewart teleop: the run DIVERGED", file=sys.stderr)
     return code
 
