@@ -354,3 +354,43 @@ def test_leg_reference_is_read_only():
     _run(_config(duration=0.002), supervisor=Spy())
     with pytest.raises(ValueError, match="read-only"):
         seen[0].lengths[0] = 1.0
+
+
+# ------------------------------------------------------------------ observers
+
+
+def test_observers_see_every_tick_and_a_failing_one_is_detached(caplog):
+    """on_tick(TickSnapshot) after every plant step; an observer that raises is
+    logged and detached, the run goes on; calls and timings are in the metadata."""
+    from stewart.loop import TickSnapshot
+
+    seen: list[TickSnapshot] = []
+
+    class Probe:
+        def on_tick(self, snap: TickSnapshot) -> None:
+            seen.append(snap)
+
+    class Broken:
+        def __init__(self) -> None:
+            self.calls = 0
+
+        def on_tick(self, snap: TickSnapshot) -> None:
+            self.calls += 1
+            if self.calls == 3:
+                raise RuntimeError("observer bug")
+
+    broken = Broken()
+    r = run_closed_loop(_config(duration=0.01), plant=LegMassPlant(DESIGN, report_pose=False),
+                        progress=False, observers=[Probe(), broken])
+    assert r.time.size == 10 and len(seen) == 10 and broken.calls == 3
+    np.testing.assert_allclose([s.t_s for s in seen], r.time)
+    np.testing.assert_array_equal(np.array([s.forces_commanded for s in seen]),
+                                  r.forces_commanded)
+    np.testing.assert_array_equal(np.array([s.leg_lengths_desired for s in seen]),
+                                  r.leg_lengths_desired)
+    assert all(s.state == "UNSUPERVISED" and s.gains is not None for s in seen)
+    stats = {st["observer"]: st for st in r.metadata["observers"]}
+    assert stats["Probe"]["calls"] == 10 and stats["Probe"]["detached"] is None
+    assert stats["Broken"]["calls"] == 2 and "observer bug" in stats["Broken"]["detached"]
+    assert "observer Broken raised" in caplog.text
+    assert r.metadata["observer_budget_s"] == 20e-6

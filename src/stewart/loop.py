@@ -291,7 +291,10 @@ class Supervisor(Protocol):
 
 @dataclass(frozen=True, slots=True)
 class TickSnapshot:
-    """What observers see after each tick (an immutable copy; SI units).
+    """What observers see after each tick (an immutable record; SI units).
+
+    Its arrays belong to this tick (the loop never writes them again): read
+    them, copy what you keep, never modify them.
 
     t_s: tick time [s]; pose, pose_desired: [m, rad] (6,); leg_lengths,
     leg_lengths_desired: [m] (6,); forces_commanded, forces_applied: [N] (6,);
