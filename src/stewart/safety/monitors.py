@@ -388,6 +388,14 @@ class Persistence:
             self.since = t
         return t - self.since >= duration - 1e-12
 
+    def update(self, t: float, holds: bool, duration: float, *, active: bool = True) -> bool:
+        """The condition's value at tick ``t`` [s]: cleared when it does not
+        hold; timed only while ``active``; True once it has held ``duration`` [s]."""
+        if not holds:
+            self.since = None
+            return False
+        return active and self.held(t, duration)
+
     def elapsed(self, t: float) -> float:
         """How long it has held at ``t`` [s] (after :meth:`held`)."""
         assert self.since is not None
@@ -568,11 +576,8 @@ class FollowingMonitor:
 
     def check(self, t: float, fo: Array, leg: int) -> Trip | None:
         p = self.params
-        if not fo[0] > p.limit:
-            self.timer.clear()
-            return None
         timer = self.timer
-        if not timer.held(t, p.time):
+        if not timer.update(t, fo[0] > p.limit, p.time):
             return None
         return Trip(Reason.FOLLOWING_ERROR,
                     f"leg {leg} does not follow: monitored error max(|e|, |e + τ ė|) = "
@@ -603,12 +608,10 @@ class RateFollowingMonitor:
     def check(self, t: float, fo: Array, live: bool) -> Trip | None:
         p = self.params
         thr = p.limit
-        if not (thr is not None and live and fo[2] > thr):
-            self.timer.clear()
-            return None
         timer = self.timer
-        if not timer.held(t, p.time):
+        if not timer.update(t, thr is not None and live and fo[2] > thr, p.time):
             return None
+        assert thr is not None  # it held
         rl = int(fo[3])
         return Trip(Reason.RATE_FOLLOWING_ERROR,
                     f"leg {rl} does not move as commanded: it runs at "
@@ -645,12 +648,9 @@ class ForceLimitMonitor:
               force: float) -> Trip | None:
         """``saturated``: a leg (``leg``, command ``force`` [N]) is beyond the limit;
         timed only while ``active`` (RUNNING)."""
-        if not saturated:
-            self.timer.clear()
-            return None
         p = self.params
         timer = self.timer
-        if not active or not timer.held(t, p.time):
+        if not timer.update(t, saturated, p.time, active=active):
             return None
         return Trip(Reason.FORCE_LIMIT,
                     f"leg {leg} force command {force:.1f} N beyond the limit "
@@ -682,12 +682,9 @@ class ForceTrackingMonitor:
               sent: float, difference: float) -> Trip | None:
         """``mismatch``: leg ``leg`` applied ``applied`` [N] against ``sent`` [N];
         timed only while ``active`` (not FAULT)."""
-        if not mismatch:
-            self.timer.clear()
-            return None
         p = self.params
         timer = self.timer
-        if not active or not timer.held(t, p.time):
+        if not timer.update(t, mismatch, p.time, active=active):
             return None
         return Trip(Reason.ACTUATOR_FORCE,
                     f"leg {leg} actuator applied {applied:.2f} N but was sent "
