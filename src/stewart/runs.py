@@ -54,6 +54,7 @@ __all__ = [
     "RunFolder",
     "Status",
     "check_output_dir",
+    "check_output_file",
     "recover",
     "git_commit",
     "output_file",
@@ -267,16 +268,28 @@ class RunFolder:
         shutil.rmtree(aside, ignore_errors=True)
 
 
+def check_output_file(path: str | Path, *, force: bool = False) -> Path:
+    """``path`` as a Path, checked before any work: refuse an existing file
+    without ``force``, a directory, or a parent that is not a directory."""
+    out = Path(path)
+    if out.is_dir():
+        raise OutputError(f"{out} is a directory; give a file name")
+    if out.exists() and not force:
+        raise OutputError(f"{out} exists; pass --force to overwrite it")
+    parent = out.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputError(f"{parent} is not a directory, so {out} cannot be written")
+    return out
+
+
 @contextlib.contextmanager
 def output_file(path: str | Path, *, force: bool = False) -> Iterator[Path]:
     """Write one file atomically: yields a temporary sibling path, renamed onto
     ``path`` when the block ends without an exception (refuses an existing
     ``path`` without ``force``)."""
-    final = Path(path)
-    if final.is_dir():
-        raise OutputError(f"{final} is a folder; give a file name")
-    if final.exists() and not force:
-        raise OutputError(f"{final} exists; pass --force to overwrite it")
+    final = check_output_file(path, force=force)
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = final.parent / f".{final.name}.tmp-{os.getpid()}"
     try:

@@ -29,7 +29,7 @@ if TYPE_CHECKING:  # imported where used: `stewart --help` must not load numpy
 
 from . import positive_float, sensor_rate_hz
 
-__all__ = ["register", "sensor_session", "SensorSession", "check_output_file",  # noqa: F822
+__all__ = ["register", "sensor_session", "SensorSession",  # noqa: F822
            "EMULATED_PART", "RECORD_COLUMNS", "load_calibration"]  # is lazy (__getattr__)
 
 
@@ -113,24 +113,6 @@ def sensor_session(port: str, *, rate_hz: int | None = None,
         yield SensorSession(link=link, kind=kind, move=move)
 
 
-def check_output_file(path: str | Path, force: bool) -> Path:
-    """``path`` as a Path, checked before any work: refuse an existing file
-    without ``--force``, a directory, or a parent that is not a directory."""
-    from ..errors import InputError
-
-    out = Path(path)
-    if out.is_dir():
-        raise InputError(f"{out} is a directory; give a file name")
-    if out.exists() and not force:
-        raise InputError(f"{out} exists; pass --force to overwrite it")
-    parent = out.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise InputError(f"{parent} is not a directory, so {out} cannot be written")
-    return out
-
-
 def load_calibration(path: str | None) -> Calibration:
     """The calibration in ``path``, or the datasheet one when None."""
     from ..sensors.calibration import Calibration, nominal_calibration
@@ -175,55 +157,57 @@ def _cmd_dump(args: argparse.Namespace) -> int:
 
 # ---- record ----
 def _cmd_record(args: argparse.Namespace) -> int:
+    from ..runs import output_file
     from ..sensors.tilt import PoseMapConfig, TiltConfig, TiltToPose, ZProfile
 
-    check_output_file(args.out, args.force)  # before the sensor is opened
-    cal = load_calibration(args.calibration)
-    limit = math.radians(args.limit_deg)
-    mapping = PoseMapConfig(roll_limit_rad=limit, pitch_limit_rad=limit,
-                            z_profile=ZProfile() if args.z_profile else None)
-    gate = args.gate_g
-    if gate is None:
-        # uncalibrated zero-g offsets move |a| by up to ~0.5 g: a tight gate would
-        # reject everything
-        gate = 0.15 if args.calibration else 0.5
-    if not args.calibration:
-        print("warning: no --calibration: using ADXL335 datasheet values (errors of several "
-              "degrees; run `stewart calibrate` first)", file=sys.stderr)
-    chain = TiltToPose(tilt=TiltConfig(magnitude_tolerance_g=gate), mapping=mapping)
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    rows = 0
-    with sensor_session(args.port, rate_hz=args.rate) as sess, \
-            out.open("w", newline="", encoding="utf-8") as fh:
-        fh.write("# stewart sensor recording, format 1\n"
-                 f"# port {args.port}; calibration {cal.method}"
-                 f"{' (' + args.calibration + ')' if args.calibration else ''}; "
-                 f"rate {sess.link.rate_hz:.2f} Hz\n"
-                 "# t_s: time since the first sample [s]; seq: firmware sequence number\n"
-                 "# sensor_roll_rad, sensor_pitch_rad: measured tilt, eqs. 31-32, unfiltered\n"
-                 "# x_m..yaw_rad: desired platform pose [m, rad] (filtered, limited); "
-                 "replay: stewart run --reference FILE\n")
-        writer = csv.writer(fh)
-        writer.writerow(RECORD_COLUMNS)
-        t0: float | None = None
-        t_first: float | None = None
-        try:
-            for s in sess.link.iter_samples(duration_s=args.seconds, on_event=_print_event):
-                if t0 is None:
-                    t0 = s.t_s
-                accel = cal.accel_from_counts(s.counts)
-                desired = chain.update(s.t_s - t0, accel)
-                if desired is None:
-                    continue
-                if t_first is None:  # a replayed file must start at 0 s
-                    t_first = desired.t_s
-                writer.writerow([f"{desired.t_s - t_first:.6f}", s.seq,
-                                 f"{desired.tilt.roll_rad:.7f}", f"{desired.tilt.pitch_rad:.7f}",
-                                 *(f"{v:.7f}" for v in desired.pose)])
-                rows += 1
-        except KeyboardInterrupt:
-            pass
+    # checked before the sensor is opened; written aside, moved into place at the end
+    with output_file(out, force=args.force) as tmp:
+        cal = load_calibration(args.calibration)
+        limit = math.radians(args.limit_deg)
+        mapping = PoseMapConfig(roll_limit_rad=limit, pitch_limit_rad=limit,
+                                z_profile=ZProfile() if args.z_profile else None)
+        gate = args.gate_g
+        if gate is None:
+            # uncalibrated zero-g offsets move |a| by up to ~0.5 g: a tight gate would
+            # reject everything
+            gate = 0.15 if args.calibration else 0.5
+        if not args.calibration:
+            print("warning: no --calibration: using ADXL335 datasheet values (errors of several "
+                  "degrees; run `stewart calibrate` first)", file=sys.stderr)
+        chain = TiltToPose(tilt=TiltConfig(magnitude_tolerance_g=gate), mapping=mapping)
+        rows = 0
+        with sensor_session(args.port, rate_hz=args.rate) as sess, \
+                tmp.open("w", newline="", encoding="utf-8") as fh:
+            fh.write("# stewart sensor recording, format 1\n"
+                     f"# port {args.port}; calibration {cal.method}"
+                     f"{' (' + args.calibration + ')' if args.calibration else ''}; "
+                     f"rate {sess.link.rate_hz:.2f} Hz\n"
+                     "# t_s: time since the first sample [s]; seq: firmware sequence number\n"
+                     "# sensor_roll_rad, sensor_pitch_rad: measured tilt, eqs. 31-32, unfiltered\n"
+                     "# x_m..yaw_rad: desired platform pose [m, rad] (filtered, limited); "
+                     "replay: stewart run --reference FILE\n")
+            writer = csv.writer(fh)
+            writer.writerow(RECORD_COLUMNS)
+            t0: float | None = None
+            t_first: float | None = None
+            try:
+                for s in sess.link.iter_samples(duration_s=args.seconds, on_event=_print_event):
+                    if t0 is None:
+                        t0 = s.t_s
+                    accel = cal.accel_from_counts(s.counts)
+                    desired = chain.update(s.t_s - t0, accel)
+                    if desired is None:
+                        continue
+                    if t_first is None:  # a replayed file must start at 0 s
+                        t_first = desired.t_s
+                    tilt = desired.tilt
+                    writer.writerow([f"{desired.t_s - t_first:.6f}", s.seq,
+                                     f"{tilt.roll_rad:.7f}", f"{tilt.pitch_rad:.7f}",
+                                     *(f"{v:.7f}" for v in desired.pose)])
+                    rows += 1
+            except KeyboardInterrupt:
+                pass
     print(f"recorded {rows} samples to {out} "
           f"({chain.estimator.rejected} rejected by the magnitude gate)", file=sys.stderr)
     return 0 if rows else 1
@@ -233,6 +217,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..runs import output_file
     from ..sensors.calibration import (
         POSE_TILTS,
         StillnessConfig,
@@ -241,8 +226,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         orientation_tilt,
     )
 
-    check_output_file(args.out, args.force)  # before the calibration poses
-    with sensor_session(args.port, rate_hz=args.rate) as sess:
+    # checked before the calibration poses; written aside, moved into place at the end
+    with output_file(args.out, force=args.force) as tmp, \
+            sensor_session(args.port, rate_hz=args.rate) as sess:
         samples = sess.link.iter_samples(on_event=_print_event)
         simulated = sess.move is not None
 
@@ -269,7 +255,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
             cal = calibrate_ellipsoid(samples, orientations=args.orientations, confirm=confirm,
                                       note=note, on_pose=place_k, stillness=still)
-    path = cal.save(args.out)
+        cal.save(tmp)
+    path = Path(args.out)
     sens = cal.sensitivity_counts_per_g
     print(f"saved {cal.method} calibration to {path}: offsets "
           f"{np.array2string(cal.offset_counts, precision=2)} counts, sensitivities "
