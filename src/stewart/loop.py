@@ -820,7 +820,7 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
 
     logs = _Logs(n_ticks, config.log_every, ctrl, supervisor is not None or batch is None)
     run = _Run(config, the_plant, ctrl, supervisor, live_reference, batch, logs,
-               _Observers(observers), realtime, t0)
+               _Observers(observers), realtime, t0, times)
     wall = run.go(meas, progress)
     return run.result(wall)
 
@@ -849,7 +849,7 @@ class _Run:
     def __init__(self, config: LoopConfig, plant: Plant, ctrl: Controller,
                  supervisor: Supervisor | None, live: LiveReference | None,
                  batch: _ReferenceBatch | None, logs: _Logs, observers: _Observers,
-                 realtime: bool, t0: float) -> None:
+                 realtime: bool, t0: float, times: Array) -> None:
         self.config, self.plant, self.ctrl = config, plant, ctrl
         self.supervisor, self.live, self.batch = supervisor, live, batch
         self.logs, self.observers, self.realtime, self.t0 = logs, observers, realtime, t0
@@ -860,7 +860,6 @@ class _Run:
         if config.noise.active:
             self.noise_len = rng.normal(0.0, config.noise.length_std_m, (n_ticks, 6))
             self.noise_rate = rng.normal(0.0, config.noise.rate_std_m_s, (n_ticks, 6))
-        times = np.arange(n_ticks, dtype=np.float64) * config.dt
         self.dist = config.disturbance.forces(t0 + times) if config.disturbance.active \
             else None
         self.k = 0
