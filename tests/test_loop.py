@@ -65,7 +65,8 @@ def test_config_is_picklable_and_validated():
     back = pickle.loads(pickle.dumps(cfg))
     assert back.controller == cfg.controller and back.seed == 3 and back.design == DESIGN
     assert cfg.ticks == 1000 and cfg.dt == pytest.approx(1e-3)
-    with pytest.raises(InputError, match="plant must be 'mujoco' or 'model'"):
+    with pytest.raises(InputError,
+                       match="plant must be 'mujoco', 'model' or 'external', got 'adams'"):
         _config(plant="adams")
     with pytest.raises(InputError, match="rate_hz must be a positive"):
         _config(rate_hz=0.0)

@@ -26,6 +26,7 @@ COMMAND_MODULES = (
     "workspace",
     "validate",
     "export_mjcf",
+    "import_mjcf",
     "sensor",
     "teleop",
 )

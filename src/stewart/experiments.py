@@ -5,6 +5,8 @@
   (docs/derivations_control.md), 10 s on the MuJoCo plant at 1 kHz;
 * :func:`supervised_run` — any configuration through the armed safety
   supervisor, as ``stewart run --supervise`` runs it;
+* :func:`external_config` — the same experiments against a third-party
+  MJCF model run as it is (its measured design, the external plant);
 * :func:`compare_controllers` — every controller on both plants;
 * :func:`sensitivity_study` — the paper-faithful law over a grid of ``γ`` and
   ``λ`` (the sensitivity analysis the paper names as its future work).
@@ -45,6 +47,7 @@ __all__ = [
     "paper_config",
     "paper_experiment",
     "supervised_run",
+    "external_config",
     "default_controllers",
     "compare_controllers",
     "sensitivity_study",
@@ -114,6 +117,27 @@ def supervised_run(config: LoopConfig | None = None, *, supervisor: Supervisor |
     result = run_closed_loop(run_cfg, progress=progress, supervisor=sup, plant=the_plant,
                              controller=inner)
     return result, sup
+
+
+def external_config(model: Any, **overrides: Any) -> LoopConfig:
+    """A :class:`LoopConfig` that runs against a third-party MJCF model as it is.
+
+    ``model`` is an :class:`~stewart.plants.importer.ExternalModel` or a file
+    path.  The model is imported (:func:`stewart.plants.importer.import_mjcf`)
+    and its *measured* design becomes the configuration's design, so the
+    reference, the controller and the supervisor work with what the model
+    really is; pass ``design=`` to give the controller another one (a model
+    error study).  Any other field of :class:`LoopConfig` may be overridden;
+    ``plant_options`` are added to the plant's (``noise=``, ``noise_seed=``).
+    """
+    from .plants.importer import ExternalModel, import_mjcf
+
+    src = model if isinstance(model, ExternalModel) else ExternalModel(path=str(model))
+    design = overrides.pop("design", None)
+    if design is None:
+        design = import_mjcf(src).design
+    options = {**dict(overrides.pop("plant_options", {})), "model": src}
+    return LoopConfig(design=design, plant="external", plant_options=options, **overrides)
 
 
 def default_controllers(design: PlatformDesign) -> dict[str, ControllerParams]:

@@ -17,6 +17,7 @@ from ._types import Array
 __all__ = [
     "all_finite",
     "rotation_into",
+    "euler_into",
     "legs_into",
     "body_accel_into",
     "jacobian_rows_into",
@@ -48,6 +49,22 @@ def rotation_into(roll: float, pitch: float, yaw: float, R: Array) -> None:
     R[2, 0] = -sp
     R[2, 1] = cp * sr
     R[2, 2] = cp * cr
+
+
+@kernel
+def euler_into(r00: float, r10: float, r20: float, r11: float, r12: float, r21: float,
+               r22: float, out: Array) -> None:
+    """ZYX Euler angles ``[roll, pitch, yaw]`` [rad] of a rotation matrix (its
+    entries ``r<row><col>``) into ``out[3:6]``, as
+    :func:`stewart.rotations.euler_from_matrix` (gimbal lock: yaw := 0)."""
+    cp = math.sqrt(r21 * r21 + r22 * r22)
+    if cp < 1e-9:
+        out[3] = math.atan2(-r12, r11)
+        out[5] = 0.0
+    else:
+        out[3] = math.atan2(r21, r22)
+        out[5] = math.atan2(r10, r00)
+    out[4] = math.atan2(-r20, cp)
 
 
 @kernel

@@ -74,6 +74,7 @@ __all__ = [
     "SimulationResult",
     "run_closed_loop",
     "make_plant",
+    "PLANT_KINDS",
     "TRACKING_TOLERANCE_M",
     "SATURATION_LIMIT_FRACTION",
     "PARAMETER_TOLERANCE",
@@ -86,7 +87,9 @@ SATURATION_LIMIT_FRACTION = 0.01
 #: Band of ``parameter_settling_time_s``, as a fraction of each gain's largest magnitude.
 PARAMETER_TOLERANCE = 0.05
 
-PlantKind = Literal["mujoco", "model"]
+PlantKind = Literal["mujoco", "model", "external"]
+#: The plant kinds :func:`make_plant` builds.
+PLANT_KINDS = ("mujoco", "model", "external")
 
 
 # ------------------------------------------------------------------ configuration
@@ -146,8 +149,13 @@ class LoopConfig:
         ramped in from the design's home pose over ``ramp_time``
         (:func:`stewart.trajectory.paper_reference`).
     ramp_time: ramp of the default reference [s] > 0.
-    plant: ``"mujoco"`` (independent multibody plant) or ``"model"`` (the
-        analytic Newton–Euler model).
+    plant: ``"mujoco"`` (independent multibody plant generated from the
+        design), ``"model"`` (the analytic Newton–Euler model) or
+        ``"external"`` (a third-party MJCF model run as it is,
+        :class:`~stewart.plants.external.ExternalPlant`; ``plant_options``
+        then holds ``model=`` an :class:`~stewart.plants.importer.ExternalModel`,
+        and ``design`` is usually that model's measured design:
+        :func:`stewart.experiments.external_config` builds both).
     plant_options: keyword arguments for the plant's constructor.
     duration: simulated time [s] > 0.
     rate_hz: control rate [Hz] > 0.
@@ -179,8 +187,16 @@ class LoopConfig:
             raise InputError("controller must be a controller parameter object "
                              "(e.g. stewart.control.PaperAdaptivePIDParams()), got "
                              f"{type(self.controller).__name__}")
-        if self.plant not in ("mujoco", "model"):
-            raise InputError(f"plant must be 'mujoco' or 'model', got {self.plant!r}")
+        if self.plant not in PLANT_KINDS:
+            raise InputError(f"plant must be 'mujoco', 'model' or 'external', got "
+                             f"{self.plant!r}")
+        if self.plant == "external":
+            from .plants.importer import ExternalModel
+
+            if not isinstance(dict(self.plant_options).get("model"), ExternalModel):
+                raise InputError("the external plant needs plant_options={'model': "
+                                 "ExternalModel(path=...)} (stewart.experiments."
+                                 "external_config builds the whole configuration)")
         for name, unit in (("duration", "s"), ("rate_hz", "Hz"), ("ramp_time", "s")):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0.0):
@@ -568,6 +584,9 @@ def make_plant(config: LoopConfig) -> Plant:
     if config.plant == "mujoco":
         from .plants.mujoco import MujocoPlant
         return MujocoPlant(config.design, **options)
+    if config.plant == "external":
+        from .plants.external import ExternalPlant
+        return ExternalPlant(options.pop("model"), **options)
     from .plants.model import ModelPlant
     return ModelPlant(config.design, **options)
 
@@ -1003,8 +1022,11 @@ def _metadata(config: LoopConfig, ctrl: Controller, plant: Plant, live: bool,
     from . import __version__
 
     ref = None if live else config.resolved_reference()
+    describe = getattr(plant, "describe", None)
     return {
         "plant": getattr(plant, "name", config.plant),
+        # a plant's own account of itself (an external model: its file and sha256)
+        "plant_description": describe() if callable(describe) else None,
         "plant_kind": config.plant,
         "plant_options": {k: repr(v) for k, v in config.plant_options.items()},
         "controller": ctrl.name,

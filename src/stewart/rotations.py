@@ -15,6 +15,8 @@ angular rates in [rad/s], angular accelerations in [rad/s^2].
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -32,6 +34,8 @@ __all__ = [
     "geodesic_angle",
     "skew",
     "rotation_z_to",
+    "rotation_vector_from_matrix",
+    "matrix_from_rotation_vector",
     "GIMBAL_LOCK_TOLERANCE",
 ]
 
@@ -239,3 +243,44 @@ def rotation_z_to(direction: ArrayLike) -> Array:
         K = skew(u)
         flat_out[k] = np.eye(3) + flat_s[k] * K + (1.0 - flat_c[k]) * (K @ K)
     return out
+
+
+def rotation_vector_from_matrix(R: ArrayLike) -> Array:
+    """The rotation vector (axis × angle, angle in [0, π]) [rad] of a rotation
+    matrix: the log map of SO(3), shape (3, 3) → (3,).
+
+    ``θ = atan2(|vee(R − Rᵀ)|/2, (tr R − 1)/2)`` (well conditioned near 0, as
+    :func:`geodesic_angle`); near a half turn the axis comes from the column
+    of ``(R + I)/2`` with the largest diagonal instead of the vanishing skew part.
+    """
+    M = np.asarray(R, dtype=np.float64)
+    if M.shape != (3, 3):
+        raise InputError(f"a rotation matrix must have shape (3, 3), got {M.shape}")
+    v = 0.5 * np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])
+    s = float(np.linalg.norm(v))
+    c = 0.5 * (float(np.trace(M)) - 1.0)
+    theta = math.atan2(s, c)
+    if theta < 1e-8:
+        return v * (1.0 + theta * theta / 6.0)  # θ / sin θ to second order
+    if math.pi - theta > 1e-6:
+        return v * (theta / s)
+    B = 0.5 * (M + np.eye(3))
+    k = int(np.argmax(np.diag(B)))
+    axis = B[:, k] / math.sqrt(max(float(B[k, k]), 1e-300))
+    if float(axis @ v) < 0.0:
+        axis = -axis
+    return theta * axis / float(np.linalg.norm(axis))
+
+
+def matrix_from_rotation_vector(w: ArrayLike) -> Array:
+    """The rotation matrix of a rotation vector [rad] (Rodrigues' formula, the
+    exp map of SO(3)), shape (3,) → (3, 3)."""
+    a = np.asarray(w, dtype=np.float64)
+    if a.shape != (3,):
+        raise InputError(f"a rotation vector must have shape (3,), got {a.shape}")
+    theta = float(np.linalg.norm(a))
+    K = skew(a)
+    if theta < 1e-8:
+        return np.eye(3) + K + 0.5 * (K @ K)
+    return (np.eye(3) + (math.sin(theta) / theta) * K
+            + ((1.0 - math.cos(theta)) / (theta * theta)) * (K @ K))

@@ -82,7 +82,7 @@ import queue
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -158,7 +158,10 @@ class TeleopConfig:
     calibration_source: where the calibration came from (for the summary).
     controller: the controller's parameters (default: the robust adaptive PID,
         docs/derivations_control.md — the bare law's gains drift under sensor noise).
-    plant: ``"mujoco"`` or ``"model"``.
+    plant: ``"mujoco"``, ``"model"`` or ``"external"`` (a third-party model,
+        ``plant_options={"model": ExternalModel(...)}``, see
+        :class:`~stewart.loop.LoopConfig`).
+    plant_options: keyword arguments of the plant's constructor.
     design: the platform.
     rate_hz: control rate [Hz].
     sensor_rate_hz: set the firmware's sample rate [Hz] (1–500); None = keep it.
@@ -194,7 +197,8 @@ class TeleopConfig:
     calibration: Calibration | None = None
     calibration_source: str | None = None
     controller: ControllerParams = field(default_factory=RobustAdaptivePIDParams)
-    plant: Literal["mujoco", "model"] = "mujoco"
+    plant: Literal["mujoco", "model", "external"] = "mujoco"
+    plant_options: Mapping[str, Any] = field(default_factory=dict)
     design: PlatformDesign = field(default_factory=paper_design)
     rate_hz: float = 1000.0
     sensor_rate_hz: int | None = None
@@ -240,8 +244,10 @@ class TeleopConfig:
             raise InputError(f"motion {self.motion!r} must be one of {', '.join(MOTIONS)}")
         if self.reader not in ("thread", "poll"):
             raise InputError(f"reader {self.reader!r} must be 'thread' or 'poll'")
-        if self.plant not in ("mujoco", "model"):
-            raise InputError(f"plant must be 'mujoco' or 'model', got {self.plant!r}")
+        if self.plant not in ("mujoco", "model", "external"):
+            raise InputError(f"plant must be 'mujoco', 'model' or 'external', got "
+                             f"{self.plant!r}")
+        object.__setattr__(self, "plant_options", dict(self.plant_options))
         if not isinstance(self.controller, ControllerParams):
             raise InputError("controller must be a controller parameter object, got "
                              f"{type(self.controller).__name__}")
@@ -551,7 +557,8 @@ def _plan(config: TeleopConfig, clock: SessionClock,
     log_every = config.log_every if config.log_every is not None else \
         (1 if duration <= 300.0 else 10)
     loop_cfg = LoopConfig(design=design, controller=config.controller, plant=config.plant,
-                          duration=duration, rate_hz=config.rate_hz, log_every=log_every)
+                          plant_options=config.plant_options, duration=duration,
+                          rate_hz=config.rate_hz, log_every=log_every)
     calibrated = config.calibration is not None
     tilt_cfg = config.tilt if config.tilt is not None else \
         TiltConfig(magnitude_tolerance_g=0.15 if calibrated else 0.5)

@@ -40,7 +40,8 @@ if TYPE_CHECKING:
     pass
 
 __all__ = ["register", "build_config", "format_summary", "add_controller_arguments",
-           "controller_from_args", "exit_code", "CONTROLLERS"]
+           "add_plant_arguments", "controller_from_args", "plant_from_args", "exit_code",
+           "CONTROLLERS"]
 
 CONTROLLERS = ("paper-adaptive", "paper-as-printed", "robust-adaptive", "pid",
                "computed-torque")
@@ -56,6 +57,7 @@ examples:
   stewart run --inject stuck-leg:2@2 --duration 3   # SAFE_STOP, exit code 3
   stewart run --controller paper-as-printed   # the supervisor stops the law as printed (3)
   stewart run --no-supervise --controller paper-as-printed   # bare: it diverges (exit 0)
+  stewart run --mjcf examples/models/hexapod_cardan.xml   # against a third-party model
 exit code: 0 done (a diverged run is a result: see summary.json), 1 error, 2 usage error,
   3 stopped by the supervisor, 130 interrupted
 """
@@ -79,6 +81,17 @@ def add_controller_arguments(p: argparse.ArgumentParser, *,
                         "(+20 %% platform mass, no friction)")
 
 
+def add_plant_arguments(p: argparse.ArgumentParser) -> None:
+    """Add --plant and --mjcf (shared by ``stewart run`` and ``stewart teleop``)."""
+    p.add_argument("--plant", choices=("mujoco", "model", "external"), default=None,
+                   help="independent MuJoCo multibody plant generated from the design "
+                        "(default), the analytic model, or a third-party model (--mjcf)")
+    p.add_argument("--mjcf", type=Path, default=None, metavar="MODEL",
+                   help="run against this third-party MJCF model as it is (the external "
+                        "plant); its measured design is the design unless --design is given "
+                        "(stewart import-mjcf shows what was measured)")
+
+
 def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> None:
     p = subparsers.add_parser(
         "run", help="run the paper's experiment (or a variant) and write figure7.png",
@@ -89,8 +102,7 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     p.add_argument("--force", action="store_true",
                    help="replace --out even if it is a non-empty folder that is not a run "
                         "folder")
-    p.add_argument("--plant", choices=("mujoco", "model"), default="mujoco",
-                   help="independent MuJoCo multibody plant or the analytic model")
+    add_plant_arguments(p)
     add_controller_arguments(p)
     p.add_argument("--duration", type=positive_float, default=None,
                    help="simulated time [s] (10; a reference file's length by default)")
@@ -99,7 +111,9 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                         "plant's timestep must divide the period)")
     p.add_argument("--reference", default="paper",
                    help="'paper' (eqs. 33-34) or a CSV file with t_s and pose columns")
-    p.add_argument("--design", type=Path, default=None, help="platform design TOML")
+    p.add_argument("--design", type=Path, default=None,
+                   help="platform design TOML (with --mjcf: the controller's design, for a "
+                        "model-error study)")
     p.add_argument("--seed", type=non_negative_int, default=0,
                    help="seed of the measurement noise (an integer >= 0)")
     p.add_argument("--noise-length-mm", type=float, default=0.0,
@@ -117,7 +131,9 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                      help="through the safety supervisor (the default; kept as an alias)")
     p.set_defaults(supervise=True)
     from ..fault_specs import add_inject_argument
+    from .import_mjcf import add_model_arguments
 
+    add_model_arguments(p)
     add_inject_argument(p)
     p.set_defaults(func=_run)
 
@@ -196,7 +212,9 @@ def build_config(args: argparse.Namespace) -> Any:
     from ..loop import Disturbance, LoopConfig, MeasurementNoise
     from ..trajectory import RampedReference, TabulatedReference
 
-    design = load_design(args.design) if args.design is not None else paper_design()
+    plant, plant_options, design = plant_from_args(args)
+    if design is None:
+        design = load_design(args.design) if args.design is not None else paper_design()
     duration = args.duration
     reference = None
     if args.reference != "paper":
@@ -218,10 +236,39 @@ def build_config(args: argparse.Namespace) -> Any:
             raise InputError(f"{flag} must be finite and >= 0, got {value}")
     return LoopConfig(
         design=design, controller=_controller(args, design), reference=reference,
-        plant=args.plant, duration=duration, rate_hz=args.rate, seed=args.seed,
+        plant=plant, plant_options=plant_options, duration=duration, rate_hz=args.rate,
+        seed=args.seed,
         noise=MeasurementNoise(length_std_m=args.noise_length_mm * 1e-3,
                                rate_std_m_s=args.noise_rate_mm_s * 1e-3),
         disturbance=Disturbance(amplitude_n=args.disturbance_n, frequency_hz=0.5))
+
+
+def plant_from_args(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Any]:
+    """The plant kind, its options and (for --mjcf without --design) the measured
+    design that --plant, --mjcf and the model options describe (shared with
+    ``stewart teleop``)."""
+    from .import_mjcf import external_model_from_args, model_arguments_given
+
+    mjcf = getattr(args, "mjcf", None)
+    plant = getattr(args, "plant", None)
+    if mjcf is None:
+        if plant == "external":
+            raise InputError("--plant external runs a third-party model: give it with "
+                             "--mjcf MODEL")
+        given = model_arguments_given(args)
+        if given:
+            raise InputError(f"{', '.join(given)} describe a third-party model; give it with "
+                             "--mjcf MODEL")
+        return plant or "mujoco", {}, None
+    if plant not in (None, "external"):
+        raise InputError(f"--mjcf runs the model as the plant; drop --plant {plant}")
+    src = external_model_from_args(mjcf, args)
+    design = None
+    if args.design is None:
+        from ..plants.importer import import_mjcf
+
+        design = import_mjcf(src).design
+    return "external", {"model": src}, design
 
 
 def _fmt(value: Any, scale: float = 1.0, unit: str = "", digits: int = 3) -> str:
@@ -278,18 +325,24 @@ def _run(args: argparse.Namespace) -> int:
 
 def _run_into(args: argparse.Namespace, config: Any, run: Any) -> int:
     """Simulate, then write every output into ``run.path`` (a RunFolder's)."""
-    from ..loop import run_closed_loop
+    from ..loop import make_plant, run_closed_loop
     from ..plots.figure7 import plot_figure7
 
     out: Path = run.path
     sup = None
+    plant = make_plant(config)
+    imported = getattr(plant, "imported", None)
+    if imported is not None:  # a third-party model: what was measured goes with the run
+        from .import_mjcf import write_import_report
+
+        write_import_report(imported.report, out / "import_report.json")
     if args.supervise:
-        result, sup = _run_supervised(config, args, out)
+        result, sup = _run_supervised(config, args, out, plant)
         if result is None:
             run.status = "failed"  # refused before motion: the events say why
             return 3
     else:
-        result = run_closed_loop(config, progress=not args.no_progress)
+        result = run_closed_loop(config, progress=not args.no_progress, plant=plant)
     interrupted = bool(result.metadata.get("interrupted"))
     paths = result.save(out, extra=None if sup is None else {"supervisor": sup.summary()})
     plot_figure7(result, out / "figure7.png")
@@ -311,6 +364,8 @@ def _run_into(args: argparse.Namespace, config: Any, run: Any) -> int:
         print(f"  supervisor: final state {sup.state.value}, {len(sup.events)} events, "
               f"{len(faults)} faults" + (f"; first: {faults[0].reason.value} at "
                                          f"t = {faults[0].time:.4f} s" if faults else ""))
+    if imported is not None:
+        written += f", {final / 'import_report.json'}"
     print(f"  wrote {written}, {final / 'manifest.json'}")
     if interrupted:
         run.status = "interrupted"
@@ -327,7 +382,8 @@ def _run_into(args: argparse.Namespace, config: Any, run: Any) -> int:
     return code
 
 
-def _run_supervised(config: Any, args: argparse.Namespace, out: Path) -> tuple[Any, Any]:
+def _run_supervised(config: Any, args: argparse.Namespace, out: Path, plant: Any
+                    ) -> tuple[Any, Any]:
     """Run ``config`` through an armed supervisor with the injected faults.
 
     Returns (result, supervisor); result is None if the supervisor refused the
@@ -336,11 +392,9 @@ def _run_supervised(config: Any, args: argparse.Namespace, out: Path) -> tuple[A
     from ..errors import SafetyError
     from ..experiments import supervised_run
     from ..faults import apply_injections
-    from ..loop import make_plant
     from ..safety import Supervisor, event_printer
 
     design = config.design
-    plant = make_plant(config)
     controller = config.controller.build(design, dt=config.dt)
     injected = apply_injections(args.inject, dt=config.dt, plant=plant, controller=controller,
                                 reference=config.resolved_reference())

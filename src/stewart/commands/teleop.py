@@ -60,7 +60,8 @@ exit code: 0 done (also after Ctrl-C; a diverged run is a result), 1 error, 2 us
 def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> None:
     """Add the ``teleop`` command to the CLI."""
     from ..fault_specs import add_inject_argument
-    from .run import add_controller_arguments
+    from .import_mjcf import add_model_arguments
+    from .run import add_controller_arguments, add_plant_arguments
     from .sensor import PORT_HELP
 
     p = subparsers.add_parser(
@@ -80,8 +81,7 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                    help="robust-adaptive only: add the design's gravity or full inverse-"
                         "dynamics leg forces at the desired state (then kP(0) defaults to "
                         "-2 N/mm, see docs/derivations_control.md)")
-    p.add_argument("--plant", choices=("mujoco", "model"), default="mujoco",
-                   help="independent MuJoCo multibody plant or the analytic model")
+    add_plant_arguments(p)
     p.add_argument("--design", type=Path, default=None, help="platform design TOML")
     p.add_argument("--out", type=Path, default=Path("out/teleop"),
                    help="the run folder (written aside and moved into place whole, with a "
@@ -105,6 +105,7 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     p.add_argument("--reader", choices=("thread", "poll"), default="thread",
                    help="read the link in its own thread, or poll it once per tick")
     p.add_argument("--quiet", action="store_true", help="no status line and no event lines")
+    add_model_arguments(p)
     add_inject_argument(p)
     p.set_defaults(func=_teleop)
 
@@ -115,12 +116,14 @@ def _teleop(args: argparse.Namespace) -> int:
     from ..runs import RunFolder
     from ..sensors.calibration import Calibration
     from ..teleop import TeleopConfig, run_teleop
-    from .run import controller_from_args, exit_code
+    from .run import controller_from_args, exit_code, plant_from_args
 
     # every output path is checked before any work (README, "run folders")
     folder = RunFolder(args.out, command=getattr(args, "argv", ["stewart", *sys.argv[1:]]),
                        force=args.force)
-    design = load_design(args.design) if args.design is not None else paper_design()
+    plant, plant_options, design = plant_from_args(args)
+    if design is None:
+        design = load_design(args.design) if args.design is not None else paper_design()
     calibration = Calibration.load(args.calibration) if args.calibration else None
     if calibration is None and args.port not in ("emulated", "hil"):
         print("warning: no --calibration: using ADXL335 datasheet values (errors of several "
@@ -142,7 +145,7 @@ def _teleop(args: argparse.Namespace) -> int:
         controller = replace(controller, **changes)
     config = TeleopConfig(port=args.port, seconds=args.seconds, max_seconds=args.max_seconds,
                           calibration=calibration, calibration_source=args.calibration,
-                          controller=controller, plant=args.plant,
+                          controller=controller, plant=plant, plant_options=plant_options,
                           design=design, sensor_rate_hz=args.rate, motion=args.motion,
                           roll_limit_rad=limit, pitch_limit_rad=limit,
                           engage_time_s=args.engage_s, injections=tuple(args.inject),

@@ -16,13 +16,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._jit import kernel
 from .._types import Array
 from ..checks import check_int
 from ..design import PlatformDesign
 from ..errors import InputError
 
 __all__ = ["Measurement", "MeasurementNoise", "Plant", "SeededNoise", "check_forces",
-           "check_noise_seed"]
+           "check_noise_seed", "clip_into"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,6 +131,21 @@ def check_forces(forces: ArrayLike, limit: float, time: float) -> Array:
             "never reach the plant (check the controller's state)"
         )
     return np.clip(f, -limit, limit)
+
+
+@kernel
+def clip_into(forces: Array, limit: float, out: Array) -> bool:
+    """Fast path of :func:`check_forces` for a float64 (6,) array: if all
+    finite, write the forces clipped to ±``limit`` [N] into ``out`` and return
+    True; otherwise write nothing and return False (the caller then lets
+    ``check_forces`` raise its error).  The plants' per-step budget is a few
+    µs, and this is one compiled call instead of several numpy ones."""
+    for i in range(forces.shape[0]):
+        if not math.isfinite(forces[i]):
+            return False
+    for i in range(forces.shape[0]):
+        out[i] = min(max(forces[i], -limit), limit)
+    return True
 
 
 class Plant(abc.ABC):

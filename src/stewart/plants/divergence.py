@@ -13,13 +13,14 @@ and the plant then refuses to step until it is reset (the idea of dm_control's
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any, NoReturn
 
 import numpy as np
 
 from .._types import Array
 from ..errors import PlantDivergenceError
-from .mujoco_model import WARNING_NAMES, MujocoModel
+from .mujoco_model import WARNING_NAMES
 
 __all__ = ["DivergenceMonitor", "STATUS_OK", "STATUS_WARNED", "STATUS_NON_FINITE"]
 
@@ -29,24 +30,25 @@ STATUS_OK, STATUS_WARNED, STATUS_NON_FINITE = 0, 1, 2
 
 
 class DivergenceMonitor:
-    """Watches one ``MjData`` of a :class:`~stewart.plants.mujoco_model.MujocoModel`.
+    """Watches one ``MjData`` of a MuJoCo plant (generated or external).
 
     Parameters
     ----------
-    mj: the compiled model (for the addresses used in the state text).
     data: the ``mujoco.MjData`` being stepped.
-    home_lengths: the design's home leg lengths [m], (6,) (leg length = home
-        length + slide offset).
+    platform_state: returns the platform position [m] (3,), its orientation
+        quaternion ``[w, x, y, z]``, the leg lengths [m] (6,) and the commanded
+        leg forces [N] (6,) of ``data``'s state, for the error message (each
+        plant knows where they are in its model).
 
     Each check either returns or raises :class:`~stewart.errors.PlantDivergenceError`;
     after a raise :attr:`diverged` holds what happened until :meth:`clear`.
     """
 
-    def __init__(self, mj: MujocoModel, data: Any, home_lengths: Array) -> None:
-        self.mj = mj
+    def __init__(self, data: Any,
+                 platform_state: Callable[[], tuple[Array, Array, Array, Array]]) -> None:
         self.data = data
         self.warnings = data.warning.number  # live view of the counters
-        self._home = home_lengths
+        self._platform_state = platform_state
         self.diverged: str | None = None
 
     def clear(self) -> None:
@@ -89,17 +91,15 @@ class DivergenceMonitor:
         """The platform position [mm], quaternion, leg lengths [mm], max |qvel|
         and commanded forces [N], for the error message."""
         d = self.data
-        q = np.asarray(d.qpos)
-        fq = self.mj.free_qadr
-        lengths = self._home + q[self.mj.slide_qadr]
+        position, quat, lengths, forces = self._platform_state()
         with np.errstate(all="ignore"):
-            pos_mm = np.round(q[fq:fq + 3] * 1e3, 3).tolist()
-            len_mm = np.round(lengths * 1e3, 3).tolist()
+            pos_mm = np.round(np.asarray(position) * 1e3, 3).tolist()
+            len_mm = np.round(np.asarray(lengths) * 1e3, 3).tolist()
             speed = float(np.max(np.abs(d.qvel))) if np.all(np.isfinite(d.qvel)) else math.nan
-        quat = np.round(q[fq + 3:fq + 7], 6).tolist()
+        quat = np.round(np.asarray(quat), 6).tolist()
         return (f"platform position {pos_mm} mm, quaternion {quat}, leg lengths {len_mm} mm, "
                 f"max |qvel| {speed:.3g}, commanded forces "
-                f"{np.round(np.asarray(d.ctrl), 3).tolist()} N")
+                f"{np.round(np.asarray(forces), 3).tolist()} N")
 
     def _fail_warning(self, t0: float) -> NoReturn:
         d = self.data

@@ -33,7 +33,8 @@ from .._jit import kernel
 from .._types import Array
 from ..design import PlatformDesign
 from ..errors import DependencyError, InputError
-from .base import Measurement, MeasurementNoise, Plant, SeededNoise, check_forces
+from ..kernels import euler_into
+from .base import Measurement, MeasurementNoise, Plant, SeededNoise, check_forces, clip_into
 from .divergence import DivergenceMonitor
 from .mjcf import MUJOCO_REQUIREMENT, BaseJoint, ConstraintSettings, build_mjcf
 from .mujoco_model import (
@@ -113,15 +114,7 @@ def _measure_kernel(qpos: Array, qvel: Array, qacc: Array, warnings: Array,
     for a in range(3):
         pose[a] = qpos[fq + a]
         twist[a] = qvel[fd + a]
-    # ZYX Euler angles as rotations.euler_from_matrix (gimbal lock: yaw := 0).
-    cp = math.sqrt(r21 * r21 + r22 * r22)
-    if cp < 1e-9:
-        pose[3] = math.atan2(-r12, r11)
-        pose[5] = 0.0
-    else:
-        pose[3] = math.atan2(r21, r22)
-        pose[5] = math.atan2(r10, r00)
-    pose[4] = math.atan2(-r20, cp)
+    euler_into(r00, r10, r20, r11, r12, r21, r22, pose)
     wx, wy, wz = qvel[fd + 3], qvel[fd + 4], qvel[fd + 5]
     twist[3] = r00 * wx + r01 * wy + r02 * wz
     twist[4] = r10 * wx + r11 * wy + r12 * wz
@@ -131,20 +124,6 @@ def _measure_kernel(qpos: Array, qvel: Array, qacc: Array, warnings: Array,
         rates[i] = qvel[idx[8 + i]]
         applied[i] = actuator_force[i]
     return 0
-
-
-@kernel
-def _clip_into(forces: Array, limit: float, ctrl: Array) -> bool:
-    """Fast path of :func:`~stewart.plants.base.check_forces` for a float64 (6,)
-    array: if all finite, write the clipped forces into ``ctrl`` and return
-    True; otherwise write nothing and return False (the caller then lets
-    ``check_forces`` raise its error)."""
-    for i in range(forces.shape[0]):
-        if not math.isfinite(forces[i]):
-            return False
-    for i in range(forces.shape[0]):
-        ctrl[i] = min(max(forces[i], -limit), limit)
-    return True
 
 
 @kernel
@@ -202,7 +181,7 @@ class MujocoPlant(Plant):
         self._limit = float(design.actuator.force)
         self._cs = float(design.friction.platform_joint)
         self._home = np.ascontiguousarray(design.home_lengths, dtype=np.float64)
-        self._monitor = DivergenceMonitor(self.mj, self.data, self._home)
+        self._monitor = DivergenceMonitor(self.data, self._platform_state)
         self._time = 0.0
         # Views and buffers used by every step (no allocation per step).
         self._ctrl = self.data.ctrl
@@ -286,7 +265,7 @@ class MujocoPlant(Plant):
         # wrong shapes, non-finite values) goes through check_forces, which
         # owns the conversion and the error messages.
         if not (type(forces) is np.ndarray and forces.shape == (6,)
-                and forces.dtype == np.float64 and _clip_into(forces, self._limit, self._ctrl)):
+                and forces.dtype == np.float64 and clip_into(forces, self._limit, self._ctrl)):
             self._ctrl[:] = check_forces(forces, self._limit, t0)
         m, d = self.model, self.data
         for k in range(n):
@@ -304,6 +283,14 @@ class MujocoPlant(Plant):
         return self._measure(t0)
 
     # ---------------------------------------------------------------- internals
+
+    def _platform_state(self) -> tuple[Array, Array, Array, Array]:
+        """Position [m], quaternion, leg lengths [m] and commanded forces [N]
+        of the state in ``data`` (from qpos: what a divergence message names)."""
+        q = np.asarray(self.data.qpos)
+        fq = self.mj.free_qadr
+        return (q[fq:fq + 3], q[fq + 3:fq + 7], self._home + q[self.mj.slide_qadr],
+                np.asarray(self.data.ctrl))
 
     def check_step(self, dt: float) -> None:
         """``dt`` [s] must be a whole number of MuJoCo timesteps (InputError)."""

@@ -1,0 +1,330 @@
+"""A third-party multibody model as the plant, run as it is.
+
+:class:`ExternalPlant` steps an MJCF file the project did not write — the
+paper's path from CAD to ADAMS — behind the same
+:class:`~stewart.plants.base.Plant` interface as the generated MuJoCo plant,
+so every controller, the supervisor and the loop run against it unchanged.
+:func:`stewart.plants.importer.import_mjcf` measures the model first; the
+plant then uses what it measured:
+
+* leg forces go to each leg's actuator as ``ctrl = F / (sign · gear · gain)``
+  (clipped to the design's force limit first), or, on a slide without an
+  actuator, as a generalized force on the slide (``qfrc_applied``);
+* leg lengths are what the actuators' encoders read (home length + the
+  slide's travel), leg rates the slide velocities; the applied forces are
+  MuJoCo's ``actuator_force`` mapped back to the leg (what was applied, after
+  the model's own clamping);
+* the pose and twist are those of the platform frame {P} (the import's
+  frame on the platform body), read from the body's kinematics of the *new*
+  state: each step runs ``mj_step2`` then ``mj_step1`` (the same work as
+  ``mj_step``, in the order that leaves positions and velocities current);
+  with RK4, which that split does not support, ``mj_step`` and then the
+  kinematics and body velocities.
+
+The model is not changed: its own integrator, timestep, solver, constraint
+softness, contacts and friction are what the controller meets.  The one
+exception is MuJoCo's auto-reset, disabled so that a divergence raises
+:class:`~stewart.errors.PlantDivergenceError` (docs/plants.md) instead of
+silently starting over.  Units: SI.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._jit import kernel
+from .._types import Array
+from ..errors import DependencyError, InputError
+from ..kernels import euler_into
+from .base import Measurement, MeasurementNoise, Plant, SeededNoise, check_forces, clip_into
+from .divergence import DivergenceMonitor
+from .importer import ExternalModel, ImportedModel, import_mjcf
+from .mjcf import MUJOCO_REQUIREMENT
+
+try:
+    import mujoco
+except ImportError as _exc:  # pragma: no cover - exercised only without mujoco
+    raise DependencyError(MUJOCO_REQUIREMENT) from _exc
+
+__all__ = ["ExternalPlant"]
+
+IntArray = NDArray[np.int64]
+
+#: Integrators that ``mj_step1``/``mj_step2`` support (RK4 silently falls back to Euler).
+_SPLIT_INTEGRATORS = (int(mujoco.mjtIntegrator.mjINT_EULER),
+                      int(mujoco.mjtIntegrator.mjINT_IMPLICIT),
+                      int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST))
+
+
+@kernel
+def _measure_kernel(qpos: Array, qvel: Array, qacc: Array, warnings: Array, xpos: Array,
+                    xmat: Array, cvel: Array, subtree_com: Array, actuator_force: Array,
+                    qfrc_applied: Array, idx: IntArray, scal: Array, out: Array) -> int:
+    """Divergence checks and the measurement of an external model, one call.
+
+    ``idx`` = [platform body, its tree's root body, 6 slide qpos addresses, 6
+    slide dof addresses, 6 actuator ids (−1: none)]; ``scal`` = [{P} origin
+    in the body frame (3), {P} axes in the body frame (9, row-major), home
+    lengths (6), slide signs (6), home slide coordinates (6), leg force per
+    actuator force (6)].  ``out`` (5, 6): leg lengths, rates, applied forces,
+    pose, twist.  Returns 1 if a MuJoCo warning counter is nonzero, 2 if the
+    state is non-finite, else 0 (:mod:`stewart.plants.divergence`).
+    """
+    for k in range(warnings.shape[0]):
+        if warnings[k] != 0:
+            return 1
+    for arr in (qpos, qvel, qacc):
+        for v in arr:
+            if not math.isfinite(v):
+                return 2
+    b = idx[0]
+    root = idx[1]
+    lengths = out[0]
+    rates = out[1]
+    applied = out[2]
+    pose = out[3]
+    twist = out[4]
+    # {P} origin and axes: x = x_b + R_b p, R = R_b R_bp
+    R = np.empty((3, 3))
+    for r in range(3):
+        x = xpos[b, r]
+        for c in range(3):
+            x += xmat[b, 3 * r + c] * scal[c]
+            acc = 0.0
+            for k in range(3):
+                acc += xmat[b, 3 * r + k] * scal[3 + 3 * k + c]
+            R[r, c] = acc
+        pose[r] = x
+    euler_into(R[0, 0], R[1, 0], R[2, 0], R[1, 1], R[1, 2], R[2, 1], R[2, 2], pose)
+    # twist: cvel is [ω; v at the tree root's subtree COM], world axes
+    wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+    rx = pose[0] - subtree_com[root, 0]
+    ry = pose[1] - subtree_com[root, 1]
+    rz = pose[2] - subtree_com[root, 2]
+    twist[0] = cvel[b, 3] + wy * rz - wz * ry
+    twist[1] = cvel[b, 4] + wz * rx - wx * rz
+    twist[2] = cvel[b, 5] + wx * ry - wy * rx
+    twist[3] = wx
+    twist[4] = wy
+    twist[5] = wz
+    for i in range(6):
+        sign = scal[18 + i]
+        lengths[i] = scal[12 + i] + sign * (qpos[idx[2 + i]] - scal[24 + i])
+        rates[i] = sign * qvel[idx[8 + i]]
+        a = idx[14 + i]
+        if a >= 0:
+            applied[i] = scal[30 + i] * actuator_force[a]
+        else:
+            applied[i] = sign * qfrc_applied[idx[8 + i]]
+    return 0
+
+
+@kernel
+def _apply_kernel(forces: Array, actuators: IntArray, per_ctrl: Array, dofs: IntArray,
+                  signs: Array, ctrl: Array, qfrc_applied: Array) -> None:
+    """Leg forces [N] (already clipped) into ``ctrl`` or ``qfrc_applied``."""
+    for i in range(6):
+        a = actuators[i]
+        if a >= 0:
+            ctrl[a] = forces[i] / per_ctrl[i]
+        else:
+            qfrc_applied[dofs[i]] = signs[i] * forces[i]
+
+
+class ExternalPlant(Plant):
+    """A third-party MJCF model behind the :class:`~stewart.plants.base.Plant` API.
+
+    Parameters
+    ----------
+    model: an :class:`~stewart.plants.importer.ExternalModel`, a file path, or
+        an already imported :class:`~stewart.plants.importer.ImportedModel`.
+    noise: optional :class:`~stewart.plants.base.MeasurementNoise` on the
+        measured leg lengths and rates (as the other plants).
+    noise_seed: seed of that noise, integer ≥ 0.
+
+    :attr:`design` is the measured design (what the controller should be
+    built for unless you study a model error); :attr:`imported` holds the
+    import report.  ``step(forces, dt)`` needs ``dt`` a multiple of the
+    model's own timestep.
+    """
+
+    name = "external"
+
+    def __init__(self, model: ExternalModel | ImportedModel | str | Path, *,
+                 noise: MeasurementNoise | None = None, noise_seed: int = 0) -> None:
+        imported = model if isinstance(model, ImportedModel) else import_mjcf(model)
+        self.imported = imported
+        self.design = imported.design
+        self.kin = imported.kinematics
+        self.model = imported.model
+        self.data = mujoco.MjData(self.model)
+        self._noise = SeededNoise(noise, noise_seed)
+        self._limit = float(self.design.actuator.force)
+        self._split = int(self.model.opt.integrator) in _SPLIT_INTEGRATORS
+        self._monitor = DivergenceMonitor(self.data, self._platform_state)
+        legs = self.kin.legs
+        self._actuators = np.array([leg.actuator for leg in legs], dtype=np.int64)
+        self._per_ctrl = np.array([leg.force_per_ctrl for leg in legs])
+        self._signs = np.array([leg.sign for leg in legs])
+        self._dofs = np.array([leg.slide_dadr for leg in legs], dtype=np.int64)
+        self._forces = np.zeros(6)
+        pb = self.kin.platform_body
+        idx = np.r_[pb, int(self.model.body_rootid[pb]), self.kin.slide_qadr,
+                    self.kin.slide_dadr, self._actuators].astype(np.int64)
+        scal = np.r_[self.kin.p_body, self.kin.R_body_p.ravel(), self.kin.home_lengths,
+                     self._signs, self.kin.q_home,
+                     [leg.force_per_actuator_force for leg in legs]].astype(np.float64)
+        d = self.data
+        self._kernel_args = (d.qpos, d.qvel, d.qacc, self._monitor.warnings, d.xpos, d.xmat,
+                             d.cvel, d.subtree_com, d.actuator_force, d.qfrc_applied, idx, scal)
+        self._apply_args = (self._actuators, self._per_ctrl, self._dofs, self._signs, d.ctrl,
+                            d.qfrc_applied)
+        self._time = 0.0
+        self._dt_cache: float | None = None
+        self._n_cache = 1
+        self.reset()
+
+    # ---------------------------------------------------------------- API
+
+    @property
+    def time(self) -> float:
+        """Current simulation time [s]."""
+        return self._time
+
+    @property
+    def timestep(self) -> float:
+        """The model's own step [s]."""
+        return float(self.model.opt.timestep)
+
+    @property
+    def noise(self) -> MeasurementNoise | None:
+        """The measurement noise model (None: noise-free)."""
+        return self._noise.noise
+
+    @property
+    def closure_error(self) -> float:
+        """Largest position gap [m] of the closing equalities now."""
+        m, d = self.model, self.data
+        scratch = mujoco.MjData(m)
+        scratch.qpos[:] = d.qpos
+        mujoco.mj_fwdPosition(m, scratch)
+        return self.kin.closure_gaps(scratch)[0]
+
+    @property
+    def joint_centre_lengths(self) -> Array:
+        """Distances between each leg's two joint centres now [m], (6,) (what
+        the design's inverse kinematics computes; the measurement is the encoder)."""
+        scratch = mujoco.MjData(self.model)
+        scratch.qpos[:] = self.data.qpos
+        mujoco.mj_kinematics(self.model, scratch)
+        return self.kin.centre_lengths(scratch)
+
+    def describe(self) -> dict[str, Any]:
+        """The model file, its sha256 and the import's headline figures (for run metadata)."""
+        rep = self.imported.report
+        return {"path": rep.path, "sha256": rep.sha256, "ideal_ups": rep.ideal,
+                "timestep_s": self.timestep, "integrator": rep.model["integrator"]}
+
+    def reset(self, pose: ArrayLike | None = None,
+              twist: ArrayLike | None = None) -> Measurement:
+        """Put the model at ``pose`` [m, rad] (default: the model's own home)
+        with ``twist`` [m/s, rad/s] (default rest), time 0, and measure.
+
+        Other poses are found by closing the loops numerically from home
+        (:meth:`~stewart.plants.external_model.ExternalKinematics.solve_qpos`);
+        idle motions start at rest.  Raises UnreachablePoseError if a leg
+        would leave the stroke, ConvergenceError if the pose cannot be reached.
+        """
+        kin, m, d = self.kin, self.model, self.data
+        qpos: Array
+        if pose is None:
+            qpos = kin.home_qpos
+        else:
+            p = np.asarray(pose, dtype=np.float64)
+            if p.shape != (6,) or not np.all(np.isfinite(p)):
+                raise InputError(f"pose must be six finite numbers [m, rad], got {pose!r}")
+            qpos = kin.solve_qpos(p)
+            kin.check_stroke(qpos, self.design.stroke)
+        qvel = kin.solve_qvel(qpos, None if twist is None else np.asarray(twist, float))
+        mujoco.mj_resetData(m, d)  # time, warnings, ctrl, applied forces
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        mujoco.mj_forward(m, d)
+        self._forces[:] = 0.0
+        self._noise.restart()
+        self._monitor.clear()
+        self._time = float(d.time)
+        return self._measure(self._time)
+
+    def step(self, forces: ArrayLike, dt: float) -> Measurement:
+        """Apply leg forces [N] (validated, clipped to ±the design's force limit)
+        for ``dt`` [s] (a multiple of the model's timestep) and measure."""
+        monitor = self._monitor
+        monitor.require_healthy()
+        t0 = self._time
+        if dt == self._dt_cache:
+            n = self._n_cache
+        else:
+            n = self._substeps(dt)
+            self._dt_cache, self._n_cache = dt, n
+        if not (type(forces) is np.ndarray and forces.shape == (6,)
+                and forces.dtype == np.float64 and clip_into(forces, self._limit, self._forces)):
+            self._forces[:] = check_forces(forces, self._limit, t0)
+        _apply_kernel(self._forces, *self._apply_args)
+        m, d = self.model, self.data
+        for k in range(n):
+            if self._split:
+                # step1 of this state ran at the end of the previous step (or in reset)
+                mujoco.mj_step2(m, d)
+                mujoco.mj_step1(m, d)
+            else:
+                mujoco.mj_step(m, d)
+                mujoco.mj_kinematics(m, d)
+                mujoco.mj_comPos(m, d)
+                mujoco.mj_comVel(m, d)
+            if k < n - 1:
+                monitor.check_warnings(t0)
+        t1 = d.time
+        monitor.check_clock(t0, t1)
+        self._time = t1
+        return self._measure(t0)
+
+    def check_step(self, dt: float) -> None:
+        """``dt`` [s] must be a whole number of the model's timesteps (InputError)."""
+        self._substeps(dt)
+
+    # ---------------------------------------------------------------- internals
+
+    def _substeps(self, dt: float) -> int:
+        try:
+            dtf = float(dt)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"dt must be a number of seconds, got {dt!r}") from exc
+        ts = self.timestep
+        n = round(dtf / ts) if math.isfinite(dtf) else 0
+        if n < 1 or abs(n * ts - dtf) > 1e-9 * max(dtf, ts):
+            raise InputError(
+                f"dt = {dt!r} s must be a positive multiple of the model's timestep {ts:g} s "
+                f"(choose a control rate that divides {1.0 / ts:g} Hz)")
+        return int(n)
+
+    def _platform_state(self) -> tuple[Array, Array, Array, Array]:
+        d = self.data
+        x, _ = self.kin.platform_frame(d)
+        quat = np.array(d.xquat[self.kin.platform_body])
+        return x, quat, self.kin.encoder_lengths(np.asarray(d.qpos)), self._forces.copy()
+
+    def _measure(self, t0: float) -> Measurement:
+        out = np.empty((5, 6))
+        status = _measure_kernel(*self._kernel_args, out)
+        if status:
+            self._monitor.check_status(status, t0)
+        if self._noise.active:
+            self._noise.add(out[0], out[1])
+        return Measurement(time=self._time, leg_lengths=out[0], leg_rates=out[1],
+                           actuator_forces=out[2], pose=out[3], twist=out[4])
