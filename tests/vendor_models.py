@@ -52,6 +52,9 @@ class VendorOptions:
     contacts: bool = False
     timestep: float = 0.001
     force_limit: float = 300.0
+    platform_joint: Literal["ball", "3hinges"] = "ball"   # weld closure only
+    spring: tuple[float, float] = (0.0, 0.0)  # slide stiffness [N/m], rest offset from home [m]
+    actuator: Literal["general", "motor"] = "general"  # motor: gear = gain, ctrl in N/gear
 
 
 @dataclass
@@ -148,6 +151,9 @@ def vendor_model(design: PlatformDesign, options: VendorOptions | None = None
         rng = (q_lo, q_hi) if not flip else (-q_hi, -q_lo)
         # rod: origin 0.125 m below the tip (its COM), the tip 0.125 m above
         rod_pos = ell - h - 0.125
+        k_spring, rest = o.spring
+        spring = (f' stiffness="{k_spring!r}" springref="{float(signs[i] * rest)!r}"'
+                  if k_spring > 0.0 else "")
         leg = [
             f'    <body name="strut{i + 1}_yoke" pos="{_vec(b_w[i])}" '
             f'xyaxes="{_vec(F[:, 0])} {_vec(F[:, 1])}">',
@@ -160,19 +166,38 @@ def vendor_model(design: PlatformDesign, options: VendorOptions | None = None
             f'        <geom type="cylinder" size="0.016 0.11" pos="0 0 {0.12 - h!r}"/>',
             f'        <body name="strut{i + 1}_rod" pos="0 0 {rod_pos!r}">',
             f'          <joint name="strut{i + 1}_slide" class="actuated" axis="{_vec(axis)}" '
-            f'range="{rng[0]!r} {rng[1]!r}"/>',
+            f'range="{rng[0]!r} {rng[1]!r}"{spring}/>',
             f'          <inertial pos="0 0 0" mass="{m_upper!r}" '
             f'diaginertia="{_vec(np.array([0.002, 0.002, 0.0001]) * scale)}"/>',
             '          <geom type="cylinder" size="0.01 0.12"/>',
         ]
         if o.topology == "leg0" and i == 0:
             leg.append("          %PLATE%")
+        elif o.closure == "weld" and o.platform_joint == "3hinges":
+            # a spherical joint made of three hinges in a chain of two small cardans
+            leg += [f'          <body name="strut{i + 1}_s1" pos="0 0 0.125">',
+                    f'            <joint name="strut{i + 1}_sx" type="hinge" axis="1 0 0" '
+                    f'damping="{cs!r}"/>',
+                    f'            <geom type="sphere" size="0.008" mass="{0.5 * END_MASS!r}"/>',
+                    f'            <body name="strut{i + 1}_s2">',
+                    f'              <joint name="strut{i + 1}_sy" type="hinge" axis="0 1 0" '
+                    f'damping="{cs!r}"/>',
+                    f'              <geom type="sphere" size="0.008" mass="{0.5 * END_MASS!r}"/>',
+                    f'              <body name="strut{i + 1}_end">',
+                    f'                <joint name="strut{i + 1}_sz" type="hinge" axis="0 0 1" '
+                    f'damping="{cs!r}"/>',
+                    f'                <geom type="sphere" size="{END_RADIUS!r}" '
+                    f'mass="{END_MASS!r}"/>',
+                    "              </body>", "            </body>", "          </body>"]
         elif o.closure == "weld":
             leg += [f'          <body name="strut{i + 1}_end" pos="0 0 0.125">',
                     f'            <joint name="strut{i + 1}_s" type="ball" damping="{cs!r}"/>',
                     f'            <geom type="sphere" size="{END_RADIUS!r}" mass="{END_MASS!r}"/>',
                     "          </body>"]
-            # the weld's anchor is on body2: the rod end, so it holds the ball centre
+        if o.topology == "leg0" and i == 0:
+            pass
+        elif o.closure == "weld":
+            # the weld's anchor is on body2: the rod end, so it holds the joint centre
             ends.append(f'    <weld name="strut{i + 1}_mount" body1="top_plate" '
                         f'body2="strut{i + 1}_end"{sref}/>')
         else:
@@ -181,7 +206,8 @@ def vendor_model(design: PlatformDesign, options: VendorOptions | None = None
         leg += ["        </body>", "      </body>", "    </body>"]
         leg_lines.append(leg)
         lower_mass[i] = m_cardan + m_lower
-        upper_mass[i] = m_upper
+        upper_mass[i] = m_upper + (END_MASS if o.closure == "weld" and o.platform_joint ==
+                                   "3hinges" and not (o.topology == "leg0" and i == 0) else 0.0)
         lower_com[i] = (m_cardan * b_w[i] + m_lower * (b_w[i] + 0.125 * n)) / lower_mass[i]
         base_centres[i] = b_w[i] + 0.5 * h * n
     plate_inertia = R_plate.T @ design.platform.inertia @ R_plate
@@ -225,8 +251,12 @@ def vendor_model(design: PlatformDesign, options: VendorOptions | None = None
     lines += ["  </worldbody>", "  <equality>", *ends, "  </equality>", "  <actuator>"]
     g = o.gain
     c = o.force_limit / g
-    lines += [f'    <general name="drive_{i + 1}" joint="strut{i + 1}_slide" gainprm="{g!r}" '
-              f'ctrlrange="{-c!r} {c!r}"/>' for i in range(6)]
+    if o.actuator == "motor":
+        lines += [f'    <motor name="drive_{i + 1}" joint="strut{i + 1}_slide" gear="{g!r}" '
+                  f'ctrlrange="{-c!r} {c!r}"/>' for i in range(6)]
+    else:
+        lines += [f'    <general name="drive_{i + 1}" joint="strut{i + 1}_slide" '
+                  f'gainprm="{g!r}" ctrlrange="{-c!r} {c!r}"/>' for i in range(6)]
     lines += ["  </actuator>", "</mujoco>"]
     xml = "\n".join(ln for ln in lines if ln != "") + "\n"
     with_end = [] if o.closure != "weld" else list(range(6) if o.topology == "free"

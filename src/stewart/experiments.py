@@ -48,6 +48,8 @@ __all__ = [
     "paper_experiment",
     "supervised_run",
     "external_config",
+    "reference_about_home",
+    "MIN_REFERENCE_SCALE",
     "default_controllers",
     "compare_controllers",
     "sensitivity_study",
@@ -96,17 +98,20 @@ def supervised_run(config: LoopConfig | None = None, *, supervisor: Supervisor |
 
     ``plant``, ``controller`` and ``reference`` replace the ones ``config``
     describes (fault injection wraps them); ``supervisor`` defaults to
-    ``Supervisor(config.design)`` with the default limits — pass your own to
-    choose the limits or to read its events after a refusal.
+    ``Supervisor(config.design)`` with the default limits at the run's control
+    period — pass your own to choose the limits or to read its events after a
+    refusal.
 
     Returns ``(result, supervisor)``.  Raises :class:`~stewart.errors.SafetyError`
     if the trajectory is refused before motion (nothing moved; the
     supervisor's events say which sample and which limit).
     """
-    from .safety import Supervisor
+    from .safety import SafetyLimits, Supervisor
 
     cfg = config if config is not None else paper_config()
-    sup = supervisor if supervisor is not None else Supervisor(cfg.design)
+    # the supervisor's tick deadline is the run's own control period
+    sup = supervisor if supervisor is not None else \
+        Supervisor(cfg.design, SafetyLimits(loop_period=cfg.dt))
     the_plant = plant if plant is not None else make_plant(cfg)
     inner = controller if controller is not None else cfg.controller.build(cfg.design,
                                                                            dt=cfg.dt)
@@ -119,6 +124,49 @@ def supervised_run(config: LoopConfig | None = None, *, supervisor: Supervisor |
     return result, sup
 
 
+#: Smallest common amplitude factor of :func:`reference_about_home`.
+MIN_REFERENCE_SCALE = 0.3
+
+
+def reference_about_home(design: PlatformDesign, *, ramp_time: float = 0.5
+                         ) -> tuple[Any, float]:
+    """The paper's experiment for a robot with its own home: eqs. (33)–(34)
+    about ``design.home_pose`` (:class:`~stewart.trajectory.PaperAboutHome`),
+    ramped in from home, at the largest common amplitude factor in
+    [0.3, 1] for which one period passes the design's pose-validity check
+    (:func:`stewart.workspace.check_pose`), to 1e-3 by bisection.
+
+    Returns ``(reference, scale)``.  Raises UnreachablePoseError if even 0.3
+    leaves the workspace (the message names the first invalid pose).
+    """
+    import numpy as np
+
+    from .errors import UnreachablePoseError
+    from .trajectory import PaperAboutHome, RampedReference
+    from .workspace import check_pose
+
+    home = tuple(float(v) for v in design.home_pose)
+    t = np.linspace(0.0, math.pi, 361)  # one period of sin 2t
+
+    def check(scale: float) -> Any:
+        return check_pose(design, PaperAboutHome(home=home, scale=scale).sample(t).pose)
+
+    lo, hi = MIN_REFERENCE_SCALE, 1.0
+    if not check(hi).all_valid:
+        first = check(lo)
+        if not first.all_valid:
+            raise UnreachablePoseError(
+                f"the paper's motion about this robot's home leaves its workspace even at "
+                f"{lo:g} of its amplitudes: {first.reason()}")
+        while hi - lo > 1e-3:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if check(mid).all_valid else (lo, mid)
+    else:
+        lo = hi
+    inner = PaperAboutHome(home=home, scale=lo)
+    return RampedReference(inner=inner, start=design.home_pose, ramp_time=ramp_time), lo
+
+
 def external_config(model: Any, **overrides: Any) -> LoopConfig:
     """A :class:`LoopConfig` that runs against a third-party MJCF model as it is.
 
@@ -127,15 +175,20 @@ def external_config(model: Any, **overrides: Any) -> LoopConfig:
     and its *measured* design becomes the configuration's design, so the
     reference, the controller and the supervisor work with what the model
     really is; pass ``design=`` to give the controller another one (a model
-    error study).  Any other field of :class:`LoopConfig` may be overridden;
-    ``plant_options`` are added to the plant's (``noise=``, ``noise_seed=``).
+    error study).  The default reference is :func:`reference_about_home` of
+    the measured design.  Any other field of :class:`LoopConfig` may be
+    overridden; ``plant_options`` are added to the plant's (``noise=``,
+    ``noise_seed=``).
     """
     from .plants.importer import ExternalModel, import_mjcf
 
     src = model if isinstance(model, ExternalModel) else ExternalModel(path=str(model))
+    measured = import_mjcf(src).design
     design = overrides.pop("design", None)
     if design is None:
-        design = import_mjcf(src).design
+        design = measured
+    if "reference" not in overrides:
+        overrides["reference"] = reference_about_home(measured)[0]
     options = {**dict(overrides.pop("plant_options", {})), "model": src}
     return LoopConfig(design=design, plant="external", plant_options=options, **overrides)
 

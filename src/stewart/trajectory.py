@@ -36,6 +36,7 @@ __all__ = [
     "Reference",
     "EulerReference",
     "PaperTrajectory",
+    "PaperAboutHome",
     "RampedReference",
     "TabulatedReference",
     "paper_reference",
@@ -198,6 +199,55 @@ class PaperTrajectory(EulerReference):
         d1[..., 3] = self.roll_amplitude * w * c
         d2[..., 2] = -self.z_amplitude * w * w * s
         d2[..., 3] = -self.roll_amplitude * w * w * s
+        return pose, d1, d2
+
+
+@dataclass(frozen=True, kw_only=True)
+class PaperAboutHome(EulerReference):
+    """The paper's eqs. (33)–(34) about another robot's home pose, scaled.
+
+    ``roll(t) = roll_home + scale · roll_amplitude · sin(ω t)``,
+    ``z(t) = z_home + scale · z_amplitude · sin(ω t)``, every other coordinate
+    at home: the paper's motion for a platform whose home is not the paper's
+    (an imported model).  ``scale`` ≤ 1 shrinks both amplitudes by one common
+    factor where the full motion leaves the platform's workspace.
+
+    Attributes
+    ----------
+    home: the home pose ``[x, y, z, roll, pitch, yaw]`` [m, rad], six numbers.
+    scale: common amplitude factor, in (0, 1].
+    roll_amplitude: [rad], default π/6; z_amplitude: [m], default 0.05;
+    angular_frequency: ω [rad/s], default 2.
+    """
+
+    home: tuple[float, ...]
+    scale: float = 1.0
+    roll_amplitude: float = math.pi / 6
+    z_amplitude: float = 0.05
+    angular_frequency: float = 2.0
+
+    def __post_init__(self) -> None:
+        home = tuple(float(v) for v in self.home)
+        if len(home) != 6 or not all(math.isfinite(v) for v in home):
+            raise InputError(f"PaperAboutHome.home must be six finite numbers, got {self.home}")
+        object.__setattr__(self, "home", home)
+        if not (math.isfinite(self.scale) and 0.0 < self.scale <= 1.0):
+            raise InputError(f"PaperAboutHome.scale must be in (0, 1], got {self.scale}")
+        for name in ("roll_amplitude", "z_amplitude", "angular_frequency"):
+            if not math.isfinite(getattr(self, name)):
+                raise InputError(f"PaperAboutHome.{name} must be finite")
+
+    def pose_derivatives(self, t: Array) -> tuple[Array, Array, Array]:
+        w = self.angular_frequency
+        s, c = np.sin(w * t), np.cos(w * t)
+        pose = np.broadcast_to(np.asarray(self.home), t.shape + (6,)).copy()
+        d1 = np.zeros_like(pose)
+        d2 = np.zeros_like(pose)
+        for k, amp in ((2, self.z_amplitude), (3, self.roll_amplitude)):
+            a = self.scale * amp
+            pose[..., k] += a * s
+            d1[..., k] = a * w * c
+            d2[..., k] = -a * w * w * s
         return pose, d1, d2
 
 

@@ -1,40 +1,40 @@
-"""``stewart import-mjcf MODEL``: measure a third-party MJCF model of a platform.
+"""``stewart import-mjcf MODEL --out DESIGN.toml``: measure a third-party MJCF model.
 
 Reads a MuJoCo model the project did not write (a CAD export, another lab's
-file), finds its legs and platform from the topology (not the names),
-measures the joint centres, mass properties, friction and limits after
-``mj_forward``, and writes the run folder ``--out`` with:
+file), finds its platform and legs from the topology and the actuators (not
+the names; legs numbered in the model's actuator order), measures the joint
+centres, mass properties, friction and limits after ``mj_forward``, and writes:
 
-* ``design.toml``: the measured design (``stewart run --design`` reads it, and
-  ``stewart run --mjcf MODEL`` uses it by default);
-* ``import_report.json``: how far each leg is from an ideal U-P-S leg (axis
-  offsets, slide tilt), the mass spread, the model's static leg forces against
-  the analytic model's, the encoder lengths against the design's inverse
-  kinematics, the closures' stretch under load, and what the analytic model
-  does not hold;
-* ``manifest.json``.
+* ``DESIGN.toml``: the measured design (``stewart run --design`` reads it;
+  ``stewart run --plant MODEL`` measures the same design itself);
+* ``DESIGN.import.json`` beside it: how far each leg is from an ideal U-P-S
+  leg (non-concurrency of the axes at each end, slide tilt, lumped cardan
+  mass, slide springs), the leg mass spread, the model's static leg forces
+  against the analytic model's, the encoder lengths against the design's
+  inverse kinematics, the closures' stretch under load, and what the analytic
+  model does not hold.
 
-The same report is printed.  Exit code 0; 1 if the model cannot be read as a
-six-legged platform (the message says what was found).
+The same report is printed as a table.  Existing files are refused without
+``--force``.  Exit code 0; 1 if the model cannot be read as a six-legged
+platform (the message says what was found).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError
 from . import positive_float
 
-__all__ = ["register", "add_model_arguments", "external_model_from_args"]
+__all__ = ["register", "add_model_arguments", "external_model_from_args", "report_path",
+           "write_import_report"]
 
 _EPILOG = """examples:
-  stewart import-mjcf examples/models/hexapod_cardan.xml --out out/import
-  stewart import-mjcf lab_robot.xml --platform-body top --force-limit-n 250
-  stewart run --mjcf examples/models/hexapod_cardan.xml       # the closed loop against it
+  stewart import-mjcf tests/models/b_weld_offsets.xml --out out/b.toml   # + out/b.import.json
+  stewart import-mjcf lab_robot.xml --out lab.toml --platform-body top --keyframe home
+  stewart run --plant tests/models/b_weld_offsets.xml     # the closed loop against it
 exit code: 0 imported, 1 an error (not a six-legged platform, unreadable file, ...), 2 usage
 """
 
@@ -52,6 +52,8 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
                    help="leg speed limit [m/s] (MuJoCo models carry none; default 0.5)")
     g.add_argument("--stroke-mm", type=positive_float, nargs=2, default=None,
                    metavar=("MIN", "MAX"), help="leg length range [mm] for slides without a range")
+    g.add_argument("--plant-timestep", type=positive_float, default=None, metavar="S",
+                   help="replace the model's own timestep [s] (recorded in the summary)")
 
 
 def external_model_from_args(path: Path, args: argparse.Namespace) -> Any:
@@ -62,12 +64,14 @@ def external_model_from_args(path: Path, args: argparse.Namespace) -> Any:
                                                   args.stroke_mm[1] * 1e-3)
     return ExternalModel(path=str(path), platform_body=args.platform_body,
                          keyframe=args.keyframe, actuator_force_n=args.force_limit_n,
-                         actuator_speed_m_s=args.speed_limit_m_s, stroke_m=stroke)
+                         actuator_speed_m_s=args.speed_limit_m_s, stroke_m=stroke,
+                         timestep=getattr(args, "plant_timestep", None))
 
 
 def model_arguments_given(args: argparse.Namespace) -> list[str]:
     """The third-party model options set on the command line."""
-    names = ("platform_body", "keyframe", "force_limit_n", "speed_limit_m_s", "stroke_mm")
+    names = ("platform_body", "keyframe", "force_limit_n", "speed_limit_m_s", "stroke_mm",
+             "plant_timestep")
     return [f"--{n.replace('_', '-')}" for n in names if getattr(args, n, None) is not None]
 
 
@@ -77,10 +81,10 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
         "import-mjcf", help="measure a third-party MJCF model: design.toml + a report",
         description=__doc__, epilog=_EPILOG, formatter_class=formatter_class)
     p.add_argument("model", type=Path, help="the MJCF (.xml) file")
-    p.add_argument("--out", type=Path, default=Path("out/import"),
-                   help="the run folder for design.toml and import_report.json")
-    p.add_argument("--force", action="store_true",
-                   help="replace --out even if it is a non-empty folder that is not a run folder")
+    p.add_argument("--out", type=Path, default=Path("design.toml"), metavar="DESIGN.toml",
+                   help="the measured design; the report goes beside it as "
+                        "DESIGN.import.json")
+    p.add_argument("--force", action="store_true", help="overwrite existing files")
     add_model_arguments(p)
     p.set_defaults(func=_run)
 
@@ -92,23 +96,26 @@ def write_import_report(report: Any, path: Path) -> Path:
     return path
 
 
-def _run(args: argparse.Namespace) -> int:
-    from ..design import save_design
-    from ..plants.importer import import_mjcf
-    from ..runs import RunFolder
+def report_path(design_path: Path) -> Path:
+    """Where the import report goes beside a design file: ``NAME.import.json``."""
+    return design_path.with_name(design_path.stem + ".import.json")
 
-    folder = RunFolder(args.out, command=getattr(args, "argv", ["stewart", *sys.argv[1:]]),
-                       force=args.force)
-    src = external_model_from_args(args.model, args)
-    if not args.model.is_file():
-        raise InputError(f"the model file {args.model} does not exist (or is not a file)")
-    imported = import_mjcf(src)
-    with folder as run:
-        save_design(imported.design, run.path / "design.toml")
-        write_import_report(imported.report, run.path / "import_report.json")
+
+def _run(args: argparse.Namespace) -> int:
+    from ..design import design_to_toml
+    from ..plants.importer import import_mjcf
+    from ..runs import check_output_file, output_file
+
+    out: Path = args.out
+    # both outputs checked before any work
+    check_output_file(out, force=args.force)
+    check_output_file(report_path(out), force=args.force)
+    imported = import_mjcf(external_model_from_args(args.model, args))
+    with output_file(out, force=args.force) as tmp:
+        tmp.write_text(design_to_toml(imported.design), encoding="utf-8")
+    with output_file(report_path(out), force=args.force) as tmp:
+        write_import_report(imported.report, tmp)
     print(imported.report.format())
     print(imported.design.summary())
-    final: Path = args.out
-    print(f"wrote {final / 'design.toml'}, {final / 'import_report.json'}, "
-          f"{final / 'manifest.json'}")
+    print(f"wrote {out}, {report_path(out)}")
     return 0

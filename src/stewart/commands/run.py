@@ -57,7 +57,7 @@ examples:
   stewart run --inject stuck-leg:2@2 --duration 3   # SAFE_STOP, exit code 3
   stewart run --controller paper-as-printed   # the supervisor stops the law as printed (3)
   stewart run --no-supervise --controller paper-as-printed   # bare: it diverges (exit 0)
-  stewart run --mjcf examples/models/hexapod_cardan.xml   # against a third-party model
+  stewart run --plant tests/models/b_weld_offsets.xml   # against a third-party model
 exit code: 0 done (a diverged run is a result: see summary.json), 1 error, 2 usage error,
   3 stopped by the supervisor, 130 interrupted
 """
@@ -82,14 +82,18 @@ def add_controller_arguments(p: argparse.ArgumentParser, *,
 
 
 def add_plant_arguments(p: argparse.ArgumentParser) -> None:
-    """Add --plant and --mjcf (shared by ``stewart run`` and ``stewart teleop``)."""
-    p.add_argument("--plant", choices=("mujoco", "model", "external"), default=None,
-                   help="independent MuJoCo multibody plant generated from the design "
-                        "(default), the analytic model, or a third-party model (--mjcf)")
-    p.add_argument("--mjcf", type=Path, default=None, metavar="MODEL",
-                   help="run against this third-party MJCF model as it is (the external "
-                        "plant); its measured design is the design unless --design is given "
-                        "(stewart import-mjcf shows what was measured)")
+    """Add --plant and the third-party model options (``stewart run`` and ``teleop``)."""
+    from .import_mjcf import add_model_arguments
+
+    p.add_argument("--plant", default="mujoco", metavar="{mujoco,model,MODEL.xml}",
+                   help="'mujoco': the independent multibody plant generated from the "
+                        "design; 'model': the analytic model; a path to an MJCF file: that "
+                        "third-party model as it is (its measured design is the design "
+                        "unless --design is given; see stewart import-mjcf)")
+    p.add_argument("--allow-model-mismatch", action="store_true",
+                   help="with an MJCF --plant and --design: run even if the design's leg "
+                        "lengths at the model's home differ from the model's by more than 1 mm")
+    add_model_arguments(p)
 
 
 def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> None:
@@ -106,14 +110,15 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     add_controller_arguments(p)
     p.add_argument("--duration", type=positive_float, default=None,
                    help="simulated time [s] (10; a reference file's length by default)")
-    p.add_argument("--rate", type=control_rate_hz, default=1000.0,
+    p.add_argument("--rate", type=control_rate_hz, default=None,
                    help=f"control rate [Hz] (at most {MAX_CONTROL_RATE_HZ:g}; the MuJoCo "
-                        "plant's timestep must divide the period)")
+                        "plant's timestep must divide the period; default 1000, or a "
+                        "third-party model's own rate when its timestep is longer than 1 ms)")
     p.add_argument("--reference", default="paper",
                    help="'paper' (eqs. 33-34) or a CSV file with t_s and pose columns")
     p.add_argument("--design", type=Path, default=None,
-                   help="platform design TOML (with --mjcf: the controller's design, for a "
-                        "model-error study)")
+                   help="platform design TOML (with an MJCF --plant: the controller's design, "
+                        "for a model-error study)")
     p.add_argument("--seed", type=non_negative_int, default=0,
                    help="seed of the measurement noise (an integer >= 0)")
     p.add_argument("--noise-length-mm", type=float, default=0.0,
@@ -131,9 +136,7 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                      help="through the safety supervisor (the default; kept as an alias)")
     p.set_defaults(supervise=True)
     from ..fault_specs import add_inject_argument
-    from .import_mjcf import add_model_arguments
 
-    add_model_arguments(p)
     add_inject_argument(p)
     p.set_defaults(func=_run)
 
@@ -212,11 +215,24 @@ def build_config(args: argparse.Namespace) -> Any:
     from ..loop import Disturbance, LoopConfig, MeasurementNoise
     from ..trajectory import RampedReference, TabulatedReference
 
-    plant, plant_options, design = plant_from_args(args)
-    if design is None:
-        design = load_design(args.design) if args.design is not None else paper_design()
+    plant, plant_options, imported = plant_from_args(args)
+    if args.design is not None:
+        design = load_design(args.design)
+    else:
+        design = imported.design if imported is not None else paper_design()
+    if imported is not None and args.design is not None:
+        gap = model_mismatch(design, imported)
+        if gap > MODEL_MISMATCH_LIMIT_M and not args.allow_model_mismatch:
+            raise InputError(
+                f"the design {args.design} puts the legs {gap * 1e3:.3f} mm away from the "
+                f"model's own lengths at its home (limit {MODEL_MISMATCH_LIMIT_M * 1e3:g} mm); "
+                "nothing moved. Pass --allow-model-mismatch to study that model error")
     duration = args.duration
     reference = None
+    if imported is not None and args.reference == "paper":
+        from ..experiments import reference_about_home
+
+        reference, _ = reference_about_home(imported.design)
     if args.reference != "paper":
         table = TabulatedReference.from_csv(args.reference)
         reference = RampedReference(inner=table, start=design.home_pose, ramp_time=0.5)
@@ -236,39 +252,65 @@ def build_config(args: argparse.Namespace) -> Any:
             raise InputError(f"{flag} must be finite and >= 0, got {value}")
     return LoopConfig(
         design=design, controller=_controller(args, design), reference=reference,
-        plant=plant, plant_options=plant_options, duration=duration, rate_hz=args.rate,
-        seed=args.seed,
+        plant=plant, plant_options=plant_options, duration=duration,
+        rate_hz=control_rate(args, imported), seed=args.seed,
         noise=MeasurementNoise(length_std_m=args.noise_length_mm * 1e-3,
                                rate_std_m_s=args.noise_rate_mm_s * 1e-3),
         disturbance=Disturbance(amplitude_n=args.disturbance_n, frequency_hz=0.5))
 
 
+#: Largest difference [m] between a --design's and the model's home leg lengths
+#: that runs without --allow-model-mismatch.
+MODEL_MISMATCH_LIMIT_M = 1e-3
+
+
 def plant_from_args(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Any]:
-    """The plant kind, its options and (for --mjcf without --design) the measured
-    design that --plant, --mjcf and the model options describe (shared with
-    ``stewart teleop``)."""
+    """The plant kind, its options and (for an MJCF ``--plant``) the imported
+    model (:class:`~stewart.plants.importer.ImportedModel`, else None) that
+    --plant and the model options describe (shared with ``stewart teleop``)."""
     from .import_mjcf import external_model_from_args, model_arguments_given
 
-    mjcf = getattr(args, "mjcf", None)
-    plant = getattr(args, "plant", None)
-    if mjcf is None:
-        if plant == "external":
-            raise InputError("--plant external runs a third-party model: give it with "
-                             "--mjcf MODEL")
+    plant = getattr(args, "plant", None) or "mujoco"
+    if plant in ("mujoco", "model"):
         given = model_arguments_given(args)
         if given:
-            raise InputError(f"{', '.join(given)} describe a third-party model; give it with "
-                             "--mjcf MODEL")
-        return plant or "mujoco", {}, None
-    if plant not in (None, "external"):
-        raise InputError(f"--mjcf runs the model as the plant; drop --plant {plant}")
-    src = external_model_from_args(mjcf, args)
-    design = None
-    if args.design is None:
-        from ..plants.importer import import_mjcf
+            raise InputError(f"{', '.join(given)} describe a third-party model; give its "
+                             "MJCF file as --plant MODEL.xml")
+        return plant, {}, None
+    path = Path(plant)
+    if path.suffix.lower() != ".xml" and not path.is_file():
+        raise InputError(f"--plant {plant!r} is neither 'mujoco', 'model' nor an MJCF "
+                         "(.xml) file")
+    from ..plants.importer import import_mjcf
 
-        design = import_mjcf(src).design
-    return "external", {"model": src}, design
+    src = external_model_from_args(path, args)
+    return "external", {"model": src}, import_mjcf(src)
+
+
+def model_mismatch(design: Any, imported: Any) -> float:
+    """max |IK of ``design`` at the model's home − the model's home leg lengths| [m]."""
+    import numpy as np
+
+    from ..kinematics import inverse_kinematics
+
+    lengths = inverse_kinematics(design, imported.design.home_pose)
+    return float(np.max(np.abs(lengths - imported.design.home_lengths)))
+
+
+def control_rate(args: argparse.Namespace, imported: Any) -> float:
+    """The control rate [Hz]: --rate, else 1 kHz, or an imported model's own
+    rate when its timestep is longer than 1 ms (said on stderr)."""
+    if args.rate is not None:
+        return float(args.rate)
+    if imported is not None:
+        ts = float(imported.model.opt.timestep)
+        if ts > 1e-3 * (1.0 + 1e-9):
+            rate = 1.0 / ts
+            print(f"stewart {args.command}: the model's timestep is {ts * 1e3:g} ms: the "
+                  f"control rate is its own {rate:g} Hz (--rate or --plant-timestep to change)",
+                  file=sys.stderr)
+            return rate
+    return 1000.0
 
 
 def _fmt(value: Any, scale: float = 1.0, unit: str = "", digits: int = 3) -> str:
@@ -332,10 +374,13 @@ def _run_into(args: argparse.Namespace, config: Any, run: Any) -> int:
     sup = None
     plant = make_plant(config)
     imported = getattr(plant, "imported", None)
+    extra: dict[str, Any] = {}
     if imported is not None:  # a third-party model: what was measured goes with the run
         from .import_mjcf import write_import_report
 
         write_import_report(imported.report, out / "import_report.json")
+        extra = _external_summary(config, plant, imported)
+        run.extra["plant_model"] = extra["plant_model"]
     if args.supervise:
         result, sup = _run_supervised(config, args, out, plant)
         if result is None:
@@ -344,7 +389,9 @@ def _run_into(args: argparse.Namespace, config: Any, run: Any) -> int:
     else:
         result = run_closed_loop(config, progress=not args.no_progress, plant=plant)
     interrupted = bool(result.metadata.get("interrupted"))
-    paths = result.save(out, extra=None if sup is None else {"supervisor": sup.summary()})
+    if sup is not None:
+        extra["supervisor"] = sup.summary()
+    paths = result.save(out, extra=extra or None)
     plot_figure7(result, out / "figure7.png")
     summary = result.summary()
     print(f"stewart run: {config.controller.name} on the {config.plant} plant, "
@@ -382,6 +429,21 @@ def _run_into(args: argparse.Namespace, config: Any, run: Any) -> int:
     return code
 
 
+def _external_summary(config: Any, plant: Any, imported: Any) -> dict[str, Any]:
+    """What summary.json says about a third-party model: its file, the
+    reference scale, the import's worst residuals, the model mismatch."""
+    from ..trajectory import PaperAboutHome
+
+    inner = getattr(config.reference, "inner", None)
+    return {
+        "plant_model": {"file": Path(imported.report.path).name, **plant.describe()},
+        "reference_scale": inner.scale if isinstance(inner, PaperAboutHome) else None,
+        "import_worst": imported.report.worst(),
+        "model_mismatch_m": model_mismatch(config.design, imported),
+        "control_rate_hz": config.rate_hz,
+    }
+
+
 def _run_supervised(config: Any, args: argparse.Namespace, out: Path, plant: Any
                     ) -> tuple[Any, Any]:
     """Run ``config`` through an armed supervisor with the injected faults.
@@ -392,7 +454,7 @@ def _run_supervised(config: Any, args: argparse.Namespace, out: Path, plant: Any
     from ..errors import SafetyError
     from ..experiments import supervised_run
     from ..faults import apply_injections
-    from ..safety import Supervisor, event_printer
+    from ..safety import SafetyLimits, Supervisor, event_printer
 
     design = config.design
     controller = config.controller.build(design, dt=config.dt)
@@ -400,7 +462,8 @@ def _run_supervised(config: Any, args: argparse.Namespace, out: Path, plant: Any
                                 reference=config.resolved_reference())
     for line in injected.describe():
         print(f"stewart run: {line}", file=sys.stderr)
-    sup = Supervisor(design, on_event=event_printer(sys.stderr, only_faults=False))
+    sup = Supervisor(design, SafetyLimits(loop_period=config.dt),
+                     on_event=event_printer(sys.stderr, only_faults=False))
     try:
         result, _ = supervised_run(
             config, supervisor=sup, plant=injected.plant,

@@ -60,7 +60,6 @@ exit code: 0 done (also after Ctrl-C; a diverged run is a result), 1 error, 2 us
 def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> None:
     """Add the ``teleop`` command to the CLI."""
     from ..fault_specs import add_inject_argument
-    from .import_mjcf import add_model_arguments
     from .run import add_controller_arguments, add_plant_arguments
     from .sensor import PORT_HELP
 
@@ -105,7 +104,6 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     p.add_argument("--reader", choices=("thread", "poll"), default="thread",
                    help="read the link in its own thread, or poll it once per tick")
     p.add_argument("--quiet", action="store_true", help="no status line and no event lines")
-    add_model_arguments(p)
     add_inject_argument(p)
     p.set_defaults(func=_teleop)
 
@@ -121,9 +119,26 @@ def _teleop(args: argparse.Namespace) -> int:
     # every output path is checked before any work (README, "run folders")
     folder = RunFolder(args.out, command=getattr(args, "argv", ["stewart", *sys.argv[1:]]),
                        force=args.force)
-    plant, plant_options, design = plant_from_args(args)
-    if design is None:
-        design = load_design(args.design) if args.design is not None else paper_design()
+    plant, plant_options, imported = plant_from_args(args)
+    if args.design is not None:
+        design = load_design(args.design)
+    else:
+        design = imported.design if imported is not None else paper_design()
+    if imported is not None and args.design is not None:
+        from .run import MODEL_MISMATCH_LIMIT_M, model_mismatch
+
+        gap = model_mismatch(design, imported)
+        if gap > MODEL_MISMATCH_LIMIT_M and not args.allow_model_mismatch:
+            raise InputError(
+                f"the design {args.design} puts the legs {gap * 1e3:.3f} mm away from the "
+                f"model's own lengths at its home (limit {MODEL_MISMATCH_LIMIT_M * 1e3:g} mm); "
+                "pass --allow-model-mismatch to study that model error")
+    control_hz = 1000.0
+    if imported is not None and float(imported.model.opt.timestep) > 1e-3 * (1 + 1e-9):
+        control_hz = 1.0 / float(imported.model.opt.timestep)
+        print(f"stewart teleop: the model's timestep is "
+              f"{float(imported.model.opt.timestep) * 1e3:g} ms: control at {control_hz:g} Hz",
+              file=sys.stderr)
     calibration = Calibration.load(args.calibration) if args.calibration else None
     if calibration is None and args.port not in ("emulated", "hil"):
         print("warning: no --calibration: using ADXL335 datasheet values (errors of several "
@@ -146,6 +161,7 @@ def _teleop(args: argparse.Namespace) -> int:
     config = TeleopConfig(port=args.port, seconds=args.seconds, max_seconds=args.max_seconds,
                           calibration=calibration, calibration_source=args.calibration,
                           controller=controller, plant=plant, plant_options=plant_options,
+                          rate_hz=control_hz,
                           design=design, sensor_rate_hz=args.rate, motion=args.motion,
                           roll_limit_rad=limit, pitch_limit_rad=limit,
                           engage_time_s=args.engage_s, injections=tuple(args.inject),

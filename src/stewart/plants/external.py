@@ -8,14 +8,13 @@ so every controller, the supervisor and the loop run against it unchanged.
 plant then uses what it measured:
 
 * leg forces go to each leg's actuator as ``ctrl = F / (sign · gear · gain)``
-  (clipped to the design's force limit first), or, on a slide without an
-  actuator, as a generalized force on the slide (``qfrc_applied``);
+  (clipped to the design's force limit first); other actuators stay at 0;
 * leg lengths are what the actuators' encoders read (home length + the
   slide's travel), leg rates the slide velocities; the applied forces are
   MuJoCo's ``actuator_force`` mapped back to the leg (what was applied, after
   the model's own clamping);
-* the pose and twist are those of the platform frame {P} (the import's
-  frame on the platform body), read from the body's kinematics of the *new*
+* the pose and twist are those of the platform body's frame {P} in the base
+  frame {B} (the import's frames), read from the body's kinematics of the *new*
   state: each step runs ``mj_step2`` then ``mj_step1`` (the same work as
   ``mj_step``, in the order that leaves positions and velocities current);
   with RK4, which that split does not support, ``mj_step`` and then the
@@ -64,16 +63,16 @@ _SPLIT_INTEGRATORS = (int(mujoco.mjtIntegrator.mjINT_EULER),
 @kernel
 def _measure_kernel(qpos: Array, qvel: Array, qacc: Array, warnings: Array, xpos: Array,
                     xmat: Array, cvel: Array, subtree_com: Array, actuator_force: Array,
-                    qfrc_applied: Array, idx: IntArray, scal: Array, out: Array) -> int:
+                    idx: IntArray, scal: Array, out: Array) -> int:
     """Divergence checks and the measurement of an external model, one call.
 
     ``idx`` = [platform body, its tree's root body, 6 slide qpos addresses, 6
-    slide dof addresses, 6 actuator ids (−1: none)]; ``scal`` = [{P} origin
-    in the body frame (3), {P} axes in the body frame (9, row-major), home
-    lengths (6), slide signs (6), home slide coordinates (6), leg force per
-    actuator force (6)].  ``out`` (5, 6): leg lengths, rates, applied forces,
-    pose, twist.  Returns 1 if a MuJoCo warning counter is nonzero, 2 if the
-    state is non-finite, else 0 (:mod:`stewart.plants.divergence`).
+    slide dof addresses, 6 actuator ids]; ``scal`` = [origin of {B} in the
+    world (3), axes of {B} (9, row-major), home lengths (6), slide signs (6),
+    home slide coordinates (6), leg force per actuator force (6)].  ``out``
+    (5, 6): leg lengths, rates, applied forces, pose and twist of {P} in {B}.
+    Returns 1 if a MuJoCo warning counter is nonzero, 2 if the state is
+    non-finite, else 0 (:mod:`stewart.plants.divergence`).
     """
     for k in range(warnings.shape[0]):
         if warnings[k] != 0:
@@ -89,51 +88,42 @@ def _measure_kernel(qpos: Array, qvel: Array, qacc: Array, warnings: Array, xpos
     applied = out[2]
     pose = out[3]
     twist = out[4]
-    # {P} origin and axes: x = x_b + R_b p, R = R_b R_bp
-    R = np.empty((3, 3))
-    for r in range(3):
-        x = xpos[b, r]
-        for c in range(3):
-            x += xmat[b, 3 * r + c] * scal[c]
+    # cvel is [ω; v at the tree root's subtree COM], world axes: v of the body origin
+    wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+    rx = xpos[b, 0] - subtree_com[root, 0]
+    ry = xpos[b, 1] - subtree_com[root, 1]
+    rz = xpos[b, 2] - subtree_com[root, 2]
+    v0 = cvel[b, 3] + wy * rz - wz * ry
+    v1 = cvel[b, 4] + wz * rx - wx * rz
+    v2 = cvel[b, 5] + wx * ry - wy * rx
+    # in {B}: x = R_Bᵀ (x_w − p_B), R = R_Bᵀ R_w, v = R_Bᵀ v_w, ω = R_Bᵀ ω_w
+    r = np.empty(9)
+    for i in range(3):
+        acc = 0.0
+        for k in range(3):
+            acc += scal[3 + 3 * k + i] * (xpos[b, k] - scal[k])
+        pose[i] = acc
+        twist[i] = scal[3 + i] * v0 + scal[6 + i] * v1 + scal[9 + i] * v2
+        twist[3 + i] = scal[3 + i] * wx + scal[6 + i] * wy + scal[9 + i] * wz
+        for j in range(3):
             acc = 0.0
             for k in range(3):
-                acc += xmat[b, 3 * r + k] * scal[3 + 3 * k + c]
-            R[r, c] = acc
-        pose[r] = x
-    euler_into(R[0, 0], R[1, 0], R[2, 0], R[1, 1], R[1, 2], R[2, 1], R[2, 2], pose)
-    # twist: cvel is [ω; v at the tree root's subtree COM], world axes
-    wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
-    rx = pose[0] - subtree_com[root, 0]
-    ry = pose[1] - subtree_com[root, 1]
-    rz = pose[2] - subtree_com[root, 2]
-    twist[0] = cvel[b, 3] + wy * rz - wz * ry
-    twist[1] = cvel[b, 4] + wz * rx - wx * rz
-    twist[2] = cvel[b, 5] + wx * ry - wy * rx
-    twist[3] = wx
-    twist[4] = wy
-    twist[5] = wz
+                acc += scal[3 + 3 * k + i] * xmat[b, 3 * k + j]
+            r[3 * i + j] = acc
+    euler_into(r[0], r[3], r[6], r[4], r[5], r[7], r[8], pose)
     for i in range(6):
         sign = scal[18 + i]
         lengths[i] = scal[12 + i] + sign * (qpos[idx[2 + i]] - scal[24 + i])
         rates[i] = sign * qvel[idx[8 + i]]
-        a = idx[14 + i]
-        if a >= 0:
-            applied[i] = scal[30 + i] * actuator_force[a]
-        else:
-            applied[i] = sign * qfrc_applied[idx[8 + i]]
+        applied[i] = scal[30 + i] * actuator_force[idx[14 + i]]
     return 0
 
 
 @kernel
-def _apply_kernel(forces: Array, actuators: IntArray, per_ctrl: Array, dofs: IntArray,
-                  signs: Array, ctrl: Array, qfrc_applied: Array) -> None:
-    """Leg forces [N] (already clipped) into ``ctrl`` or ``qfrc_applied``."""
+def _apply_kernel(forces: Array, actuators: IntArray, per_ctrl: Array, ctrl: Array) -> None:
+    """Leg forces [N] (already clipped) into the legs' actuators' ``ctrl``."""
     for i in range(6):
-        a = actuators[i]
-        if a >= 0:
-            ctrl[a] = forces[i] / per_ctrl[i]
-        else:
-            qfrc_applied[dofs[i]] = signs[i] * forces[i]
+        ctrl[actuators[i]] = forces[i] / per_ctrl[i]
 
 
 class ExternalPlant(Plant):
@@ -170,20 +160,17 @@ class ExternalPlant(Plant):
         legs = self.kin.legs
         self._actuators = np.array([leg.actuator for leg in legs], dtype=np.int64)
         self._per_ctrl = np.array([leg.force_per_ctrl for leg in legs])
-        self._signs = np.array([leg.sign for leg in legs])
-        self._dofs = np.array([leg.slide_dadr for leg in legs], dtype=np.int64)
         self._forces = np.zeros(6)
         pb = self.kin.platform_body
         idx = np.r_[pb, int(self.model.body_rootid[pb]), self.kin.slide_qadr,
                     self.kin.slide_dadr, self._actuators].astype(np.int64)
-        scal = np.r_[self.kin.p_body, self.kin.R_body_p.ravel(), self.kin.home_lengths,
-                     self._signs, self.kin.q_home,
+        scal = np.r_[self.kin.p_base, self.kin.R_base.ravel(), self.kin.home_lengths,
+                     self.kin.signs, self.kin.q_home,
                      [leg.force_per_actuator_force for leg in legs]].astype(np.float64)
         d = self.data
         self._kernel_args = (d.qpos, d.qvel, d.qacc, self._monitor.warnings, d.xpos, d.xmat,
-                             d.cvel, d.subtree_com, d.actuator_force, d.qfrc_applied, idx, scal)
-        self._apply_args = (self._actuators, self._per_ctrl, self._dofs, self._signs, d.ctrl,
-                            d.qfrc_applied)
+                             d.cvel, d.subtree_com, d.actuator_force, idx, scal)
+        self._apply_args = (self._actuators, self._per_ctrl, d.ctrl)
         self._time = 0.0
         self._dt_cache: float | None = None
         self._n_cache = 1
@@ -315,7 +302,7 @@ class ExternalPlant(Plant):
 
     def _platform_state(self) -> tuple[Array, Array, Array, Array]:
         d = self.data
-        x, _ = self.kin.platform_frame(d)
+        x = self.kin.pose(d)[:3]
         quat = np.array(d.xquat[self.kin.platform_body])
         return x, quat, self.kin.encoder_lengths(np.asarray(d.qpos)), self._forces.copy()
 

@@ -101,22 +101,23 @@ class ExternalKinematics:
     ----------
     model: the ``mujoco.MjModel`` (auto-reset disabled by the caller).
     legs: the six :class:`LegMap`.
-    platform_body: the body that carries the platform frame.
-    p_body: the origin of {P} in that body's frame [m], (3,).
-    R_body_p: the axes of {P} in that body's frame, (3, 3).
+    platform_body: the platform body; its frame is the platform frame {P}.
+    p_base, R_base: origin [m] and axes of the base frame {B} in the world
+        (the frame of the body that carries the legs' first joints; fixed).
     home_qpos: the assembled home configuration, (nq,).
 
-    Holds one scratch ``MjData``; not thread-safe.
+    Poses and twists in and out are of {P} in {B} (twist ``[v; ω]``, v of the
+    {P} origin, both in {B} axes).  Holds one scratch ``MjData``; not thread-safe.
     """
 
     def __init__(self, model: Any, *, legs: tuple[LegMap, ...], platform_body: int,
-                 p_body: Array, R_body_p: Array, home_qpos: Array) -> None:
+                 p_base: Array, R_base: Array, home_qpos: Array) -> None:
         self.model = model
         self.data = mujoco.MjData(model)
         self.legs = legs
         self.platform_body = int(platform_body)
-        self.p_body = np.asarray(p_body, dtype=np.float64)
-        self.R_body_p = np.asarray(R_body_p, dtype=np.float64)
+        self.p_base = np.asarray(p_base, dtype=np.float64)
+        self.R_base = np.asarray(R_base, dtype=np.float64)
         self.home_qpos = np.array(home_qpos, dtype=np.float64)
         self.slide_qadr = np.array([leg.slide_qadr for leg in legs], dtype=np.int64)
         self.slide_dadr = np.array([leg.slide_dadr for leg in legs], dtype=np.int64)
@@ -129,16 +130,24 @@ class ExternalKinematics:
     # ---------------------------------------------------------------- measurement
 
     def platform_frame(self, data: Any) -> tuple[Array, Array]:
-        """Origin [m] and axes of {P} in the world frame from ``data``'s
-        kinematics (``xpos``/``xmat`` must be current)."""
+        """Origin [m] and axes of {P} in the *world* from ``data``'s kinematics
+        (``xpos``/``xmat`` must be current)."""
         b = self.platform_body
-        R_b = data.xmat[b].reshape(3, 3)
-        return data.xpos[b] + R_b @ self.p_body, R_b @ self.R_body_p
+        return np.array(data.xpos[b]), data.xmat[b].reshape(3, 3).copy()
 
     def pose(self, data: Any) -> Array:
-        """Platform pose ``[x, y, z, roll, pitch, yaw]`` [m, rad] from ``data``."""
+        """Platform pose ``[x, y, z, roll, pitch, yaw]`` of {P} in {B} [m, rad]."""
         x, R = self.platform_frame(data)
-        return np.concatenate([x, euler_from_matrix(R)])
+        return np.concatenate([self.R_base.T @ (x - self.p_base),
+                               euler_from_matrix(self.R_base.T @ R)])
+
+    def _world_target(self, pose: Array) -> tuple[Array, Array]:
+        """The world position and axes of {P} at a pose in {B}."""
+        return (self.p_base + self.R_base @ pose[:3],
+                self.R_base @ matrix_from_euler(pose[3:]))
+
+    def _world_twist(self, twist: Array) -> Array:
+        return np.concatenate([self.R_base @ twist[:3], self.R_base @ twist[3:]])
 
     def encoder_lengths(self, qpos: Array) -> Array:
         """Leg lengths as the actuators' encoders read them [m], (6,)."""
@@ -202,7 +211,7 @@ class ExternalKinematics:
 
     def platform_jacobian(self, data: Any) -> Array:
         """``[J_v; J_ω]`` (6, nv): velocity of the {P} origin and angular
-        velocity of the platform, world frame."""
+        velocity of the platform, world axes."""
         m = self.model
         x, _ = self.platform_frame(data)
         jacp = np.zeros((3, m.nv))
@@ -215,7 +224,7 @@ class ExternalKinematics:
     def solve_qpos(self, pose: ArrayLike | None = None, *, start: Array | None = None,
                    max_iterations: int = 40) -> Array:
         """Generalized positions (nq,) with the loops closed and {P} at ``pose``
-        [m, rad] (None: only close the loops, from ``start``).
+        [m, rad] in {B} (None: only close the loops, from ``start``).
 
         Minimum-norm Gauss–Newton steps from ``start`` (default the home
         configuration), moving the target in steps of ≤ 10 mm / 0.05 rad so the
@@ -229,9 +238,8 @@ class ExternalKinematics:
         mujoco.mj_fwdPosition(m, d)
         if pose is None:
             return self._newton(q, None, None, max_iterations)
-        target = np.asarray(pose, dtype=np.float64)
         x0, R0 = self.platform_frame(d)
-        x1, R1 = target[:3], matrix_from_euler(target[3:])
+        x1, R1 = self._world_target(np.asarray(pose, dtype=np.float64))
         dist = max(float(np.linalg.norm(x1 - x0)) / _STEP_M,
                    float(np.linalg.norm(rotation_vector_from_matrix(R1 @ R0.T))) / _STEP_RAD)
         n = max(1, math.ceil(dist))
@@ -263,9 +271,42 @@ class ExternalKinematics:
             f"{float(np.max(np.abs(r))):.3g} after {max_iterations} iterations; the pose may "
             "be outside the mechanism's reach")
 
+    def solve_qpos_from_lengths(self, lengths: ArrayLike, *, max_iterations: int = 40
+                                ) -> Array:
+        """Generalized positions (nq,) with the loops closed and the legs at
+        ``lengths`` [m] (the encoder lengths, (6,)): the model's own forward
+        kinematics, by the same minimum-norm Newton steps from home, the slide
+        targets moved in steps of ≤ 10 mm."""
+        m, d = self.model, self.data
+        target = np.asarray(lengths, dtype=np.float64)
+        q: Array = self.home_qpos.copy()
+        start = self.encoder_lengths(q)
+        n = max(1, math.ceil(float(np.max(np.abs(target - start))) / _STEP_M))
+        rows = np.zeros((6, m.nv))
+        for i, leg in enumerate(self.legs):
+            rows[i, leg.slide_dadr] = leg.sign
+        dq = np.zeros(m.nv)
+        for k in range(1, n + 1):
+            goal = start + (k / n) * (target - start)
+            for _ in range(max_iterations):
+                d.qpos[:] = q
+                mujoco.mj_fwdPosition(m, d)
+                J_c, r_c = self.closure_system(d)
+                r = np.concatenate([r_c, self.encoder_lengths(q) - goal])
+                if float(np.max(np.abs(r))) < POSING_TOLERANCE:
+                    break
+                dq[:] = -np.linalg.lstsq(np.vstack([J_c, rows]), r, rcond=None)[0]
+                mujoco.mj_integratePos(m, q, dq, 1.0)
+            else:
+                raise ConvergenceError(
+                    f"could not close the loops at leg lengths {np.round(goal, 6).tolist()} m "
+                    f"(residual {float(np.max(np.abs(r))):.3g}); they may be outside the "
+                    "mechanism's reach")
+        return q
+
     def solve_qvel(self, qpos: Array, twist: ArrayLike | None) -> Array:
         """Velocities (nv,) at ``qpos`` with the loops' velocity constraints
-        met and the platform moving with ``twist`` ``[v; ω]`` (world frame, v of
+        met and the platform moving with ``twist`` ``[v; ω]`` ({B} axes, v of
         the {P} origin) [m/s, rad/s]; minimum norm, so idle motions are at rest."""
         m, d = self.model, self.data
         if twist is None:
@@ -274,7 +315,8 @@ class ExternalKinematics:
         mujoco.mj_fwdPosition(m, d)
         J_c, _ = self.closure_system(d)
         J = np.vstack([J_c, self.platform_jacobian(d)])
-        rhs = np.concatenate([np.zeros(J_c.shape[0]), np.asarray(twist, dtype=np.float64)])
+        rhs = np.concatenate([np.zeros(J_c.shape[0]),
+                              self._world_twist(np.asarray(twist, dtype=np.float64))])
         return np.asarray(np.linalg.lstsq(J, rhs, rcond=None)[0])
 
     def check_stroke(self, qpos: Array, stroke: tuple[float, float]) -> None:
@@ -324,7 +366,8 @@ class ExternalKinematics:
             jdqd = (Jp @ qd - Jm @ qd) / (2.0 * step)
         J, nc = self._motion_rows(q)
         J_c = J[:nc]
-        rhs = np.concatenate([np.zeros(nc), td]) - (jdqd if jdqd.size else 0.0)
+        rhs = np.concatenate([np.zeros(nc), self._world_twist(td)]) - \
+            (jdqd if jdqd.size else 0.0)
         qdd = np.linalg.lstsq(J, rhs, rcond=None)[0]
         # idle motions: the null space of J
         _, sv, vt = np.linalg.svd(J)

@@ -71,7 +71,8 @@ _CONNECT = int(mujoco.mjtEq.mjEQ_CONNECT)
 _SITE = int(mujoco.mjtObj.mjOBJ_SITE)
 _BODY = int(mujoco.mjtObj.mjOBJ_BODY)
 
-#: A hinge within this angle of the slide axis turns the leg about itself (a spin).
+#: A hinge in the slide's own body within this angle of its axis (a cylindrical
+#: joint) turns the leg about itself: a spin, not part of either end's joint.
 SPIN_AXIS_DEG = 10.0
 #: Smallest eigenvalue of the joint-centre normal matrix that still locates a point.
 _LOCATE_EIGENVALUE = 1e-6
@@ -98,6 +99,8 @@ class ExternalModel:
         None: the project's default 0.5 m/s, said in the report).
     stroke_m: ``(l_min, l_max)`` [m] for slides without a range; None: from
         the slide ranges.
+    timestep: replaces the model's own ``opt.timestep`` [s] (None: the model's;
+        the run's summary records either).
     name: the design's name (None: from the file name).
     """
 
@@ -107,6 +110,7 @@ class ExternalModel:
     actuator_force_n: float | None = None
     actuator_speed_m_s: float | None = None
     stroke_m: tuple[float, float] | None = None
+    timestep: float | None = None
     name: str | None = None
 
     def __post_init__(self) -> None:
@@ -114,7 +118,8 @@ class ExternalModel:
             raise InputError(f"ExternalModel.path must be a file path, got {self.path!r}")
         object.__setattr__(self, "path", str(Path(self.path).expanduser().resolve()))
         for label, value in (("actuator_force_n", self.actuator_force_n),
-                             ("actuator_speed_m_s", self.actuator_speed_m_s)):
+                             ("actuator_speed_m_s", self.actuator_speed_m_s),
+                             ("timestep", self.timestep)):
             if value is not None and not (math.isfinite(float(value)) and float(value) > 0.0):
                 raise InputError(f"ExternalModel.{label} must be a positive number, got {value}")
         if self.stroke_m is not None:
@@ -135,39 +140,47 @@ class LegReport:
     Attributes
     ----------
     bodies: the bodies of the leg, ground side first.
-    slide: the slide joint's name; actuator: the actuator's name (None: forces
-        go in as ``qfrc_applied``).
+    slide: the slide joint's name; actuator: the actuator's name.
     base_end, platform_end: what makes each joint (e.g. ``"2 hinges"``).
-    base_axis_offset_m, platform_axis_offset_m: largest distance of a joint
-        axis (or ball/connect point) from the fitted joint centre [m].
+    base_nonconcurrency_m, platform_nonconcurrency_m: how far the joint's axes
+        (and ball or connect points) are from meeting in one point: the largest
+        distance between any two of them [m] (0 for an ideal joint; two hinges
+        offset by h: h).  The joint centre is their least-squares nearest point.
     slide_misalignment_rad: angle between the slide axis and the line
         through the two joint centres [rad].
     sign: +1 if the slide coordinate grows as the leg lengthens.
-    newton_per_ctrl: leg force per unit of ``ctrl`` [N] (None: unactuated).
+    newton_per_ctrl: leg force per unit of ``ctrl`` [N].
     force_limit_n: the model's own leg force limit [N] (None: unlimited).
     stroke_m: the slide's range as leg lengths [m] (None: unlimited).
     first_hinge_vs_leg_frame_rad: angle between the first base hinge and the
         design's leg-frame x axis (the analytic universal joint turns about
         that axis first; a different axis changes the leg's spin) [rad].
     lower_mass_kg, upper_mass_kg: the leg's two parts as combined [kg].
+    cardan_mass_kg: of that, the bodies between two joints (cardan crosses,
+        rod ends) lumped into the part they move with [kg].
+    slide_stiffness_n_per_m: the slide's spring [N/m] (0: none; not in the
+        analytic model); slide_spring_rest_length_m: its rest length as a leg length [m].
     spin_joints: hinges about the leg's own axis (not in the analytic model).
     """
 
     bodies: tuple[str, ...]
     slide: str
-    actuator: str | None
+    actuator: str
     base_end: str
     platform_end: str
-    base_axis_offset_m: float
-    platform_axis_offset_m: float
+    base_nonconcurrency_m: float
+    platform_nonconcurrency_m: float
     slide_misalignment_rad: float
     sign: float
-    newton_per_ctrl: float | None
+    newton_per_ctrl: float
     force_limit_n: float | None
     stroke_m: tuple[float, float] | None
     first_hinge_vs_leg_frame_rad: float | None
     lower_mass_kg: float
     upper_mass_kg: float
+    cardan_mass_kg: float
+    slide_stiffness_n_per_m: float
+    slide_spring_rest_length_m: float | None
     spin_joints: tuple[str, ...] = ()
 
 
@@ -182,6 +195,9 @@ class ImportReport:
     path: str
     sha256: str
     model: dict[str, Any]
+    base_body: str
+    platform_body: str
+    other_actuators: tuple[str, ...]
     platform_bodies: tuple[str, ...]
     ground_bodies: tuple[str, ...]
     unmodelled_bodies: dict[str, float]
@@ -207,16 +223,29 @@ class ImportReport:
     @property
     def ideal(self) -> bool:
         """True if every leg is an ideal U–P–S leg (axes meet, slide on the centre line)."""
-        return all(leg.base_axis_offset_m <= IDEAL_OFFSET_M
-                   and leg.platform_axis_offset_m <= IDEAL_OFFSET_M
+        return all(leg.base_nonconcurrency_m <= IDEAL_OFFSET_M
+                   and leg.platform_nonconcurrency_m <= IDEAL_OFFSET_M
                    and leg.slide_misalignment_rad <= IDEAL_ANGLE_RAD
                    and not leg.spin_joints for leg in self.legs)
+
+    def worst(self) -> dict[str, float | None]:
+        """The largest residuals of the import over the six legs (SI)."""
+        return {
+            "nonconcurrency_m": max(max(leg.base_nonconcurrency_m, leg.platform_nonconcurrency_m)
+                                    for leg in self.legs),
+            "slide_misalignment_rad": max(leg.slide_misalignment_rad for leg in self.legs),
+            "static_force_difference_n": self.static_force_difference_n,
+            "encoder_vs_design_lengths_m": self.encoder_vs_design_lengths_m,
+            "leg_mass_spread": self.mass_spread["mass"],
+        }
 
     def to_dict(self) -> dict[str, Any]:
         """The report as JSON-ready data."""
         return {
             "path": self.path, "sha256": self.sha256, "model": self.model,
-            "ideal_ups": self.ideal,
+            "ideal_ups": self.ideal, "base_body": self.base_body,
+            "platform_body": self.platform_body, "other_actuators": list(self.other_actuators),
+            "worst": self.worst(),
             "platform_bodies": list(self.platform_bodies),
             "ground_bodies": list(self.ground_bodies),
             "unmodelled_bodies_kg": dict(self.unmodelled_bodies),
@@ -246,17 +275,22 @@ class ImportReport:
             f"                {self.model['nbody']} bodies, nq {self.model['nq']}, "
             f"nv {self.model['nv']}, {self.model['neq']} equalities, {self.model['nu']} "
             f"actuators, {self.model['timestep_s'] * 1e3:g} ms {self.model['integrator']}",
-            f"platform        {', '.join(self.platform_bodies)}",
-            f"ideal U-P-S     {'yes' if self.ideal else 'NO (see the offsets below)'}",
-            "leg  base joint        offset     platform joint    offset     slide tilt  sign  "
-            "actuator",
+            f"frames          base: {self.base_body}; platform: {self.platform_body} "
+            f"(with {', '.join(self.platform_bodies[1:]) or 'no other body'})",
+            f"ideal U-P-S     {'yes' if self.ideal else 'NO (see below)'}",
+            "leg  base joint      non-conc.   platform joint  non-conc.   slide tilt  sign  "
+            "cardans   spring     actuator",
         ]
         for i, leg in enumerate(self.legs):
-            act = leg.actuator if leg.actuator is not None else "none (qfrc)"
+            spring = "—" if leg.slide_stiffness_n_per_m == 0.0 else \
+                f"{leg.slide_stiffness_n_per_m:.4g} N/m"
             lines.append(
-                f"{i:<4} {leg.base_end:<17} {mm(leg.base_axis_offset_m):<10} "
-                f"{leg.platform_end:<17} {mm(leg.platform_axis_offset_m):<10} "
-                f"{math.degrees(leg.slide_misalignment_rad):<10.4g}° {leg.sign:+.0f}    {act}")
+                f"{i:<4} {leg.base_end:<15} {mm(leg.base_nonconcurrency_m):<11} "
+                f"{leg.platform_end:<15} {mm(leg.platform_nonconcurrency_m):<11} "
+                f"{leg.slide_misalignment_rad * 1e3:<7.3g} mrad {leg.sign:+.0f}    "
+                f"{leg.cardan_mass_kg:<6.3g}kg {spring:<10} {leg.actuator}")
+        if self.other_actuators:
+            lines.append("other actuators held at 0: " + ", ".join(self.other_actuators))
         lines += [
             f"mass spread     legs differ by up to {self.mass_spread['mass'] * 100:.3g} % in "
             f"mass (the design uses their mean)",
@@ -324,6 +358,8 @@ def _load(source: ExternalModel) -> tuple[Any, str]:
         raise InputError(f"MuJoCo cannot load {path}: {text}") from exc
     # MuJoCo would otherwise silently reset a diverging simulation to t = 0
     m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+    if source.timestep is not None:
+        m.opt.timestep = float(source.timestep)
     return m, hashlib.sha256(raw).hexdigest()
 
 
@@ -548,7 +584,8 @@ def _walk(m: Any, first: _Edge, ground: int, platform: int, by_group: dict[int, 
 
 def _fit_centre(lines: list[tuple[Array, Array]], points: list[Array]) -> tuple[Array, float]:
     """The point nearest all ``lines`` (anchor, unit axis) and ``points`` in
-    least squares, and the largest distance of any of them from it [m]."""
+    least squares, and their non-concurrency: the largest distance between
+    any two of them [m]."""
     A = np.zeros((3, 3))
     rhs = np.zeros(3)
     for p, a in lines:
@@ -560,10 +597,26 @@ def _fit_centre(lines: list[tuple[Array, Array]], points: list[Array]) -> tuple[
         rhs += q
     if np.linalg.eigvalsh(A)[0] < _LOCATE_EIGENVALUE:
         raise ValueError("does not locate a point")
-    x = np.linalg.solve(A, rhs)
-    dist = [float(np.linalg.norm((np.eye(3) - np.outer(a, a)) @ (x - p))) for p, a in lines]
-    dist += [float(np.linalg.norm(x - q)) for q in points]
-    return x, max(dist) if dist else 0.0
+    return np.linalg.solve(A, rhs), _nonconcurrency(lines, points)
+
+
+def _nonconcurrency(lines: list[tuple[Array, Array]], points: list[Array]) -> float:
+    def line_point(p: Array, a: Array, q: Array) -> float:
+        return float(np.linalg.norm((np.eye(3) - np.outer(a, a)) @ (q - p)))
+
+    worst = 0.0
+    for k, (p1, a1) in enumerate(lines):
+        for p2, a2 in lines[k + 1:]:
+            c = np.cross(a1, a2)
+            nc = float(np.linalg.norm(c))
+            dist = abs(float((p2 - p1) @ c)) / nc if nc > 1e-12 else line_point(p1, a1, p2)
+            worst = max(worst, dist)
+        for q in points:
+            worst = max(worst, line_point(p1, a1, q))
+    for k, q1 in enumerate(points):
+        for q2 in points[k + 1:]:
+            worst = max(worst, float(np.linalg.norm(q1 - q2)))
+    return worst
 
 
 def _connect_point(m: Any, d: Any, k: int) -> Array:
@@ -681,8 +734,9 @@ def _measure_leg(m: Any, d: Any, topo: _Topology, leg: _Leg, index: int) -> _Mea
         for kind, idx in elems:
             if kind == "hinge":
                 a = np.array(d.xaxis[idx])
-                if abs(float(a @ axis)) > math.cos(math.radians(SPIN_AXIS_DEG)):
-                    spins.append(idx)  # turns the leg about itself: locates nothing
+                if int(m.jnt_bodyid[idx]) == int(m.jnt_bodyid[slide]) and \
+                        abs(float(a @ axis)) > math.cos(math.radians(SPIN_AXIS_DEG)):
+                    spins.append(idx)  # a cylindrical joint's turn about the leg itself
                     continue
                 lines.append((np.array(d.xanchor[idx]), a))
                 if side == "base" and first_hinge is None:
@@ -731,14 +785,28 @@ class _Drive:
     limit: float | None
 
 
-def _drive(m: Any, slide: int, sign: float, index: int) -> _Drive:
+def _joint_actuators(m: Any, joint: int) -> list[int]:
+    joint_trn = (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT))
+    return [k for k in range(m.nu)
+            if int(m.actuator_trntype[k]) in joint_trn and int(m.actuator_trnid[k, 0]) == joint]
+
+
+def _drive(m: Any, slide: int, sign: float, index: int, leg: _Leg) -> _Drive:
     """The actuator on a leg's slide: how a leg force becomes ``ctrl``, and its limit."""
-    found = [k for k in range(m.nu)
-             if int(m.actuator_trntype[k]) in (int(mujoco.mjtTrn.mjTRN_JOINT),
-                                               int(mujoco.mjtTrn.mjTRN_JOINTINPARENT))
-             and int(m.actuator_trnid[k, 0]) == slide]
+    found = _joint_actuators(m, slide)
     if not found:
-        return _Drive(actuator=-1, per_actuator_force=sign, per_ctrl=sign, limit=None)
+        rotary = [(k, j) for kind, j in leg.elements if kind in ("hinge", "ball")
+                  for k in _joint_actuators(m, j)]
+        if rotary:
+            k, j = rotary[0]
+            raise InputError(
+                f"leg {index} is driven by the rotary actuator "
+                f"{_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, k, 'actuator')!r} on "
+                f"{_joint_name(m, j)}; the importer needs a linear force actuator on each "
+                f"leg's slide ({_joint_name(m, slide)})")
+        raise InputError(f"leg {index}'s slide {_joint_name(m, slide)} has no actuator; a "
+                         "Stewart platform needs six force actuators, one on each leg's slide "
+                         "(<motor joint=...>)")
     if len(found) > 1:
         names = [_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, k, "actuator") for k in found]
         raise InputError(f"leg {index}'s slide {_joint_name(m, slide)} has {len(found)} "
@@ -810,10 +878,10 @@ def import_mjcf(source: ExternalModel | str | Path) -> ImportedModel:
     d = mujoco.MjData(m)
     topo = _topology(m, src.platform_body)
     home = _home_qpos(m, src.keyframe)
-    pbody = min(topo.members[topo.platform])
+    pbody = _platform_body(m, topo, src.platform_body)
     # close the loops at home first: a site-form connect may have a gap there
-    closer = ExternalKinematics(m, legs=(), platform_body=pbody, p_body=np.zeros(3),
-                                R_body_p=np.eye(3), home_qpos=home)
+    closer = ExternalKinematics(m, legs=(), platform_body=pbody, p_base=np.zeros(3),
+                                R_base=np.eye(3), home_qpos=home)
     d.qpos[:] = home
     mujoco.mj_fwdPosition(m, d)
     home_gap = closer.closure_gaps(d)[0]
@@ -825,11 +893,10 @@ def import_mjcf(source: ExternalModel | str | Path) -> ImportedModel:
     d.qpos[:] = home
     mujoco.mj_forward(m, d)
     measured = [_measure_leg(m, d, topo, leg, i) for i, leg in enumerate(topo.legs)]
-    drives = [_drive(m, me.slide, me.sign, i) for i, me in enumerate(measured)]
-    # the author's leg order: by actuator if every leg has one, else by slide joint
-    keys = [dr.actuator if all(x.actuator >= 0 for x in drives) else me.slide
-            for me, dr in zip(measured, drives, strict=True)]
-    order = sorted(range(6), key=lambda i: keys[i])
+    drives = [_drive(m, me.slide, me.sign, i, leg)
+              for i, (me, leg) in enumerate(zip(measured, topo.legs, strict=True))]
+    # legs are numbered in the model's actuator order (the author's numbering)
+    order = sorted(range(6), key=lambda i: drives[i].actuator)
     legs = [topo.legs[i] for i in order]
     measured = [measured[i] for i in order]
     drives = [drives[i] for i in order]
@@ -850,23 +917,29 @@ def _assemble(src: ExternalModel, sha: str, m: Any, d: Any, topo: _Topology, hom
               home_gap: float, legs: list[_Leg], measured: list[_Measured],
               drives: list[_Drive], pbody: int) -> ImportedModel:
     notes: list[str] = []
-    base_pts = np.array([me.base for me in measured])
-    plat_pts = np.array([me.platform for me in measured])
-    centre = plat_pts.mean(axis=0)
-    directions = (plat_pts - base_pts) / np.linalg.norm(plat_pts - base_pts, axis=1)[:, None]
-    lengths = np.linalg.norm(plat_pts - base_pts, axis=1)
-    frames = rotation_z_to(directions)
+    bbody = _base_body(m, topo, legs)
+    p_B, R_B = np.array(d.xpos[bbody]), d.xmat[bbody].reshape(3, 3).copy()
+    x_P, R_P = np.array(d.xpos[pbody]), d.xmat[pbody].reshape(3, 3).copy()
+    base_w = np.array([me.base for me in measured])       # world frame
+    plat_w = np.array([me.platform for me in measured])
+    lengths = np.linalg.norm(plat_w - base_w, axis=1)
+    directions_B = ((plat_w - base_w) / lengths[:, None]) @ R_B
+    frames_B = rotation_z_to(directions_B)                 # the design's leg frames, in {B}
+    frames_w = np.einsum("ab,ibc->iac", R_B, frames_B)
     # mass properties: each leg's two parts in the design's leg frames, then the mean
-    lowers, uppers = [], []
+    lowers, uppers, cardans = [], [], []
     for i, leg in enumerate(legs):
         lo = _composite(m, d, [b for g in leg.lower_groups for b in topo.members[g]])
         up = _composite(m, d, [b for g in leg.upper_groups for b in topo.members[g]])
-        lowers.append(_body_in(*lo, base_pts[i], frames[i]))
-        uppers.append(_body_in(*up, plat_pts[i], frames[i]))
+        lowers.append(_body_in(*lo, base_w[i], frames_w[i]))
+        uppers.append(_body_in(*up, plat_w[i], frames_w[i]))
+        # bodies between a joint and the part the slide carries: cardans, rod ends
+        between = leg.lower_groups[:-1] + leg.upper_groups[1:]
+        cardans.append(sum(float(m.body_mass[b]) for g in between for b in topo.members[g]))
     lower, lower_spread = _mean_body(lowers)
     upper, upper_spread = _mean_body(uppers)
-    platform = _body_in(*_composite(m, d, topo.members[topo.platform]), centre, np.eye(3))
-    base = _body_in(*_composite(m, d, topo.members[topo.ground]), np.zeros(3), np.eye(3))
+    platform = _body_in(*_composite(m, d, topo.members[topo.platform]), x_P, R_P)
+    base = _body_in(*_composite(m, d, topo.members[topo.ground]), p_B, R_B)
     friction = _friction(m, measured, notes)
     stroke = _design_stroke(src, m, measured, lengths, notes)
     force = _force_limit(src, drives, notes)
@@ -880,29 +953,55 @@ def _assemble(src: ExternalModel, sha: str, m: Any, d: Any, topo: _Topology, hom
                         platform_cone=_design_cone([me.platform_cone for me in measured],
                                                    "platform", notes))
     diameter = _leg_diameter(m, topo, legs, notes)
+    from ..rotations import euler_from_matrix
+
     design = PlatformDesign(
-        base_joints=base_pts, platform_joints=plat_pts - centre, stroke=stroke,
+        base_joints=(base_w - p_B) @ R_B, platform_joints=(plat_w - x_P) @ R_P, stroke=stroke,
         lower_leg=lower, upper_leg=upper, platform=platform, base=base, friction=friction,
         actuator=ActuatorLimits(force=force, speed=speed), joint_limits=cones,
-        leg_diameter=diameter, home_pose=np.concatenate([centre, np.zeros(3)]),
-        gravity=np.array(m.opt.gravity),
+        leg_diameter=diameter,
+        home_pose=np.concatenate([R_B.T @ (x_P - p_B), euler_from_matrix(R_B.T @ R_P)]),
+        gravity=R_B.T @ np.array(m.opt.gravity),
         name=src.name if src.name is not None else f"{Path(src.path).stem} (imported)")
-    R_b = d.xmat[pbody].reshape(3, 3)
     leg_maps = tuple(LegMap(
         slide_joint=me.slide, slide_qadr=int(m.jnt_qposadr[me.slide]),
         slide_dadr=int(m.jnt_dofadr[me.slide]), sign=me.sign,
         q_home=float(home[int(m.jnt_qposadr[me.slide])]), home_length=float(lengths[i]),
         actuator=dr.actuator, force_per_actuator_force=dr.per_actuator_force,
-        force_per_ctrl=dr.per_ctrl, base_point=base_pts[i],
-        platform_point=R_b.T @ (plat_pts[i] - d.xpos[pbody]))
+        force_per_ctrl=dr.per_ctrl, base_point=base_w[i],
+        platform_point=R_P.T @ (plat_w[i] - x_P))
         for i, (me, dr) in enumerate(zip(measured, drives, strict=True)))
-    kin = ExternalKinematics(m, legs=leg_maps, platform_body=pbody,
-                             p_body=R_b.T @ (centre - d.xpos[pbody]), R_body_p=R_b.T,
+    kin = ExternalKinematics(m, legs=leg_maps, platform_body=pbody, p_base=p_B, R_base=R_B,
                              home_qpos=home)
     _model_notes(m, topo, measured, notes)
-    report = _report(src, sha, m, topo, kin, design, legs, measured, drives, frames, lowers,
-                     uppers, lower_spread, upper_spread, home_gap, notes)
+    report = _report(src, sha, m, topo, kin, design, legs, measured, drives, frames_w, lowers,
+                     uppers, cardans, lower_spread, upper_spread, home_gap, bbody, notes)
     return ImportedModel(source=src, design=design, kinematics=kin, report=report)
+
+
+def _base_body(m: Any, topo: _Topology, legs: list[_Leg]) -> int:
+    """The body that carries the legs' first joints (the world if they differ)."""
+    carriers = set()
+    for leg in legs:
+        edge, frm, _ = leg.steps[0]
+        if edge.kind == "connect":
+            b1, b2 = edge.bodies
+            carriers.add(b1 if int(topo.group_of[b1]) == frm else b2)
+        else:
+            carriers.add(edge.parent_body if frm == edge.a else edge.child_body)
+    return carriers.pop() if len(carriers) == 1 else 0
+
+
+def _platform_body(m: Any, topo: _Topology, named: str | None) -> int:
+    """The platform body: the named one, else the group's free body, else its heaviest."""
+    if named is not None:
+        return int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, named))
+    members = topo.members[topo.platform]
+    free = [b for b in members if int(m.body_jntnum[b]) == 1
+            and int(m.jnt_type[int(m.body_jntadr[b])]) == _FREE]
+    if free:
+        return free[0]
+    return max(members, key=lambda b: (float(m.body_mass[b]), -b))
 
 
 def _mean_body(bodies: list[RigidBody]) -> tuple[RigidBody, dict[str, float]]:
@@ -1041,8 +1140,9 @@ def _model_notes(m: Any, topo: _Topology, measured: list[_Measured], notes: list
 def _report(src: ExternalModel, sha: str, m: Any, topo: _Topology, kin: ExternalKinematics,
             design: PlatformDesign, legs: list[_Leg], measured: list[_Measured],
             drives: list[_Drive], frames: Array, lowers: list[RigidBody],
-            uppers: list[RigidBody], lower_spread: dict[str, float],
-            upper_spread: dict[str, float], home_gap: float, notes: list[str]) -> ImportReport:
+            uppers: list[RigidBody], cardans: list[float], lower_spread: dict[str, float],
+            upper_spread: dict[str, float], home_gap: float, base_body: int,
+            notes: list[str]) -> ImportReport:
     from ..dynamics import inverse_dynamics
 
     leg_reports = []
@@ -1053,17 +1153,24 @@ def _report(src: ExternalModel, sha: str, m: Any, topo: _Topology, kin: External
             bodies=tuple(_body_name(m, b) for g in leg.lower_groups + leg.upper_groups
                          for b in topo.members[g]),
             slide=_joint_name(m, me.slide),
-            actuator=None if dr.actuator < 0 else _name(m, mujoco.mjtObj.mjOBJ_ACTUATOR,
-                                                        dr.actuator, "actuator"),
+            actuator=_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, dr.actuator, "actuator"),
             base_end=me.base_kind, platform_end=me.platform_kind,
-            base_axis_offset_m=me.base_offset, platform_axis_offset_m=me.platform_offset,
+            base_nonconcurrency_m=me.base_offset, platform_nonconcurrency_m=me.platform_offset,
             slide_misalignment_rad=me.misalignment, sign=me.sign,
-            newton_per_ctrl=None if dr.actuator < 0 else dr.per_ctrl,
+            newton_per_ctrl=dr.per_ctrl,
             force_limit_n=dr.limit,
             stroke_m=_stroke(m, me.slide, me.sign, kin.legs[i].q_home, kin.legs[i].home_length),
             first_hinge_vs_leg_frame_rad=first, lower_mass_kg=lowers[i].mass,
-            upper_mass_kg=uppers[i].mass,
+            upper_mass_kg=uppers[i].mass, cardan_mass_kg=cardans[i],
+            slide_stiffness_n_per_m=float(m.jnt_stiffness[me.slide]),
+            slide_spring_rest_length_m=(
+                None if float(m.jnt_stiffness[me.slide]) == 0.0 else
+                kin.legs[i].home_length + me.sign * (
+                    float(m.qpos_spring[int(m.jnt_qposadr[me.slide])]) - kin.legs[i].q_home)),
             spin_joints=tuple(_joint_name(m, j) for j in me.spins)))
+    leg_actuators = {dr.actuator for dr in drives}
+    others = tuple(_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, k, "actuator") for k in range(m.nu)
+                   if k not in leg_actuators)
     home = design.home_pose
     f_model, residual = kin.rigid_leg_forces(home)
     f_design = inverse_dynamics(design, home, np.zeros(6), np.zeros(6))
@@ -1087,8 +1194,11 @@ def _report(src: ExternalModel, sha: str, m: Any, topo: _Topology, kin: External
             "integrator": integrators.get(int(m.opt.integrator), str(int(m.opt.integrator))),
             "closure_solref": [list(map(float, m.eq_solref[k])) for k in range(m.neq)]}
     return ImportReport(
-        path=src.path, sha256=sha, model=info,
-        platform_bodies=tuple(_body_name(m, b) for b in topo.members[topo.platform]),
+        path=src.path, sha256=sha, model=info, base_body=_body_name(m, base_body),
+        platform_body=_body_name(m, kin.platform_body), other_actuators=others,
+        platform_bodies=tuple(_body_name(m, b) for b in
+                              sorted(topo.members[topo.platform],
+                                     key=lambda b: b != kin.platform_body)),
         ground_bodies=tuple(_body_name(m, b) for b in topo.members[topo.ground]),
         unmodelled_bodies=unmodelled, legs=tuple(leg_reports), mass_spread=spread,
         home_closure_gap_m=home_gap, static_forces_model_n=tuple(map(float, f_model)),
@@ -1139,10 +1249,7 @@ def _loaded_stretch(m: Any, kin: ExternalKinematics, forces: Array, notes: list[
     mujoco.mj_forward(m, d)
     x0, _ = kin.platform_frame(d)
     for leg, f in zip(kin.legs, forces, strict=True):
-        if leg.actuator >= 0:
-            d.ctrl[leg.actuator] = f / leg.force_per_ctrl
-        else:
-            d.qfrc_applied[leg.slide_dadr] = leg.sign * f
+        d.ctrl[leg.actuator] = f / leg.force_per_ctrl
     for _ in range(max(1, round(0.2 / float(m.opt.timestep)))):
         mujoco.mj_step(m, d)
         if np.any(d.warning.number):

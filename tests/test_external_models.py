@@ -1,0 +1,309 @@
+"""Third-party models: the importer measures them, the external plant runs them.
+
+The models (tests/models/, built by tests/vendor_models.py in styles other
+than the project's own MJCF, see tests/vendor_catalogue.py) come with their
+ground truth from the construction; the oracles here are that truth, the
+project's own generated plant (for our own export, imported back), MuJoCo's
+own kinematics, and closed forms.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from stewart import Friction, cli, paper_design, save_design
+from stewart.errors import InputError
+from stewart.plants.external import ExternalPlant
+from stewart.plants.importer import ExternalModel, import_mjcf
+from stewart.plants.mjcf import build_mjcf
+from stewart.plants.mujoco import MujocoPlant
+from stewart.rotations import matrix_from_euler
+from stewart.validate import asymmetric_test_design
+from vendor_catalogue import CATALOGUE, model_path
+from vendor_models import END_MASS, VendorOptions, vendor_model
+
+NAMES = tuple(CATALOGUE)
+
+
+@pytest.fixture(scope="module")
+def imported() -> dict[str, object]:
+    return {name: import_mjcf(model_path(name)) for name in NAMES}
+
+
+def test_committed_models_are_what_the_catalogue_builds() -> None:
+    # the ground truth below is the truth of the committed files
+    for name, (design, options) in CATALOGUE.items():
+        assert model_path(name).read_text(encoding="utf-8") == vendor_model(design, options)[0]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_import_recovers_the_construction(name: str, imported: dict[str, object]) -> None:
+    design, options = CATALOGUE[name]
+    _, truth = vendor_model(design, options)
+    imp = imported[name]
+    d = imp.design  # type: ignore[attr-defined]
+    rep = imp.report  # type: ignore[attr-defined]
+    # base frame = world here; the platform frame is the plate body's own
+    np.testing.assert_allclose(d.base_joints, truth.base_centres, atol=1e-9)
+    R = matrix_from_euler(d.home_pose[3:])
+    np.testing.assert_allclose(d.home_pose[:3] + d.platform_joints @ R.T,
+                               truth.platform_centres, atol=1e-9)
+    assert rep.base_body == "world" and rep.platform_body == "top_plate"
+    for i, leg in enumerate(rep.legs):
+        assert leg.actuator == f"drive_{i + 1}"  # numbered in the actuator order
+        assert leg.base_nonconcurrency_m == pytest.approx(truth.hinge_offset, abs=1e-9)
+        assert leg.platform_nonconcurrency_m < 1e-9
+        assert leg.slide_misalignment_rad == pytest.approx(np.radians(options.slide_tilt_deg),
+                                                           abs=1e-9)
+        assert leg.sign == truth.slide_signs[i]
+        assert abs(leg.newton_per_ctrl) == pytest.approx(truth.newton_per_ctrl, rel=1e-12)
+        assert leg.lower_mass_kg == pytest.approx(truth.lower_mass[i], rel=1e-9)
+        assert leg.upper_mass_kg == pytest.approx(truth.upper_mass[i], rel=1e-9)
+        assert leg.slide_stiffness_n_per_m == options.spring[0]
+    assert d.platform.mass == pytest.approx(truth.platform_mass, rel=1e-9)
+    np.testing.assert_allclose(d.home_pose[:3] + R @ d.platform.com, truth.platform_com_world,
+                               atol=1e-12)
+    assert d.actuator.force == pytest.approx(options.force_limit, rel=1e-12)
+    assert d.friction.prismatic == options.damping[0]
+    assert rep.mass_spread["mass"] == pytest.approx(
+        max(abs(np.array(options.leg_mass_scale) - np.mean(options.leg_mass_scale)))
+        / np.mean(options.leg_mass_scale), rel=1e-6)
+
+
+def test_lumped_cardan_mass_is_reported(imported: dict[str, object]) -> None:
+    rep = imported["b_weld_offsets"].report  # type: ignore[attr-defined]
+    opts = CATALOGUE["b_weld_offsets"][1]
+    # the base cardan, and the two small bodies of the three-hinge spherical joint
+    for leg in rep.legs:
+        assert leg.cardan_mass_kg == pytest.approx(opts.cardan_mass + END_MASS, rel=1e-12)
+        assert leg.platform_end == "3 hinges"
+
+
+def test_spring_is_reported_not_hidden(imported: dict[str, object]) -> None:
+    rep = imported["e_springs_2ms"].report  # type: ignore[attr-defined]
+    home = imported["e_springs_2ms"].design.home_lengths  # type: ignore[attr-defined]
+    for i, leg in enumerate(rep.legs):
+        assert leg.slide_spring_rest_length_m == pytest.approx(home[i] - 0.02, abs=1e-12)
+    # the spring's 500 N/m x 20 mm is in the model's static forces and not the design's
+    assert rep.static_force_difference_n == pytest.approx(10.0, abs=1e-6)
+    assert any("springs" in n for n in rep.notes)
+
+
+@pytest.mark.parametrize("which,base_joint", [("paper", "universal"), ("paper", "spherical"),
+                                              ("asym", "universal")])
+def test_our_own_export_imports_back_to_the_same_design(tmp_path: Path, which: str,
+                                                         base_joint: str) -> None:
+    design = paper_design() if which == "paper" else asymmetric_test_design()
+    f = tmp_path / "own.xml"
+    f.write_text(build_mjcf(design, base_joint=base_joint))  # type: ignore[arg-type]
+    got = import_mjcf(f).design
+    np.testing.assert_allclose(got.base_joints, design.base_joints, atol=1e-9)
+    np.testing.assert_allclose(got.platform_joints, design.platform_joints, atol=1e-9)
+    np.testing.assert_allclose(got.home_pose, design.home_pose, atol=1e-9)
+    np.testing.assert_allclose(got.gravity, design.gravity, atol=1e-12)
+    for part in ("lower_leg", "upper_leg", "platform"):
+        a, b = getattr(got, part), getattr(design, part)
+        assert a.mass == pytest.approx(b.mass, rel=1e-9)
+        np.testing.assert_allclose(a.com, b.com, atol=1e-9)
+        np.testing.assert_allclose(a.inertia, b.inertia, rtol=0,
+                                   atol=1e-9 * np.abs(b.inertia).max())
+    assert got.stroke == pytest.approx(design.stroke, abs=1e-12)
+    assert got.friction.prismatic == design.friction.prismatic
+    assert got.actuator.force == design.actuator.force
+
+
+def test_external_plant_is_the_generated_plant_on_our_own_export(tmp_path: Path) -> None:
+    # Cs lives outside the generated MJCF (a passive torque of MujocoPlant): set it 0
+    design = asymmetric_test_design().replace(friction=Friction(platform_joint=0.0))
+    f = tmp_path / "own.xml"
+    f.write_text(build_mjcf(design))
+    ext, gen = ExternalPlant(f), MujocoPlant(design)
+    a, b = ext.reset(), gen.reset()
+    for k in range(400):
+        forces = 12.0 + 6.0 * np.sin(0.02 * k + np.arange(6))
+        a, b = ext.step(forces, 1e-3), gen.step(forces, 1e-3)
+    for field in ("leg_lengths", "leg_rates", "actuator_forces", "pose", "twist"):
+        np.testing.assert_allclose(getattr(a, field), getattr(b, field), atol=1e-9,
+                                   err_msg=field)
+    pose = design.home_pose + np.array([0.01, -0.008, 0.02, 0.08, -0.05, 0.1])
+    twist = np.array([0.02, -0.01, 0.03, 0.2, 0.1, -0.3])
+    a, b = ext.reset(pose, twist), gen.reset(pose, twist)
+    for field in ("leg_lengths", "leg_rates", "pose", "twist"):
+        np.testing.assert_allclose(getattr(a, field), getattr(b, field), atol=1e-12,
+                                   err_msg=field)
+
+
+def test_closure_solve_reaches_poses_and_leg_lengths(imported: dict[str, object]) -> None:
+    imp = imported["b_weld_offsets"]
+    kin, design = imp.kinematics, imp.design  # type: ignore[attr-defined]
+    pose = design.home_pose + np.array([0.012, -0.007, 0.025, 0.1, -0.06, 0.15])
+    q = kin.solve_qpos(pose)
+    d = mujoco.MjData(kin.model)
+    d.qpos[:] = q
+    mujoco.mj_fwdPosition(kin.model, d)
+    gap_m, gap_rad = kin.closure_gaps(d)
+    assert gap_m < 1e-10 and gap_rad < 1e-10
+    np.testing.assert_allclose(kin.pose(d), pose, atol=1e-10)
+    # the other way: the model's own forward kinematics from its encoder lengths
+    lengths = kin.encoder_lengths(q)
+    q2 = kin.solve_qpos_from_lengths(lengths)
+    d.qpos[:] = q2
+    mujoco.mj_fwdPosition(kin.model, d)
+    np.testing.assert_allclose(kin.pose(d), pose, atol=1e-9)
+    # velocities: the measured twist is the requested one (MuJoCo's own cvel)
+    plant = ExternalPlant(imp)  # type: ignore[arg-type]
+    twist = np.array([0.01, 0.02, -0.03, 0.2, -0.1, 0.05])
+    m = plant.reset(pose, twist)
+    np.testing.assert_allclose(m.twist, twist, atol=1e-10)
+    np.testing.assert_allclose(m.pose, pose, atol=1e-10)
+
+
+def test_plant_measurement_agrees_with_finite_differences(imported: dict[str, object]) -> None:
+    plant = ExternalPlant(imported["c_leg1_tree"])  # type: ignore[arg-type]
+    m0 = plant.reset()
+    forces = np.full(6, 14.0)
+    prev = m0
+    for _ in range(50):
+        cur = plant.step(forces, 1e-3)
+        mid_rate = 0.5 * (prev.leg_rates + cur.leg_rates)
+        np.testing.assert_allclose((cur.leg_lengths - prev.leg_lengths) / 1e-3, mid_rate,
+                                   atol=2e-5)
+        np.testing.assert_allclose((cur.pose[:3] - prev.pose[:3]) / 1e-3,
+                                   0.5 * (prev.twist[:3] + cur.twist[:3]), atol=2e-5)
+        prev = cur
+    np.testing.assert_allclose(cur.actuator_forces, forces, atol=1e-12)  # applied as commanded
+
+
+def _edit(name: str, tmp_path: Path, old: str, new: str, count: int = 1) -> Path:
+    text = model_path(name).read_text()
+    assert old in text
+    f = tmp_path / f"{name}_edited.xml"
+    f.write_text(text.replace(old, new, count))
+    return f
+
+
+def test_unsupported_models_are_refused_naming_what_was_found(tmp_path: Path) -> None:
+    five = _edit("a_connect", tmp_path, '    <general name="drive_6"', '    <!-- ', 1)
+    five.write_text(re.sub(r"<!-- [^\n]*", "", five.read_text()))
+    with pytest.raises(InputError, match="slide strut6_slide has no actuator"):
+        import_mjcf(five)
+    rotary = _edit("a_connect", tmp_path, 'joint="strut3_slide" gainprm',
+                   'joint="strut3_u1" gainprm')
+    with pytest.raises(InputError, match="leg .* is driven by the rotary actuator 'drive_3'"):
+        import_mjcf(rotary)
+    servo = _edit("a_connect", tmp_path, 'joint="strut2_slide" gainprm="100.0"',
+                  'joint="strut2_slide" gainprm="100.0" biastype="affine" biasprm="0 -100 0"')
+    with pytest.raises(InputError, match="'drive_2' on leg .* is not a force actuator.*<motor>"):
+        import_mjcf(servo)
+    open_loops = tmp_path / "open.xml"
+    open_loops.write_text(re.sub(r"<equality>.*</equality>", "", model_path("a_connect")
+                                 .read_text(), flags=re.S))
+    with pytest.raises(InputError, match="cannot tell the platform|not a six-legged platform"):
+        import_mjcf(open_loops)
+    single = _edit("a_connect", tmp_path, '<joint name="strut4_u2" class="ujoint" axis="0 1 0"/>',
+                   "")
+    with pytest.raises(InputError, match="leg 3: the base end .* does not locate a joint centre"):
+        import_mjcf(single)
+    with pytest.raises(InputError, match="does not exist"):
+        import_mjcf(tmp_path / "missing.xml")
+    not_mjcf = tmp_path / "robot.xml"
+    not_mjcf.write_text("<robot name='x'><link name='a'/></robot>")
+    with pytest.raises(InputError, match=r"MuJoCo cannot load .*robot\.xml"):
+        import_mjcf(not_mjcf)
+    with pytest.raises(InputError, match="no body named 'nope'"):
+        import_mjcf(ExternalModel(path=str(model_path("a_connect")), platform_body="nope"))
+
+
+@pytest.mark.parametrize("name", ["b_weld_offsets", "c_leg1_tree"])
+def test_closed_loop_tracks_on_a_foreign_model(name: str) -> None:
+    from stewart.experiments import external_config, supervised_run
+
+    cfg = external_config(model_path(name), duration=10.0)
+    result, sup = supervised_run(cfg)
+    s = result.summary()
+    assert not s["diverged"] and s["saturated_fraction"] <= 0.01
+    assert s["leg_rms_error_last_5s_m"] <= 1.5e-3  # measured 1.0-1.1 mm (docs/external-models.md)
+    assert not [e for e in sup.events if e.is_fault]
+    assert result.metadata["plant_description"]["sha256"] == \
+        imported_sha(model_path(name))
+
+
+def imported_sha(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_cli_import_writes_design_and_report_and_refuses_existing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "b.toml"
+    assert cli.main(["import-mjcf", str(model_path("b_weld_offsets")), "--out", str(out)]) == 0
+    report = json.loads((tmp_path / "b.import.json").read_text())
+    assert report["worst"]["nonconcurrency_m"] == pytest.approx(0.002, abs=1e-9)
+    assert report["legs"][0]["actuator"] == "drive_1"
+    from stewart import load_design
+
+    assert load_design(out).base_joints.shape == (6, 3)
+    assert "non-conc." in capsys.readouterr().out
+    assert cli.main(["import-mjcf", str(model_path("b_weld_offsets")), "--out", str(out)]) == 1
+    assert "exists; pass --force" in capsys.readouterr().err
+
+
+def test_cli_run_on_a_2ms_model_uses_its_rate_and_records_the_model(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    code = cli.main(["run", "--plant", str(model_path("e_springs_2ms")), "--duration", "1",
+                     "--no-progress", "--out", str(out)])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["rate_hz"] == pytest.approx(500.0)
+    assert summary["plant_model"]["sha256"] == imported_sha(model_path("e_springs_2ms"))
+    assert summary["plant_model"]["timestep_s"] == pytest.approx(0.002)
+    assert summary["reference_scale"] == pytest.approx(1.0)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["plant_model"]["sha256"] == summary["plant_model"]["sha256"]
+    assert (out / "import_report.json").is_file()
+    # a rate the model's step does not divide is refused with both numbers
+    assert cli.main(["run", "--plant", str(model_path("e_springs_2ms")), "--rate", "1000",
+                     "--duration", "1", "--no-progress", "--out", str(tmp_path / "r2")]) == 1
+    # --plant-timestep overrides the model's step
+    out3 = tmp_path / "r3"
+    assert cli.main(["run", "--plant", str(model_path("e_springs_2ms")), "--plant-timestep",
+                     "0.001", "--duration", "0.5", "--no-progress", "--out", str(out3)]) == 0
+    s3 = json.loads((out3 / "summary.json").read_text())
+    assert s3["rate_hz"] == pytest.approx(1000.0)
+    assert s3["plant_model"]["timestep_s"] == pytest.approx(0.001)
+
+
+def test_cli_wrong_design_on_a_foreign_model_is_refused_unless_allowed(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    paper = save_design(paper_design(), tmp_path / "paper.toml")
+    args = ["run", "--plant", str(model_path("f_heavy_large")), "--design", str(paper),
+            "--duration", "0.3", "--no-progress"]
+    assert cli.main([*args, "--out", str(tmp_path / "a")]) == 1
+    err = capsys.readouterr().err
+    gap = float(re.search(r"puts the legs ([0-9.]+) mm away", err).group(1))  # type: ignore[union-attr]
+    assert gap > 1.0 and "--allow-model-mismatch" in err
+    assert not (tmp_path / "a").exists()  # nothing moved, nothing written
+    code = cli.main([*args, "--allow-model-mismatch", "--out", str(tmp_path / "b")])
+    assert code in (0, 3)  # the wrong model may well be stopped by the supervisor
+    summary = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert summary["model_mismatch_m"] * 1e3 == pytest.approx(gap, abs=1e-3)
+
+
+def test_model_options_need_a_model() -> None:
+    assert cli.main(["run", "--keyframe", "home", "--duration", "0.1", "--no-progress",
+                     "--out", "/nonexistent/never"]) == 1
+
+
+def test_vendor_truth_uses_its_options() -> None:
+    # the generator's truth is computed from the construction, not from MuJoCo
+    _, truth = vendor_model(paper_design(), VendorOptions(hinge_offset=0.003))
+    n = (truth.platform_centres - paper_design().base_joints)
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    np.testing.assert_allclose(truth.base_centres, paper_design().base_joints + 0.0015 * n)
