@@ -171,11 +171,12 @@ def test_plant_measurement_agrees_with_finite_differences(imported: dict[str, ob
     prev = m0
     for _ in range(50):
         cur = plant.step(forces, 1e-3)
-        mid_rate = 0.5 * (prev.leg_rates + cur.leg_rates)
-        np.testing.assert_allclose((cur.leg_lengths - prev.leg_lengths) / 1e-3, mid_rate,
-                                   atol=2e-5)
-        np.testing.assert_allclose((cur.pose[:3] - prev.pose[:3]) / 1e-3,
-                                   0.5 * (prev.twist[:3] + cur.twist[:3]), atol=2e-5)
+        # implicitfast updates the velocity first, then q with it: Δq/h is the new rate
+        np.testing.assert_allclose((cur.leg_lengths - prev.leg_lengths) / 1e-3, cur.leg_rates,
+                                   atol=1e-9)
+        # the pose comes from the kinematics (no free joint here): first order in h
+        np.testing.assert_allclose((cur.pose[:3] - prev.pose[:3]) / 1e-3, cur.twist[:3],
+                                   atol=1e-4)
         prev = cur
     np.testing.assert_allclose(cur.actuator_forces, forces, atol=1e-12)  # applied as commanded
 
@@ -214,8 +215,13 @@ def test_unsupported_models_are_refused_naming_what_was_found(tmp_path: Path) ->
         import_mjcf(tmp_path / "missing.xml")
     not_mjcf = tmp_path / "robot.xml"
     not_mjcf.write_text("<robot name='x'><link name='a'/></robot>")
-    with pytest.raises(InputError, match=r"MuJoCo cannot load .*robot\.xml"):
+    with pytest.raises(InputError, match=r"robot\.xml is not an MJCF file: .*<robot>"):
         import_mjcf(not_mjcf)
+    broken = tmp_path / "broken.xml"
+    broken.write_text("<mujoco><worldbody><body><joint type='hinge'/></body></worldbody>"
+                      "</mujoco>")
+    with pytest.raises(InputError, match=r"MuJoCo cannot load .*broken\.xml: .*"):
+        import_mjcf(broken)
     with pytest.raises(InputError, match="no body named 'nope'"):
         import_mjcf(ExternalModel(path=str(model_path("a_connect")), platform_body="nope"))
 
@@ -228,7 +234,8 @@ def test_closed_loop_tracks_on_a_foreign_model(name: str) -> None:
     result, sup = supervised_run(cfg)
     s = result.summary()
     assert not s["diverged"] and s["saturated_fraction"] <= 0.01
-    assert s["leg_rms_error_last_5s_m"] <= 1.5e-3  # measured 1.0-1.1 mm (docs/external-models.md)
+    assert s["leg_rms_error_last_5s_m"] <= 1e-3  # measured 0.84 / 0.64 mm (docs/external-models.md)
+    assert result.metadata["controller"] == "robust-adaptive"
     assert not [e for e in sup.events if e.is_fault]
     assert result.metadata["plant_description"]["sha256"] == \
         imported_sha(model_path(name))
@@ -259,7 +266,9 @@ def test_cli_run_on_a_2ms_model_uses_its_rate_and_records_the_model(tmp_path: Pa
     out = tmp_path / "run"
     code = cli.main(["run", "--plant", str(model_path("e_springs_2ms")), "--duration", "1",
                      "--no-progress", "--out", str(out)])
-    assert code == 0
+    # the springs the design does not know stop the default law early at 500 Hz
+    # (docs/external-models.md); the run folder says what happened
+    assert code == 3
     summary = json.loads((out / "summary.json").read_text())
     assert summary["rate_hz"] == pytest.approx(500.0)
     assert summary["plant_model"]["sha256"] == imported_sha(model_path("e_springs_2ms"))
@@ -274,7 +283,7 @@ def test_cli_run_on_a_2ms_model_uses_its_rate_and_records_the_model(tmp_path: Pa
     # --plant-timestep overrides the model's step
     out3 = tmp_path / "r3"
     assert cli.main(["run", "--plant", str(model_path("e_springs_2ms")), "--plant-timestep",
-                     "0.001", "--duration", "0.5", "--no-progress", "--out", str(out3)]) == 0
+                     "0.001", "--duration", "0.5", "--no-progress", "--out", str(out3)]) in (0, 3)
     s3 = json.loads((out3 / "summary.json").read_text())
     assert s3["rate_hz"] == pytest.approx(1000.0)
     assert s3["plant_model"]["timestep_s"] == pytest.approx(0.001)
@@ -289,10 +298,19 @@ def test_cli_wrong_design_on_a_foreign_model_is_refused_unless_allowed(
     err = capsys.readouterr().err
     gap = float(re.search(r"puts the legs ([0-9.]+) mm away", err).group(1))  # type: ignore[union-attr]
     assert gap > 1.0 and "--allow-model-mismatch" in err
-    assert not (tmp_path / "a").exists()  # nothing moved, nothing written
-    code = cli.main([*args, "--allow-model-mismatch", "--out", str(tmp_path / "b")])
-    assert code in (0, 3)  # the wrong model may well be stopped by the supervisor
-    summary = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert not (tmp_path / "a").exists()  # refused before anything moved or was written
+    # a design 2 mm off the model's (platform joints raised): refused, then allowed
+    measured = import_mjcf(model_path("a_connect")).design
+    off = save_design(measured.replace(platform_joints=measured.platform_joints
+                                       + np.array([0.0, 0.0, 0.002])), tmp_path / "off.toml")
+    args = ["run", "--plant", str(model_path("a_connect")), "--design", str(off),
+            "--duration", "0.5", "--no-progress"]
+    assert cli.main([*args, "--out", str(tmp_path / "b")]) == 1
+    gap = float(re.search(r"puts the legs ([0-9.]+) mm away",  # type: ignore[union-attr]
+                          capsys.readouterr().err).group(1))
+    assert 1.0 < gap < 2.1
+    assert cli.main([*args, "--allow-model-mismatch", "--out", str(tmp_path / "c")]) in (0, 3)
+    summary = json.loads((tmp_path / "c" / "summary.json").read_text())
     assert summary["model_mismatch_m"] * 1e3 == pytest.approx(gap, abs=1e-3)
 
 

@@ -34,6 +34,7 @@ _WHERE = {
     "inverse_kinematics": ".kinematics",
     "leg_accelerations": ".kinematics",
     "leg_rates": ".kinematics",
+    "import_mjcf": ".plants.importer",
     "Payload": ".workspace",
     "PoseCheck": ".workspace",
     "WorkspaceLimits": ".workspace",
@@ -71,6 +72,7 @@ if TYPE_CHECKING:  # the eager imports, for type checkers and IDEs
         leg_accelerations,
         leg_rates,
     )
+    from .plants.importer import import_mjcf
     from .workspace import (
         Payload,
         PoseCheck,
@@ -104,6 +106,7 @@ __all__ = [
     "force_workspace",
     "forward_dynamics",
     "forward_kinematics",
+    "import_mjcf",
     "inverse_dynamics",
     "inverse_jacobian",
     "inverse_kinematics",

@@ -176,9 +176,10 @@ def external_config(model: Any, **overrides: Any) -> LoopConfig:
     reference, the controller and the supervisor work with what the model
     really is; pass ``design=`` to give the controller another one (a model
     error study).  The default reference is :func:`reference_about_home` of
-    the measured design.  Any other field of :class:`LoopConfig` may be
-    overridden; ``plant_options`` are added to the plant's (``noise=``,
-    ``noise_seed=``).
+    the measured design; the default controller the robust adaptive PID with
+    the design's gravity fed forward and kP(0) = −2 N/mm.  Any other field of
+    :class:`LoopConfig` may be overridden; ``plant_options`` are added to the
+    plant's (``noise=``, ``noise_seed=``).
     """
     from .plants.importer import ExternalModel, import_mjcf
 
@@ -189,6 +190,12 @@ def external_config(model: Any, **overrides: Any) -> LoopConfig:
         design = measured
     if "reference" not in overrides:
         overrides["reference"] = reference_about_home(measured)[0]
+    if "controller" not in overrides:
+        # the default law on a foreign model (docs/external-models.md): the paper's
+        # bare law saturates at 500 Hz and on heavier platforms (the sampled-data
+        # k_D limit of docs/derivations_control.md)
+        overrides["controller"] = RobustAdaptivePIDParams(feedforward="gravity",
+                                                          k0=(-2.0, -0.3, -0.3))
     options = {**dict(overrides.pop("plant_options", {})), "model": src}
     return LoopConfig(design=design, plant="external", plant_options=options, **overrides)
 

@@ -40,6 +40,7 @@ if TYPE_CHECKING:
     pass
 
 __all__ = ["register", "build_config", "format_summary", "add_controller_arguments",
+           "external_default_controller",
            "add_plant_arguments", "controller_from_args", "plant_from_args", "exit_code",
            "CONTROLLERS"]
 
@@ -64,11 +65,14 @@ exit code: 0 done (a diverged run is a result: see summary.json), 1 error, 2 usa
 
 
 def add_controller_arguments(p: argparse.ArgumentParser, *,
-                             default: str = "paper-adaptive") -> None:
+                             default: str | None = "paper-adaptive") -> None:
     """Add --controller, --gamma, --lam, --k0, --units and --model-error to ``p``
-    (shared by ``stewart run`` and ``stewart teleop``)."""
+    (shared by ``stewart run`` and ``stewart teleop``; ``default=None``: the
+    paper-faithful law, or :data:`EXTERNAL_DEFAULT` on a third-party model)."""
     p.add_argument("--controller", choices=CONTROLLERS, default=default,
-                   help="the leg-force controller (docs/derivations_control.md)")
+                   help="the leg-force controller (docs/derivations_control.md; default: "
+                        "paper-adaptive, or on a third-party model robust-adaptive with the "
+                        "measured design's gravity fed forward, docs/external-models.md)")
     p.add_argument("--gamma", type=float, default=None,
                    help="adaptation gain γ (in --units; default 0.1 in mm, 1e8 in SI)")
     p.add_argument("--lam", type=float, default=None, help="λ of s = e + ė/λ [1/s] (10)")
@@ -107,7 +111,7 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                    help="replace --out even if it is a non-empty folder that is not a run "
                         "folder")
     add_plant_arguments(p)
-    add_controller_arguments(p)
+    add_controller_arguments(p, default=None)
     p.add_argument("--duration", type=positive_float, default=None,
                    help="simulated time [s] (10; a reference file's length by default)")
     p.add_argument("--rate", type=control_rate_hz, default=None,
@@ -209,6 +213,21 @@ def _controller(args: argparse.Namespace, design: Any) -> Any:
     return replace(defaults, **changes)
 
 
+def external_default_controller(robust: Any, args: argparse.Namespace) -> Any:
+    """The default law on a third-party model: the robust adaptive PID with the
+    design's gravity fed forward, kP(0) = −2 N/mm unless --k0 says otherwise
+    (the paper's bare law saturates at 500 Hz and on heavier platforms: the
+    sampled-data k_D limit, docs/derivations_control.md; measured in
+    docs/external-models.md)."""
+    from dataclasses import replace
+
+    changes: dict[str, Any] = {"feedforward": "gravity"}
+    if args.k0 is None:
+        scale = 1e3 if args.units == "si" else 1.0
+        changes["k0"] = (-2.0 * scale, -0.3 * scale, -0.3 * scale)
+    return replace(robust, **changes)
+
+
 def build_config(args: argparse.Namespace) -> Any:
     """The :class:`~stewart.loop.LoopConfig` the command line describes."""
     from ..design import load_design, paper_design
@@ -220,6 +239,9 @@ def build_config(args: argparse.Namespace) -> Any:
         design = load_design(args.design)
     else:
         design = imported.design if imported is not None else paper_design()
+    external_default = args.controller is None and imported is not None
+    if args.controller is None:
+        args.controller = "robust-adaptive" if imported is not None else "paper-adaptive"
     if imported is not None and args.design is not None:
         gap = model_mismatch(design, imported)
         if gap > MODEL_MISMATCH_LIMIT_M and not args.allow_model_mismatch:
@@ -250,8 +272,11 @@ def build_config(args: argparse.Namespace) -> Any:
                         ("--disturbance-n", args.disturbance_n)):
         if not (math.isfinite(value) and value >= 0.0):
             raise InputError(f"{flag} must be finite and >= 0, got {value}")
+    controller = _controller(args, design)
+    if external_default:
+        controller = external_default_controller(controller, args)
     return LoopConfig(
-        design=design, controller=_controller(args, design), reference=reference,
+        design=design, controller=controller, reference=reference,
         plant=plant, plant_options=plant_options, duration=duration,
         rate_hz=control_rate(args, imported), seed=args.seed,
         noise=MeasurementNoise(length_std_m=args.noise_length_mm * 1e-3,

@@ -351,6 +351,11 @@ def _load(source: ExternalModel) -> tuple[Any, str]:
             from exc
     except OSError as exc:
         raise InputError(f"cannot read the model file {path}: {exc.strerror}") from exc
+    root = _root_element(raw)
+    if root is not None and root != "mujoco":
+        raise InputError(
+            f"{path} is not an MJCF file: its root element is <{root}>, not <mujoco>; load a "
+            "URDF into MuJoCo and close its loops first (docs/external-models.md)")
     try:
         m = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:
@@ -361,6 +366,20 @@ def _load(source: ExternalModel) -> tuple[Any, str]:
     if source.timestep is not None:
         m.opt.timestep = float(source.timestep)
     return m, hashlib.sha256(raw).hexdigest()
+
+
+def _root_element(raw: bytes) -> str | None:
+    """The XML root element's tag, or None if the text is not XML (MuJoCo then
+    gives its own message)."""
+    import io
+    import xml.etree.ElementTree as ET
+
+    try:
+        for _, elem in ET.iterparse(io.BytesIO(raw), events=("start",)):
+            return str(elem.tag)
+    except ET.ParseError:
+        return None
+    return None
 
 
 def _name(m: Any, kind: Any, i: int, fallback: str) -> str:
