@@ -215,3 +215,23 @@ def test_rotation_z_to_is_mujocos_zaxis_frame() -> None:
         mat = np.zeros(9)
         mujoco.mju_quat2Mat(mat, model.body_quat[k + 1])
         np.testing.assert_allclose(rotation_z_to(d), mat.reshape(3, 3), atol=1e-12)
+
+
+def test_rotation_vector_round_trip_and_edge_cases() -> None:
+    from stewart.rotations import matrix_from_rotation_vector, rotation_vector_from_matrix
+
+    rng = np.random.default_rng(11)
+    for w in [*rng.normal(size=(200, 3)), np.zeros(3), np.array([1e-10, -2e-10, 0.0]),
+              np.array([0.0, 0.0, np.pi - 1e-9]), np.array([np.pi, 0.0, 0.0]) / 1.0]:
+        theta = float(np.linalg.norm(w))
+        if theta > np.pi:  # the log map returns the angle in [0, π]
+            w = w * (1.0 - 2.0 * np.pi / theta) if theta < 2 * np.pi else w / theta
+        R = matrix_from_rotation_vector(w)
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-14)
+        back = rotation_vector_from_matrix(R)
+        # the same rotation (a half turn's sign is either way)
+        np.testing.assert_allclose(matrix_from_rotation_vector(back), R, atol=1e-9)
+        if np.linalg.norm(w) < np.pi - 1e-6:
+            np.testing.assert_allclose(back, w, atol=1e-12)
+    with pytest.raises(InputError, match="shape"):
+        rotation_vector_from_matrix(np.eye(2))
