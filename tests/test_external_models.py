@@ -325,3 +325,19 @@ def test_vendor_truth_uses_its_options() -> None:
     n = (truth.platform_centres - paper_design().base_joints)
     n /= np.linalg.norm(n, axis=1)[:, None]
     np.testing.assert_allclose(truth.base_centres, paper_design().base_joints + 0.0015 * n)
+
+
+def test_validation_against_the_model_itself(imported: dict[str, object], tmp_path: Path
+                                             ) -> None:
+    from stewart.plants.external_validation import validate_external
+
+    ideal = validate_external(imported["a_connect"], poses=20, samples=4)  # type: ignore[arg-type]
+    assert ideal.poses == 20 and ideal.kinematic_max_m < 1e-9
+    assert ideal.dynamic_max_n < 1e-2  # cardans and the leg spin, not zero
+    off = validate_external(imported["b_weld_offsets"], poses=20, samples=4)  # type: ignore[arg-type]
+    assert off.kinematic_max_m > 1e-5  # the 2 mm offsets and 0.3° tilts show
+    assert any("do not meet" in line for line in off.explain())
+    assert cli.main(["validate", "--plant", str(model_path("c_leg1_tree")), "--quick",
+                     "--out", str(tmp_path)]) == 0
+    doc = json.loads((tmp_path / "external_validation.json").read_text())
+    assert doc["poses"] == 200 and doc["kinematic_max_m"] < 1e-9

@@ -17,6 +17,7 @@ _EPILOG = """examples:
   stewart validate                              # default design, full sample counts
   stewart validate --quick --out out/validate   # ~10x faster, same thresholds
   stewart validate --design my_design.toml      # a design of your own
+  stewart validate --plant tests/models/b_weld_offsets.xml   # a third-party model
 """
 
 
@@ -34,13 +35,38 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                    help="design TOML file (default: the paper design)")
     p.add_argument("--out", type=Path, default=Path("out/validate"),
                    help="output directory for validation.json")
+    p.add_argument("--plant", default=None, metavar="MODEL.xml",
+                   help="validate the design measured from this third-party MJCF model against "
+                        "the model itself: leg lengths at >= 200 poses the model reaches, and "
+                        "leg forces along the reference (writes external_validation.json)")
     p.add_argument("--quick", action="store_true",
                    help="fewer samples and shorter runs (same thresholds)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
 
 
+def _run_external(args: argparse.Namespace) -> int:
+    import json
+
+    from ..plants.external_validation import validate_external
+    from ..plants.importer import import_mjcf
+    from ..runs import output_file
+
+    imported = import_mjcf(args.plant)
+    result = validate_external(imported, poses=200, samples=20 if args.quick else 60)
+    print(imported.report.format())
+    print(result.table())
+    with output_file(Path(args.out) / "external_validation.json", force=True) as tmp:
+        tmp.write_text(json.dumps({"model": imported.report.path,
+                                   "sha256": imported.report.sha256, **result.to_dict()},
+                                  indent=2) + "\n", encoding="utf-8")
+    print(f"wrote {Path(args.out) / 'external_validation.json'}")
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
+    if args.plant is not None:
+        return _run_external(args)
     from ..design import load_design, paper_design
     from ..validate import run_validation, write_report
 

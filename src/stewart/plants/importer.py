@@ -237,6 +237,10 @@ class ImportReport:
             "static_force_difference_n": self.static_force_difference_n,
             "encoder_vs_design_lengths_m": self.encoder_vs_design_lengths_m,
             "leg_mass_spread": self.mass_spread["mass"],
+            "cardan_mass_kg": max(leg.cardan_mass_kg for leg in self.legs),
+            "first_hinge_vs_leg_frame_rad": max(
+                (leg.first_hinge_vs_leg_frame_rad for leg in self.legs
+                 if leg.first_hinge_vs_leg_frame_rad is not None), default=None),
         }
 
     def to_dict(self) -> dict[str, Any]:
