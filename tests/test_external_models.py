@@ -341,3 +341,11 @@ def test_validation_against_the_model_itself(imported: dict[str, object], tmp_pa
                      "--out", str(tmp_path)]) == 0
     doc = json.loads((tmp_path / "external_validation.json").read_text())
     assert doc["poses"] == 200 and doc["kinematic_max_m"] < 1e-9
+
+
+def test_cli_compare_on_a_foreign_model(tmp_path: Path) -> None:
+    assert cli.main(["compare", "--plant", str(model_path("c_leg1_tree")), "--duration", "0.3",
+                     "--out", str(tmp_path)]) == 0
+    rows = json.loads((tmp_path / "comparison.json").read_text())
+    assert {r["plant_kind"] for r in rows} == {"external"} and len(rows) >= 5
+    assert not (tmp_path / "sensitivity.md").exists()

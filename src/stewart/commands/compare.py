@@ -31,6 +31,7 @@ examples:
   stewart compare                        # everything under out/compare/
   stewart compare --duration 5 --jobs 2  # shorter runs, two processes
   stewart compare --no-sensitivity --plants mujoco
+  stewart compare --plant tests/models/b_weld_offsets.xml   # every controller on a foreign model
 """
 
 
@@ -43,6 +44,9 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                    help="simulated time per run [s]")
     p.add_argument("--plants", nargs="+", choices=("mujoco", "model"),
                    default=["mujoco", "model"], help="plants to run on")
+    p.add_argument("--plant", default=None, metavar="MODEL.xml",
+                   help="compare on this third-party MJCF model instead (its measured design, "
+                        "the reference about its home; no sensitivity study)")
     p.add_argument("--no-sensitivity", action="store_true", help="skip the sensitivity study")
     p.add_argument("--jobs", type=positive_int, default=1,
                    help="worker processes (1: sequential)")
@@ -114,10 +118,21 @@ def _run(args: argparse.Namespace) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     base = paper_config(duration=args.duration)
+    plants = args.plants
+    if args.plant is not None:
+        from ..experiments import external_config
+        from ..plants.importer import import_mjcf
+
+        ts = float(import_mjcf(args.plant).model.opt.timestep)
+        # the model's own rate when its step is longer than 1 ms (docs/external-models.md)
+        base = external_config(args.plant, duration=args.duration,
+                               rate_hz=1000.0 if ts <= 1e-3 * (1 + 1e-9) else 1.0 / ts)
+        plants = ["external"]
+        args.no_sensitivity = True
     executor = _executor(args.jobs)
     try:
         t0 = time.perf_counter()
-        rows = compare_controllers(base, plants=args.plants, executor=executor)
+        rows = compare_controllers(base, plants=plants, executor=executor)
         wall = time.perf_counter() - t0
         table = rows_to_markdown(rows, ("label", "plant"))
         print(f"stewart compare: {len(rows)} runs of {args.duration:g} s in {wall:.1f} s\n")
