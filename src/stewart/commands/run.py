@@ -230,25 +230,14 @@ def external_default_controller(robust: Any, args: argparse.Namespace) -> Any:
 
 def build_config(args: argparse.Namespace) -> Any:
     """The :class:`~stewart.loop.LoopConfig` the command line describes."""
-    from ..design import load_design, paper_design
     from ..loop import Disturbance, LoopConfig, MeasurementNoise
     from ..trajectory import RampedReference, TabulatedReference
 
     plant, plant_options, imported = plant_from_args(args)
-    if args.design is not None:
-        design = load_design(args.design)
-    else:
-        design = imported.design if imported is not None else paper_design()
+    design = design_from_args(args, imported)
     external_default = args.controller is None and imported is not None
     if args.controller is None:
         args.controller = "robust-adaptive" if imported is not None else "paper-adaptive"
-    if imported is not None and args.design is not None:
-        gap = model_mismatch(design, imported)
-        if gap > MODEL_MISMATCH_LIMIT_M and not args.allow_model_mismatch:
-            raise InputError(
-                f"the design {args.design} puts the legs {gap * 1e3:.3f} mm away from the "
-                f"model's own lengths at its home (limit {MODEL_MISMATCH_LIMIT_M * 1e3:g} mm); "
-                "nothing moved. Pass --allow-model-mismatch to study that model error")
     duration = args.duration
     reference = None
     if imported is not None and args.reference == "paper":
@@ -322,20 +311,45 @@ def model_mismatch(design: Any, imported: Any) -> float:
     return float(np.max(np.abs(lengths - imported.design.home_lengths)))
 
 
+def design_from_args(args: argparse.Namespace, imported: Any) -> Any:
+    """The controller's design: --design, else the imported model's measured
+    one, else the paper's.  With both a model and --design, a design whose leg
+    lengths at the model's home differ from the model's by more than 1 mm is
+    refused unless --allow-model-mismatch (shared with ``stewart teleop``)."""
+    from ..design import load_design, paper_design
+
+    if args.design is None:
+        return imported.design if imported is not None else paper_design()
+    design = load_design(args.design)
+    if imported is not None:
+        gap = model_mismatch(design, imported)
+        if gap > MODEL_MISMATCH_LIMIT_M and not args.allow_model_mismatch:
+            raise InputError(
+                f"the design {args.design} puts the legs {gap * 1e3:.3f} mm away from the "
+                f"model's own lengths at its home (limit {MODEL_MISMATCH_LIMIT_M * 1e3:g} mm); "
+                "nothing moved. Pass --allow-model-mismatch to study that model error")
+    return design
+
+
+def model_rate_hz(imported: Any, command: str) -> float | None:
+    """An imported model's own rate [Hz] when its timestep is longer than the
+    default 1 ms control period (said on stderr), else None."""
+    if imported is None:
+        return None
+    ts = float(imported.model.opt.timestep)
+    if ts <= 1e-3 * (1.0 + 1e-9):
+        return None
+    print(f"stewart {command}: the model's timestep is {ts * 1e3:g} ms: the control rate is "
+          f"its own {1.0 / ts:g} Hz (--plant-timestep to change)", file=sys.stderr)
+    return 1.0 / ts
+
+
 def control_rate(args: argparse.Namespace, imported: Any) -> float:
-    """The control rate [Hz]: --rate, else 1 kHz, or an imported model's own
-    rate when its timestep is longer than 1 ms (said on stderr)."""
+    """The control rate [Hz]: --rate, else the model's own (:func:`model_rate_hz`),
+    else 1 kHz."""
     if args.rate is not None:
         return float(args.rate)
-    if imported is not None:
-        ts = float(imported.model.opt.timestep)
-        if ts > 1e-3 * (1.0 + 1e-9):
-            rate = 1.0 / ts
-            print(f"stewart {args.command}: the model's timestep is {ts * 1e3:g} ms: the "
-                  f"control rate is its own {rate:g} Hz (--rate or --plant-timestep to change)",
-                  file=sys.stderr)
-            return rate
-    return 1000.0
+    return model_rate_hz(imported, args.command) or 1000.0
 
 
 def _fmt(value: Any, scale: float = 1.0, unit: str = "", digits: int = 3) -> str:

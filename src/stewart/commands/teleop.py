@@ -109,36 +109,24 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
 
 
 def _teleop(args: argparse.Namespace) -> int:
-    from ..design import load_design, paper_design
     from ..errors import InputError
     from ..runs import RunFolder
     from ..sensors.calibration import Calibration
     from ..teleop import TeleopConfig, run_teleop
-    from .run import controller_from_args, exit_code, plant_from_args
+    from .run import (
+        controller_from_args,
+        design_from_args,
+        exit_code,
+        model_rate_hz,
+        plant_from_args,
+    )
 
     # every output path is checked before any work (README, "run folders")
     folder = RunFolder(args.out, command=getattr(args, "argv", ["stewart", *sys.argv[1:]]),
                        force=args.force)
     plant, plant_options, imported = plant_from_args(args)
-    if args.design is not None:
-        design = load_design(args.design)
-    else:
-        design = imported.design if imported is not None else paper_design()
-    if imported is not None and args.design is not None:
-        from .run import MODEL_MISMATCH_LIMIT_M, model_mismatch
-
-        gap = model_mismatch(design, imported)
-        if gap > MODEL_MISMATCH_LIMIT_M and not args.allow_model_mismatch:
-            raise InputError(
-                f"the design {args.design} puts the legs {gap * 1e3:.3f} mm away from the "
-                f"model's own lengths at its home (limit {MODEL_MISMATCH_LIMIT_M * 1e3:g} mm); "
-                "pass --allow-model-mismatch to study that model error")
-    control_hz = 1000.0
-    if imported is not None and float(imported.model.opt.timestep) > 1e-3 * (1 + 1e-9):
-        control_hz = 1.0 / float(imported.model.opt.timestep)
-        print(f"stewart teleop: the model's timestep is "
-              f"{float(imported.model.opt.timestep) * 1e3:g} ms: control at {control_hz:g} Hz",
-              file=sys.stderr)
+    design = design_from_args(args, imported)
+    control_hz = model_rate_hz(imported, "teleop") or 1000.0
     calibration = Calibration.load(args.calibration) if args.calibration else None
     if calibration is None and args.port not in ("emulated", "hil"):
         print("warning: no --calibration: using ADXL335 datasheet values (errors of several "

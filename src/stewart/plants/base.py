@@ -23,7 +23,7 @@ from ..design import PlatformDesign
 from ..errors import InputError
 
 __all__ = ["Measurement", "MeasurementNoise", "Plant", "SeededNoise", "check_forces",
-           "check_noise_seed", "clip_into"]
+           "check_noise_seed", "clip_into", "whole_steps"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,6 +131,21 @@ def check_forces(forces: ArrayLike, limit: float, time: float) -> Array:
             "never reach the plant (check the controller's state)"
         )
     return np.clip(f, -limit, limit)
+
+
+def whole_steps(dt: object, timestep: float, what: str, hint: str = "") -> int:
+    """How many steps of ``timestep`` [s] make ``dt`` [s]; InputError unless a
+    positive whole number (``what`` names the timestep in the message, ``hint``
+    is added to it)."""
+    try:
+        dtf = float(dt)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"dt must be a number of seconds, got {dt!r}") from exc
+    n = round(dtf / timestep) if math.isfinite(dtf) else 0
+    if n < 1 or abs(n * timestep - dtf) > 1e-9 * max(dtf, timestep):
+        raise InputError(f"dt = {dt!r} s must be a positive multiple of {what} {timestep} s"
+                         + hint)
+    return int(n)
 
 
 @kernel

@@ -40,7 +40,15 @@ from .._jit import kernel
 from .._types import Array
 from ..errors import DependencyError, InputError
 from ..kernels import euler_into
-from .base import Measurement, MeasurementNoise, Plant, SeededNoise, check_forces, clip_into
+from .base import (
+    Measurement,
+    MeasurementNoise,
+    Plant,
+    SeededNoise,
+    check_forces,
+    clip_into,
+    whole_steps,
+)
 from .divergence import DivergenceMonitor
 from .importer import ExternalModel, ImportedModel, import_mjcf
 from .mjcf import MUJOCO_REQUIREMENT
@@ -288,17 +296,9 @@ class ExternalPlant(Plant):
     # ---------------------------------------------------------------- internals
 
     def _substeps(self, dt: float) -> int:
-        try:
-            dtf = float(dt)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"dt must be a number of seconds, got {dt!r}") from exc
         ts = self.timestep
-        n = round(dtf / ts) if math.isfinite(dtf) else 0
-        if n < 1 or abs(n * ts - dtf) > 1e-9 * max(dtf, ts):
-            raise InputError(
-                f"dt = {dt!r} s must be a positive multiple of the model's timestep {ts:g} s "
-                f"(choose a control rate that divides {1.0 / ts:g} Hz)")
-        return int(n)
+        return whole_steps(dt, ts, "the model's timestep",
+                           f" (choose a control rate that divides {1.0 / ts:g} Hz)")
 
     def _platform_state(self) -> tuple[Array, Array, Array, Array]:
         d = self.data

@@ -32,9 +32,17 @@ from numpy.typing import ArrayLike, NDArray
 from .._jit import kernel
 from .._types import Array
 from ..design import PlatformDesign
-from ..errors import DependencyError, InputError
+from ..errors import DependencyError
 from ..kernels import euler_into
-from .base import Measurement, MeasurementNoise, Plant, SeededNoise, check_forces, clip_into
+from .base import (
+    Measurement,
+    MeasurementNoise,
+    Plant,
+    SeededNoise,
+    check_forces,
+    clip_into,
+    whole_steps,
+)
 from .divergence import DivergenceMonitor
 from .mjcf import MUJOCO_REQUIREMENT, BaseJoint, ConstraintSettings, build_mjcf
 from .mujoco_model import (
@@ -297,17 +305,7 @@ class MujocoPlant(Plant):
         self._substeps(dt)
 
     def _substeps(self, dt: float) -> int:
-        try:
-            dtf = float(dt)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"dt must be a number of seconds, got {dt!r}") from exc
-        ts = self.mj.timestep
-        n = round(dtf / ts) if math.isfinite(dtf) else 0
-        if n < 1 or abs(n * ts - dtf) > 1e-9 * max(dtf, ts):
-            raise InputError(
-                f"dt = {dt!r} s must be a positive multiple of the MuJoCo timestep {ts} s"
-            )
-        return int(n)
+        return whole_steps(dt, self.mj.timestep, "the MuJoCo timestep")
 
     def _measure(self, t0: float) -> Measurement:
         out = np.empty((5, 6))
