@@ -330,3 +330,41 @@ def test_binary_and_directory_design_files_get_clear_messages(tmp_path: Path) ->
         load_design(binary)
     with pytest.raises(DesignError, match="is a directory"):
         load_design(tmp_path)
+
+
+# ---------------------------------------------------------------- the home pose is a valid pose
+
+def test_home_below_the_base_plate_is_refused(paper: PlatformDesign) -> None:
+    # Mirrored below the base: every leg length is in the stroke and the cones
+    # (measured from the home directions) are trivially met, so only the
+    # explicit check catches it; on main before this check it was "valid".
+    home = paper.home_pose.copy()
+    home[2] = -home[2]
+    with pytest.raises(DesignError, match=r"leg 0 points downwards at the home pose: its "
+                                          r"platform joint is \d+\.\d mm below its base joint "
+                                          r"\(home z = -\d+\.\d mm\)"):
+        paper.replace(home_pose=home)
+
+
+def test_home_with_crossing_legs_is_refused(paper: PlatformDesign) -> None:
+    # legs too thick for their spacing: the clearance limit fails at home itself
+    with pytest.raises(DesignError, match=r"the home pose is not a valid pose: .*clearance"):
+        paper.replace(leg_diameter=0.2)
+
+
+def test_design_files_hold_home_to_the_default_singularity_threshold(
+        paper: PlatformDesign, tmp_path: Path) -> None:
+    # Nearly vertical legs (base joints under the platform joints, offset by
+    # 1°): a design object (q above the 0.01 floor), but a file describing it
+    # is refused, since q at home is below the default threshold 0.1.
+    def ring(radius: float, z: float, half: float) -> np.ndarray:
+        ang = np.deg2rad([a + s for a in (0.0, 120.0, 240.0) for s in (-half, half)])
+        return np.column_stack([radius * np.cos(ang), radius * np.sin(ang), np.full(6, z)])
+
+    weak = PlatformDesign.from_points(ring(0.1, 0.0, 15.0), ring(0.1, 0.0, 16.0),
+                                      stroke=(0.1, 0.8))
+    path = tmp_path / "weak.toml"
+    save_design(weak, path)
+    with pytest.raises(DesignError, match=rf"{path}: the home pose is not a valid pose: .*"
+                                          r"singularity"):
+        load_design(path)

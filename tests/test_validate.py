@@ -136,3 +136,27 @@ def test_paper_reference_for_the_default_design_is_the_papers() -> None:
 def test_full_validation_passes() -> None:
     report = run_validation(quick=False, progress=False)
     assert report.passed, report.table()
+
+
+def test_validate_refuses_a_singular_design_with_a_message(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # base joints exactly under the platform joints: six vertical legs, J⁻¹
+    # singular at home (on main this ended in numpy's LinAlgError)
+    import tomllib
+
+    import tomli_w
+
+    from stewart.design import design_to_toml, paper_design
+
+    doc = tomllib.loads(design_to_toml(paper_design()))
+    ang = np.deg2rad([a + s for a in (0.0, 120.0, 240.0) for s in (-15.0, 15.0)])
+    ring = np.column_stack([0.1 * np.cos(ang), 0.1 * np.sin(ang), np.zeros(6)]).tolist()
+    doc["geometry"].update(base_joints_m=ring, platform_joints_m=ring, stroke_m=[0.1, 0.8])
+    path = tmp_path / "singular.toml"
+    path.write_bytes(tomli_w.dumps(doc).encode())
+    code = cli.main(["validate", "--quick", "--design", str(path), "--out",
+                     str(tmp_path / "v"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert f"{path}: the home pose is not a valid pose" in err and "singularity" in err
+    assert "Traceback" not in err

@@ -684,3 +684,14 @@ def test_statics_agree_with_the_inverse_dynamics_at_rest(paper: PlatformDesign,
         want = inverse_dynamics(d, poses, np.zeros(6), np.zeros(6), wrench=wrench)
         got = static_leg_forces(d, poses, Payload(mass=0.0, wrench=wrench))
         np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def test_slice_levels_outside_the_grid_are_errors_not_clamped(paper: PlatformDesign) -> None:
+    # before: a level 1 m up was snapped silently to the grid's top slice
+    with pytest.raises(InputError, match=r"z level 1000\.000 mm is outside the workspace grid's "
+                                         r"z range \[\d+\.\d+, \d+\.\d+\] mm"):
+        position_workspace(paper, resolution=0.02, z_levels=[1.0])
+    with pytest.raises(InputError, match=r"z level nan mm is outside"):
+        force_workspace(paper, resolution=0.02, z_levels=[math.nan])
+    inside = position_workspace(paper, resolution=0.02, z_levels=[float(paper.home_pose[2])])
+    assert inside.slices[0].level == pytest.approx(paper.home_pose[2], abs=0.01)

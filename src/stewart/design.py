@@ -376,6 +376,44 @@ class PlatformDesign:
             arr = np.ascontiguousarray(arr)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
+        self._check_home_is_valid(legs)
+
+    def _check_home_is_valid(self, legs: Array) -> None:
+        # Every run starts and ends at home, so home must itself be a valid pose
+        # (docs/workspace.md).  The cone limits are measured from the home leg
+        # directions, so a platform mirrored below the base plate would pass
+        # them trivially: its legs pointing down is refused first, by name.
+        down = np.flatnonzero(legs[:, 2] <= 0.0)
+        if down.size:
+            leg = int(down[0])
+            raise DesignError(
+                f"leg {leg} points downwards at the home pose: its platform joint is "
+                f"{-legs[leg, 2] * 1e3:.1f} mm below its base joint (home z = "
+                f"{self.home_pose[2] * 1e3:.1f} mm); the platform must be above the base plate "
+                "— raise the home z or move the joints")
+        # here: stewart.workspace imports this module
+        from .workspace import SINGULARITY_FLOOR, WorkspaceLimits, check_pose
+
+        # At construction the singularity measure is held to the hard floor only:
+        # analytic limit cases (a nearly vertical leg set in the dynamics tests)
+        # are designs too.  A design read from a file is held to the full default
+        # limits by design_from_dict, and every run checks its whole trajectory.
+        floor = WorkspaceLimits.from_design(self, singularity_threshold=SINGULARITY_FLOOR)
+        check = check_pose(self, self.home_pose, floor)
+        if not check.all_valid:
+            raise DesignError(f"the home pose is not a valid pose: {check.reason()}; move the "
+                              "home pose or the joints")
+
+    def check_home(self) -> None:
+        """Raise :class:`DesignError` unless the home pose passes the full default
+        pose-validity check (stroke, joint cones, leg clearance, singularity at the
+        default threshold; docs/workspace.md)."""
+        from .workspace import check_pose
+
+        check = check_pose(self, self.home_pose)
+        if not check.all_valid:
+            raise DesignError(f"the home pose is not a valid pose: {check.reason()}; move the "
+                              "home pose or the joints")
 
     __eq__ = _fields_equal
     __hash__ = None  # type: ignore[assignment]
@@ -624,7 +662,7 @@ def design_from_dict(doc: dict[str, Any], source: str = "<dict>") -> PlatformDes
     try:
         home = np.concatenate([np.asarray(home_pos, float), np.deg2rad(np.asarray(home_ori,
                                                                                   float))])
-        return PlatformDesign(
+        design = PlatformDesign(
             base_joints=np.asarray(geo.get("base_joints_m", default.base_joints), float),
             platform_joints=np.asarray(geo.get("platform_joints_m", default.platform_joints),
                                        float),
@@ -648,7 +686,7 @@ def design_from_dict(doc: dict[str, Any], source: str = "<dict>") -> PlatformDes
             name=str(doc.get("name", Path(source).stem)),
             **bodies,
         )
-    except (TypeError, ValueError) as exc:
-        if isinstance(exc, DesignError):
-            raise DesignError(f"{source}: {exc}") from exc
+        design.check_home()  # a user's design is held to the full default limits
+        return design
+    except (TypeError, ValueError) as exc:  # DesignError is a ValueError too
         raise DesignError(f"{source}: {exc}") from exc

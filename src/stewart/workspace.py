@@ -1286,6 +1286,27 @@ class PlaneSlice:
                 "shape": list(self.code.shape)}
 
 
+def _slice_levels(z: Array, z_levels: Sequence[float] | None, h: float) -> list[float] | None:
+    """The requested slice heights [m], refused when one lies outside the grid.
+
+    A level is snapped to the nearest grid height; one farther than half a cell
+    beyond the grid's z range would silently show the edge slice instead of the
+    height asked for, so it is an error that names both (docs/workspace.md).
+    """
+    if z_levels is None:
+        return None
+    levels = [float(v) for v in z_levels]
+    lo, hi = float(z[0]) - 0.5 * h, float(z[-1]) + 0.5 * h
+    for v in levels:
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise InputError(
+                f"z level {v * 1e3:.3f} mm is outside the workspace grid's z range "
+                f"[{float(z[0]) * 1e3:.3f}, {float(z[-1]) * 1e3:.3f}] mm; choose levels inside "
+                "it (the default grid holds every valid position, so no pose is valid outside "
+                "it; with explicit bounds, widen them)")
+    return levels
+
+
 def _slices_from_grid(x: Array, y: Array, z: Array, code: NDArray[np.int64],
                       z_levels: Sequence[float], y_level: float,
                       value: Array | None = None) -> list[PlaneSlice]:
@@ -1450,6 +1471,7 @@ def position_workspace(design: PlatformDesign, *, orientation: ArrayLike = (0.0,
     lim = _limits_for(design, limits)
     ori, x, y, z, poses = _position_grid(design, orientation, lim, resolution, bounds)
     h = float(resolution)
+    asked = _slice_levels(z, z_levels, h)
     codes, _ = _check_chunks(design, poses.reshape(-1, 6), lim, progress, "position workspace")
     code = codes.reshape(poses.shape[:3])
     valid = code == 0
@@ -1465,7 +1487,7 @@ def position_workspace(design: PlatformDesign, *, orientation: ArrayLike = (0.0,
     counts = np.bincount(codes, minlength=len(REASONS))
     limiting = {name: int(counts[k]) for k, name in enumerate(REASONS) if counts[k] or k == 0}
     home = design.home_pose
-    levels = _default_z_levels(z, valid, float(home[2])) if z_levels is None else list(z_levels)
+    levels = _default_z_levels(z, valid, float(home[2])) if asked is None else asked
     slices = _slices_from_grid(x, y, z, code, levels, float(home[1]))
     n_b = int(np.count_nonzero(bmask))
     return PositionWorkspace(orientation=ori, resolution=h, x=x, y=y, z=z, code=code,
@@ -1739,6 +1761,7 @@ def force_workspace(design: PlatformDesign, *, orientation: ArrayLike = (0.0, 0.
     lim = _limits_for(design, limits)
     pl = DEFAULT_PAYLOAD if payload is None else payload
     ori, x, y, z, poses = _position_grid(design, orientation, lim, resolution, bounds)
+    asked = _slice_levels(z, z_levels, float(resolution))
     flat = poses.reshape(-1, 6)
     codes, _ = _check_chunks(design, flat, lim, progress, "force workspace (limits)")
     valid = codes == 0
@@ -1768,7 +1791,7 @@ def force_workspace(design: PlatformDesign, *, orientation: ArrayLike = (0.0, 0.
     code = codes.reshape(shape)
     fgrid = fmax.reshape(shape)
     levels = _default_z_levels(z, code == 0, float(design.home_pose[2])) \
-        if z_levels is None else list(z_levels)
+        if asked is None else asked
     slices = _slices_from_grid(x, y, z, code, levels, float(design.home_pose[1]), fgrid)
     return ForceWorkspace(orientation=ori, resolution=h, x=x, y=y, z=z, code=code,
                           max_abs_force=fgrid, force_limit=limit, peak_force=peak,
