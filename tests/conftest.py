@@ -4,7 +4,9 @@ the HIL toolchain check."""
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+import subprocess
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -95,3 +97,26 @@ def arduino_core(hil_toolchain: None) -> None:
     from stewart.sensors.hil import missing_arduino_core
 
     _require_debian_packages(missing_arduino_core(), "building the sketch as the Arduino IDE")
+
+
+@pytest.fixture
+def spawn() -> Iterator[Callable[..., subprocess.Popen[Any]]]:
+    """``spawn(args, **popen_kwargs)`` starts a process that the test's teardown
+    reaps: killed if still running (a failed assertion, a timeout) and waited
+    for, so no test leaves a process behind (no ``subprocess ... is still
+    running`` warning, which the suite turns into an error)."""
+    started: list[subprocess.Popen[Any]] = []
+
+    def _spawn(args: list[str], **kwargs: Any) -> subprocess.Popen[Any]:
+        proc = subprocess.Popen(args, **kwargs)
+        started.append(proc)
+        return proc
+
+    yield _spawn
+    for proc in started:
+        if proc.poll() is None:
+            proc.kill()
+        try:
+            proc.communicate(timeout=30.0)
+        except (ValueError, OSError):
+            proc.wait(timeout=30.0)

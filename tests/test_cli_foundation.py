@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -165,9 +166,9 @@ def test_a_closed_stdout_is_not_an_error(monkeypatch: pytest.MonkeyPatch) -> Non
     assert cli.main(["boom"]) == 0
 
 
-def test_dump_into_a_closed_pipe_exits_0() -> None:
+def test_dump_into_a_closed_pipe_exits_0(spawn: Callable[..., subprocess.Popen]) -> None:
     """`stewart sensor dump | head -1`: the command ends quietly, exit 0."""
-    proc = subprocess.Popen([sys.executable, "-m", "stewart", "sensor", "dump", "--port",
+    proc = spawn([sys.executable, "-m", "stewart", "sensor", "dump", "--port",
                              "emulated", "--seconds", "5"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
     assert proc.stdout is not None

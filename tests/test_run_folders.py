@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -115,9 +116,10 @@ with f as run:
     assert (out / "a.txt").read_text() == "old" and _manifest(out)["command"] == ["old"]
 
 
-def test_ctrl_c_during_a_run_saves_it_marked_interrupted_exit_130(tmp_path: Path) -> None:
+def test_ctrl_c_during_a_run_saves_it_marked_interrupted_exit_130(
+        tmp_path: Path, spawn: Callable[..., subprocess.Popen]) -> None:
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "stewart", "run", "--duration", "60",
+    proc = spawn([sys.executable, "-m", "stewart", "run", "--duration", "60",
                              "--no-progress", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stderr is not None

@@ -37,6 +37,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -484,10 +485,11 @@ def test_teleop_refuses_a_bad_fault_spec(capsys: pytest.CaptureFixture[str]) -> 
     assert "unknown fault 'sensor-drop'" in capsys.readouterr().err
 
 
-def test_teleop_stops_cleanly_on_ctrl_c(tmp_path: Path, calibration_file: Path) -> None:
+def test_teleop_stops_cleanly_on_ctrl_c(tmp_path: Path, calibration_file: Path,
+                                       spawn: Callable[..., subprocess.Popen]) -> None:
     """SIGINT ends an open-ended session at a tick boundary; everything is saved."""
     out = tmp_path / "ctrl-c"
-    proc = subprocess.Popen([sys.executable, "-m", "stewart", "teleop", "--out", str(out),
+    proc = spawn([sys.executable, "-m", "stewart", "teleop", "--out", str(out),
                              "--calibration", str(calibration_file)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stderr is not None

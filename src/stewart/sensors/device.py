@@ -75,7 +75,9 @@ class DeviceProcess:
         try:
             self._conn.send((self.kind, self.config))
             self._reply(START_TIMEOUT_S)
-        except SensorError:
+        except BaseException:
+            # any failure (also OSError, Ctrl-C) before the caller owns the
+            # child: reap it here, since `with` never reaches __exit__
             self.stop()
             raise
 

@@ -315,17 +315,24 @@ class HilHarness:
         self._stderr = tempfile.TemporaryFile(mode="w+", encoding="utf-8")
         self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                       stderr=self._stderr, text=True, bufsize=1)
-        line = self._readline()
-        parts = line.split()
-        if len(parts) != 3 or parts[0] != "READY":
-            raise SensorError(f"the HIL harness did not start: {line!r}; {self._stderr_tail()}")
-        self._pty = parts[1]
-        self._freq = int(parts[2])
-        if self.config.realtime:
-            self._stop.clear()
-            self._feeder = threading.Thread(target=self._feed_realtime, daemon=True,
-                                            name="stewart-hil-feeder")
-            self._feeder.start()
+        try:
+            line = self._readline()
+            parts = line.split()
+            if len(parts) != 3 or parts[0] != "READY":
+                raise SensorError(f"the HIL harness did not start: {line!r}; "
+                                  f"{self._stderr_tail()}")
+            self._pty = parts[1]
+            self._freq = int(parts[2])
+            if self.config.realtime:
+                self._stop.clear()
+                self._feeder = threading.Thread(target=self._feed_realtime, daemon=True,
+                                                name="stewart-hil-feeder")
+                self._feeder.start()
+        except BaseException:
+            # `with HilHarness(...)` never reaches __exit__ when start() raises:
+            # reap the harness here, or it outlives its owner
+            self.stop()
+            raise
 
     def stop(self) -> None:
         """Stop the harness (idempotent)."""
