@@ -102,7 +102,14 @@ from .safety import SafetyEvent, SafetyLimits, SafetyState, Supervisor, events_t
 from .sensors.calibration import Calibration, nominal_calibration
 from .sensors.emulator import cone_tilt
 from .sensors.link import LinkConfig, LinkEvent, LinkStatus, SensorLink
-from .sensors.live import LinkReader, Reader, SampleRow, SessionClock, TeleopReference
+from .sensors.live import (
+    LinkReader,
+    Reader,
+    SampleRow,
+    SessionClock,
+    SimulatedSessionClock,
+    TeleopReference,
+)
 from .sensors.reference import ReferenceConfig, SensorReference
 from .sensors.sources import (
     MOTION_FORMULAS,
@@ -186,6 +193,13 @@ class TeleopConfig:
     max_lateness_s: the loop may fall this far behind the wall clock before
         it is stopped [s] (< the 135 ms the reference's knot history covers).
     trust_timeout_s: wait this long for a trusted stream after opening [s].
+    clock: ``"wall"`` (real time: the loop is paced to the wall clock and the
+        supervisor watches its deadline) or ``"simulated"`` (the loop's ticks
+        drive the session's clock; the emulator writes the frames due at each
+        tick, the link is polled, operator scripts run on the control thread:
+        the same session logic, never late, whatever the machine and its load;
+        docs/teleop.md, "Simulated clock").  ``"simulated"`` needs
+        ``port="emulated"``.
     """
 
     port: str = "emulated"
@@ -211,6 +225,7 @@ class TeleopConfig:
     status_interval_s: float = 0.25
     max_lateness_s: float = 0.1
     trust_timeout_s: float = 10.0
+    clock: Literal["wall", "simulated"] = "wall"
 
     def __post_init__(self) -> None:
         if not isinstance(self.port, str) or not self.port:
@@ -240,6 +255,12 @@ class TeleopConfig:
             raise InputError(f"motion {self.motion!r} must be one of {', '.join(MOTIONS)}")
         if self.reader not in ("thread", "poll"):
             raise InputError(f"reader {self.reader!r} must be 'thread' or 'poll'")
+        if self.clock not in ("wall", "simulated"):
+            raise InputError(f"clock {self.clock!r} must be 'wall' or 'simulated'")
+        if self.clock == "simulated" and self.port != "emulated":
+            raise InputError(f"a simulated clock needs the emulated sensor, not port "
+                             f"{self.port!r} (a device has its own time); use "
+                             "port='emulated' or clock='wall'")
         if self.plant not in ("mujoco", "model"):
             raise InputError(f"plant must be 'mujoco' or 'model', got {self.plant!r}")
         if not isinstance(self.controller, ControllerParams):
@@ -316,7 +337,8 @@ class Operator:
 
     def __init__(self, sup: Supervisor, tele: TeleopReference, tap: StatusObserver,
                  say: Callable[[str], None], *, commands: queue.SimpleQueue[str] | None = None,
-                 script: Sequence[tuple[float, str]] = ()) -> None:
+                 script: Sequence[tuple[float, str]] = (),
+                 on_control_thread: bool = False) -> None:
         self.sup = sup
         self.tele = tele
         self.tap = tap
@@ -324,6 +346,9 @@ class Operator:
         self.log: list[tuple[float, str]] = []
         self._commands = commands
         self._script = sorted((float(t), str(c)) for t, c in script)
+        #: the script runs in :meth:`on_tick` (a loop observer) at the first tick
+        #: at or after each time, instead of in the thread (a simulated clock)
+        self.on_control_thread = bool(on_control_thread)
         self._done = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -356,16 +381,22 @@ class Operator:
         except SafetyError as exc:
             self.say(f"stewart teleop: cannot arm: {exc}")
 
+    def on_tick(self, snapshot: Any) -> None:
+        """The script's commands due by this tick (a simulated clock's session)."""
+        script = self._script
+        while script and snapshot.t_s >= script[0][0]:
+            self.command(script.pop(0)[1])
+
     def start(self) -> None:
         """Serve the commands and the script (no thread if there are neither)."""
-        if self._commands is None and not self._script:
+        if self._commands is None and (not self._script or self.on_control_thread):
             return
         self._thread = threading.Thread(target=self._serve, name="stewart-teleop-operator",
                                         daemon=True)
         self._thread.start()
 
     def _serve(self) -> None:
-        script = list(self._script)
+        script = [] if self.on_control_thread else list(self._script)
         while not self._done.is_set():
             now = self.tele.session_time()
             while script and now >= script[0][0]:
@@ -655,6 +686,9 @@ class TeleopSession:
         self.live_reference = live_reference  # the reference, or the faults wrapping it
         self.tap = status
         self.operator = operator
+        #: a simulated clock's operator script runs on the control thread
+        self.extra_observers: tuple[Any, ...] = (operator,) if operator.on_control_thread \
+            else ()
 
     # ---- what a front end reads (any thread)
 
@@ -703,8 +737,9 @@ class TeleopSession:
             try:
                 result = run_closed_loop(
                     self.plan.loop, progress=False, supervisor=self.supervisor,
-                    live_reference=self.live_reference, realtime=True, plant=self.plan.plant,
-                    controller=self.plan.controller, observers=[self.tap])
+                    live_reference=self.live_reference,
+                    realtime=self.config.clock == "wall", plant=self.plan.plant,
+                    controller=self.plan.controller, observers=[self.tap, *self.extra_observers])
             except SafetyError as exc:
                 refused = str(exc)
             except KeyboardInterrupt:
@@ -756,16 +791,19 @@ def _open_session(plan: SessionPlan, clock: SessionClock, hooks: TeleopHooks,
     config = plan.config
     design = config.design
     with contextlib.ExitStack() as undo:
-        source = open_source(config.port, config.motion)
+        simulated = clock.simulated
+        source = open_source(config.port, config.motion, stepped=simulated)
         undo.callback(source.close)
-        link = SensorLink(LinkConfig(port=source.device), opener=plan.opener)
+        link = SensorLink(LinkConfig(port=source.device), opener=plan.opener, clock=clock.now)
         undo.callback(link.close)
         stream_rate = _trusted_stream(link, config)
         # From here on one reader owns the link; keep reading while the rest is
         # set up (a pause here would look like a silent sensor).  Samples older
         # than the loop's first tick are discarded by TeleopReference.
         link_log = LinkLog(clock, hooks.on_event)
-        reader = LinkReader(link, config.reader, link_log.add)
+        # a simulated clock polls on the control thread (deterministic)
+        reader = LinkReader(link, "poll" if simulated else config.reader, link_log.add,
+                            clock=clock.now)
         for ev in list(link.events):
             link_log.add(ev)
         link.poll(0.0)  # events so far are in the history just passed on
@@ -777,11 +815,12 @@ def _open_session(plan: SessionPlan, clock: SessionClock, hooks: TeleopHooks,
                                      loop_period=plan.loop.dt,
                                      max_lateness=config.max_lateness_s)
         sup = Supervisor(design, limits, on_event=lambda ev: hooks.on_event(str(ev)),
-                         clock=time.perf_counter)
+                         clock=clock.now if simulated else time.perf_counter)
         tele = TeleopReference(
             calibration=plan.calibration, tilt_to_pose=plan.tilt_to_pose,
             home_pose=np.asarray(design.home_pose), engage_time_s=config.engage_time_s,
             n_ticks=plan.loop.ticks, fetch=reader.fetch, clock=clock,
+            pump=source.advance if simulated else None,
             make_reference=_ReferenceFactory(min(max(stream_rate, 1.0), 500.0),
                                              config.latency_margin_s, sup.validate_pose))
         live = apply_injections(plan.reference_faults, dt=plan.loop.dt,
@@ -789,7 +828,7 @@ def _open_session(plan: SessionPlan, clock: SessionClock, hooks: TeleopHooks,
         sup.watch_stream(tele)
         tap = StatusObserver(tele)
         operator = Operator(sup, tele, tap, hooks.on_event, commands=hooks.commands,
-                            script=operator_script)
+                            script=operator_script, on_control_thread=simulated)
         session = TeleopSession(plan, hooks=hooks, source=source, link=link, reader=reader,
                                 link_log=link_log, stream_rate_hz=stream_rate,
                                 supervisor=sup, reference=tele, live_reference=live,
@@ -844,7 +883,7 @@ def run_teleop(config: TeleopConfig, *, out_dir: str | Path | None = None,
                            stdin=use_console) as front:
             return run_teleop(config, out_dir=out_dir, operator_script=operator_script,
                               hooks=front.hooks())
-    clock = SessionClock()
+    clock = SimulatedSessionClock() if config.clock == "simulated" else SessionClock()
     plan = _plan(config, clock, hooks.on_event)
     # collections then skip the (large) set-up heap: no millisecond pauses in the loop
     gc.collect()

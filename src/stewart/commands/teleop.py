@@ -48,6 +48,7 @@ examples:
   stewart teleop --motion cone --controller paper-adaptive --out out/cone
   stewart teleop --feedforward inverse-dynamics       # robust adaptive + model feedforward
   stewart teleop --inject sensor-dropout@1.5 --seconds 3   # HOLD, then SAFE_STOP (exit 3)
+  stewart teleop --simulated-clock --inject sensor-dropout@1.5 --seconds 3  # same, unpaced
 status line: t [s] | link state, frame rate [Hz], frames lost, bad frames (CRC) |
   roll, pitch desired/actual [deg] | max |leg error| [mm] | max |force| [N] (both since
   the last line) | supervisor state | how late the last tick ran [ms]
@@ -104,6 +105,10 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                         "later than that makes it stop and restart (a kink)")
     p.add_argument("--reader", choices=("thread", "poll"), default="thread",
                    help="read the link in its own thread, or poll it once per tick")
+    p.add_argument("--simulated-clock", action="store_true",
+                   help="run on a simulated clock: the loop's ticks drive the session and "
+                        "the emulated sensor, unpaced (a dry run of the session's logic that "
+                        "no load can make late; needs --port emulated; docs/teleop.md)")
     p.add_argument("--quiet", action="store_true", help="no status line and no event lines")
     add_inject_argument(p)
     p.set_defaults(func=_teleop)
@@ -147,7 +152,8 @@ def _teleop(args: argparse.Namespace) -> int:
                           roll_limit_rad=limit, pitch_limit_rad=limit,
                           engage_time_s=args.engage_s, injections=tuple(args.inject),
                           latency_margin_s=args.latency_margin_ms * 1e-3,
-                          reader=args.reader)
+                          reader=args.reader,
+                          clock="simulated" if args.simulated_clock else "wall")
     if args.seconds is None:
         print("stewart teleop: running until Ctrl-C", file=sys.stderr)
     use_stdin = not args.quiet and bool(getattr(sys.stdin, "isatty", lambda: False)())

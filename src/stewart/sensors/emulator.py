@@ -182,6 +182,8 @@ class SensorEmulator:
         self._tilt: TiltFunction = self.config.tilt
         self._frames_sent = 0
         self._bytes_dropped = 0
+        self._rx = bytearray()
+        self._next_t = 0.0
 
     @property
     def port(self) -> str:
@@ -347,37 +349,66 @@ class SensorEmulator:
         self._seq = (self._seq + 1) & 0xFFFF
         return frame
 
-    def _run(self) -> None:
+    def _boot(self) -> None:
         if self.config.boot_garbage:
             self._write(self.config.boot_garbage)
         self._write(self._status(StatusReason.BOOT))
-        rx = bytearray()
-        next_t = time.monotonic()
-        while not self._stop.is_set():
-            try:
-                data = os.read(self._master, 256)
-            except (BlockingIOError, OSError):
-                data = b""
-            if data:
-                rx += data
-                while b"\n" in rx or b"\r" in rx:
-                    cut = min(i for i in (rx.find(b"\n"), rx.find(b"\r")) if i >= 0)
-                    line = bytes(rx[:cut])
-                    del rx[:cut + 1]
-                    self._handle(line)
-            with self._lock:
-                pending, self._inject = self._inject, []
-            for chunk in pending:
-                self._write(chunk)
-            now = time.monotonic()
-            if now >= next_t:
-                actual, _ = firmware_timing(self._rate)
-                period = 1.0 / actual
-                if not self._paused.is_set():
-                    self._write(self._sample(next_t - self._t0))
-                    self._frames_sent += 1
-                next_t += period
-                if now - next_t > 0.5:  # the host stalled us: do not burst to catch up
-                    next_t = now + period
-            time.sleep(max(0.0, min(next_t - time.monotonic(), 0.002)))
+        self._rx = bytearray()
+        self._next_t = time.monotonic()
 
+    def _step(self, now: float) -> None:
+        """Answer the commands received, write injected bytes and every sample
+        frame due by ``now`` [s, on the clock the frames are scheduled on]."""
+        try:
+            data = os.read(self._master, 256)
+        except (BlockingIOError, OSError):
+            data = b""
+        if data:
+            rx = self._rx
+            rx += data
+            while b"\n" in rx or b"\r" in rx:
+                cut = min(i for i in (rx.find(b"\n"), rx.find(b"\r")) if i >= 0)
+                line = bytes(rx[:cut])
+                del rx[:cut + 1]
+                self._handle(line)
+        with self._lock:
+            pending, self._inject = self._inject, []
+        for chunk in pending:
+            self._write(chunk)
+        while now >= self._next_t:
+            actual, _ = firmware_timing(self._rate)
+            period = 1.0 / actual
+            if not self._paused.is_set():
+                self._write(self._sample(self._next_t - self._t0))
+                self._frames_sent += 1
+            self._next_t += period
+            if now - self._next_t > 0.5:  # the host stalled us: do not burst to catch up
+                self._next_t = now + period
+
+    def _run(self) -> None:
+        self._boot()
+        while not self._stop.is_set():
+            self._step(time.monotonic())
+            time.sleep(max(0.0, min(self._next_t - time.monotonic(), 0.002)))
+
+    # ---- a simulated clock ----
+    def advance(self, now: float) -> None:
+        """Take the emulator off the wall clock and bring it to ``now`` [s].
+
+        For a session on a simulated clock (docs/teleop.md, "Simulated clock"):
+        the first call stops the thread (which paced the frames on
+        ``time.monotonic`` until then: the link's start-up handshake); from then
+        on the frames due by ``now`` — the session's simulated monotonic time —
+        are written by this call, on the caller's thread, so a session is
+        deterministic and never late.  Thread isolation only.
+        """
+        if self.isolation != "thread":
+            raise InputError("SensorEmulator.advance needs isolation='thread' (the frames "
+                             "are written on the caller's thread)")
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        if self._master < 0:
+            raise InputError("the emulator is not started; call start() first")
+        self._step(now)

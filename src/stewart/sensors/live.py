@@ -33,6 +33,7 @@ __all__ = [
     "Reader",
     "SampleRow",
     "SessionClock",
+    "SimulatedSessionClock",
     "TeleopReference",
     "LinkReader",
     "smoothstep",
@@ -46,13 +47,53 @@ class SessionClock:
     """The loop's time 0 on ``time.monotonic`` (the *anchor* [s]), fixed by the
     loop's first tick and never moved; None until then."""
 
+    #: True for a clock that the loop's ticks drive (:class:`SimulatedSessionClock`).
+    simulated = False
+
     def __init__(self) -> None:
         self.anchor: float | None = None
+
+    def now(self) -> float:
+        """The session's monotonic time [s] (the link stamps samples on it)."""
+        return time.monotonic()
+
+    def tick(self, t: float) -> float:
+        """The loop's tick at loop time ``t`` [s]: fixes the anchor at the first
+        one; returns :meth:`now`."""
+        now = self.now()
+        if self.anchor is None:
+            self.anchor = now - t
+        return now
 
     def session_time(self) -> float:
         """Loop time now [s] (−1 before the loop's first tick)."""
         a = self.anchor
-        return -1.0 if a is None else time.monotonic() - a
+        return -1.0 if a is None else self.now() - a
+
+
+class SimulatedSessionClock(SessionClock):
+    """A session clock that the loop's ticks drive (docs/teleop.md, "Simulated
+    clock"): ``time.monotonic`` until the first tick, then the anchor plus the
+    last tick's loop time.  The loop then runs unpaced, a stepped source writes
+    the frames due at each tick, and nothing in the session can be late: its
+    logic (watchdogs, holds, stops, re-arming) runs the same on any machine
+    under any load."""
+
+    simulated = True
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._t: float | None = None
+
+    def now(self) -> float:
+        a, t = self.anchor, self._t
+        return time.monotonic() if a is None or t is None else a + t
+
+    def tick(self, t: float) -> float:
+        if self.anchor is None:
+            self.anchor = time.monotonic() - t
+        self._t = float(t)
+        return self.anchor + self._t
 
 
 def smoothstep(u: float) -> float:
@@ -108,7 +149,8 @@ class TeleopReference:
                  fetch: Callable[[], Sequence[Sample]] | None = None,
                  make_reference: Callable[[Array], SensorReference] | None = None,
                  reference: SensorReference | None = None,
-                 clock: SessionClock | None = None) -> None:
+                 clock: SessionClock | None = None,
+                 pump: Callable[[float], None] | None = None) -> None:
         self.calibration = calibration
         self.tilt_to_pose = tilt_to_pose
         self.home: Array = np.array(home_pose, dtype=np.float64)
@@ -120,6 +162,9 @@ class TeleopReference:
             reference = make_reference(self.home)
         self.reference: SensorReference | None = reference
         self.clock = clock if clock is not None else SessionClock()
+        #: called with the session's monotonic time before each fetch: a stepped
+        #: source (a simulated clock) writes the frames due by then
+        self.pump = pump
         self.stop_requested = False
         self._calls = 0
         self._engage_t0: float | None = None
@@ -213,11 +258,10 @@ class TeleopReference:
         if self._calls == 1:
             # supervisor.start(): the loop's clock is not running yet
             return ref.sample(tt)
-        now = time.monotonic()
         clock = self.clock
+        now = clock.tick(tt)
         a = clock.anchor
-        if a is None:
-            a = clock.anchor = now - tt
+        assert a is not None  # tick() fixed it
         if self.stop_requested:
             # Ctrl-C: end the run at a tick boundary (run_closed_loop catches it)
             raise KeyboardInterrupt
@@ -239,6 +283,8 @@ class TeleopReference:
                 self.home = np.asarray(pose, dtype=np.float64)
                 self._engage_t0 = None
                 self.reengagements.append(tt)
+        if self.pump is not None:
+            self.pump(now)
         samples = self.fetch()
         if samples:
             self._ingest(ref, a, samples, tt)
@@ -261,8 +307,10 @@ class LinkReader:
     """
 
     def __init__(self, link: SensorLink, mode: Reader,
-                 on_event: Callable[[LinkEvent], None]) -> None:
+                 on_event: Callable[[LinkEvent], None], *,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.link = link
+        self.clock = clock
         self.mode = mode
         self.on_event = on_event
         self._chunks: collections.deque[tuple[float, bytes]] = collections.deque()
@@ -277,7 +325,7 @@ class LinkReader:
         self.polls += 1
         for ev in res.events:
             self.on_event(ev)
-        now = time.monotonic()
+        now = self.clock()
         if now - self._status_at > 0.1:
             self.status = self.link.status
             self._status_at = now
@@ -295,7 +343,7 @@ class LinkReader:
                     self._chunks.append(chunk)
         except BaseException as exc:  # noqa: BLE001 - reported; the watchdog sees the silence
             self.error = exc
-            self.on_event(LinkEvent(t_s=time.monotonic(), kind="reader-failed",
+            self.on_event(LinkEvent(t_s=self.clock(), kind="reader-failed",
                                     message=f"the link reader stopped: {type(exc).__name__}: "
                                             f"{exc}; the stream is silent"))
 
@@ -319,7 +367,7 @@ class LinkReader:
             return self._publish(self.link.ingest(got))
         except (LinkError, InputError) as exc:
             self.error = exc
-            self.on_event(LinkEvent(t_s=time.monotonic(), kind="reader-failed",
+            self.on_event(LinkEvent(t_s=self.clock(), kind="reader-failed",
                                     message=f"the link failed: {exc}; the stream is silent"))
             return []
 

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .._types import Array
-from ..errors import SensorError
+from ..errors import InputError, SensorError
 from .emulator import TiltFunction, cone_tilt, paper_tilt, still_tilt
 from .link import LinkConfig, open_serial
 
@@ -91,6 +91,14 @@ class SensorSource:
             return None
         return SensorTruth(motion=self.motion, offset_s=offset, anchor_s=anchor)
 
+    #: True for a source that a simulated clock can step (:meth:`advance`).
+    steppable = False
+
+    def advance(self, now: float) -> None:
+        """Write what the device sends by ``now`` [s] (a simulated clock only)."""
+        raise InputError(f"a {self.kind} sensor cannot run on a simulated clock; use the "
+                         "emulated sensor (--port emulated)")
+
     def close(self) -> None:
         """Stop the emulator / harness."""
 
@@ -104,23 +112,31 @@ class SerialSource(SensorSource):
 
 
 class EmulatedSource(SensorSource):
-    """The firmware emulator on a pty, in a child process."""
+    """The firmware emulator on a pty: in a child process on the wall clock, or
+    stepped by the session (``stepped=True``: a simulated clock)."""
 
-    def __init__(self, motion: str) -> None:
+    def __init__(self, motion: str, *, stepped: bool = False) -> None:
         from .emulator import EMULATED_PART, EmulatorConfig, SensorEmulator
 
         self.kind = "emulated"
         self.motion = motion
-        # a child process, like the HIL's simavr: an emulator thread here would
-        # compete with the control loop for the interpreter lock
+        self.steppable = stepped
+        # On the wall clock a child process, like the HIL's simavr: an emulator
+        # thread here would compete with the control loop for the interpreter
+        # lock.  Stepped, it writes its frames on the control thread (advance).
         self._emu = SensorEmulator(EmulatorConfig(model=EMULATED_PART, tilt=MOTIONS[motion]),
-                                   isolation="process")
+                                   isolation="thread" if stepped else "process")
         self._emu.start()
         self._t0 = self._emu.start_time_monotonic
         self.device = self._emu.port
 
     def truth_offset(self) -> float | None:
         return self._t0
+
+    def advance(self, now: float) -> None:
+        if not self.steppable:
+            super().advance(now)
+        self._emu.advance(now)
 
     def close(self) -> None:
         self._emu.stop()
@@ -184,11 +200,15 @@ class HilSource(SensorSource):
         self._h.stop()
 
 
-def open_source(port: str, motion: str) -> SensorSource:
+def open_source(port: str, motion: str, *, stepped: bool = False) -> SensorSource:
     """Start the source ``port`` names (``"emulated"``, ``"hil"``, else a device);
-    ``motion`` is what a simulated sensor does (a key of :data:`MOTIONS`)."""
+    ``motion`` is what a simulated sensor does (a key of :data:`MOTIONS`);
+    ``stepped``: the emulator, stepped by a simulated clock (others refuse)."""
     if port == "emulated":
-        return EmulatedSource(motion)
+        return EmulatedSource(motion, stepped=stepped)
+    if stepped:
+        raise InputError(f"port {port!r} cannot run on a simulated clock (it has its own "
+                         "time); use --port emulated")
     if port == "hil":
         return HilSource(motion)
     return SerialSource(port)
