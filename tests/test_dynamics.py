@@ -11,7 +11,7 @@ import pytest
 from dynamics_cases import FD8, paper_samples, random_trajectory
 from stewart import Friction, PlatformDesign, RigidBody, paper_design
 from stewart import dynamics as dy
-from stewart.errors import InputError, SingularityError
+from stewart.errors import DesignError, InputError, SingularityError
 from stewart.kinematics import inverse_jacobian, leg_geometry, leg_rates
 from stewart.rotations import euler_rate_matrix, skew
 
@@ -506,9 +506,15 @@ def test_universal_joint_singularity_raises(paper: PlatformDesign) -> None:
 
 
 def test_kinematic_singularity_raises() -> None:
-    """Platform joints straight above the base joints: six vertical legs, J⁻¹ singular."""
+    """The default design's torsion singularity (yaw = 90°, cond(J⁻¹) ≈ 5e17).
+
+    (A design that is singular at its home pose, e.g. six vertical legs, is
+    refused when it is built: tests/test_design.py.)"""
     design = paper_design()
-    flat = PlatformDesign.from_points(design.platform_joints,
-                                      design.platform_joints, stroke=(0.1, 0.5))
+    pose = design.home_pose.copy()
+    pose[5] = np.pi / 2
     with pytest.raises(SingularityError, match="singular at sample 0"):
-        dy.inverse_dynamics(flat, flat.home_pose, np.zeros(6), np.zeros(6))
+        dy.inverse_dynamics(design, pose, np.zeros(6), np.zeros(6))
+    flat_joints = design.platform_joints
+    with pytest.raises(DesignError, match="the home pose is not a valid pose: .*singularity"):
+        PlatformDesign.from_points(flat_joints, flat_joints, stroke=(0.1, 0.5))
