@@ -28,6 +28,7 @@ COMMAND_MODULES = (
     "export_mjcf",
     "sensor",
     "teleop",
+    "sweep",
 )
 
 

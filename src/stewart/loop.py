@@ -37,6 +37,7 @@ import logging
 import math
 import sys
 import time as _time
+from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -149,12 +150,20 @@ class LoopConfig:
     plant: ``"mujoco"`` (independent multibody plant) or ``"model"`` (the
         analytic Newton–Euler model).
     plant_options: keyword arguments for the plant's constructor.
+    plant_design: the plant's *true* design when it differs from the
+        controller's (an uncertain plant: perturbed masses, friction, joint
+        positions, force limit; :mod:`stewart.plants.uncertainty`); ``None``:
+        the plant is built from ``design``.  The controller, the reference
+        check and the kinematics always use ``design`` (the nominal one).
     duration: simulated time [s] > 0.
     rate_hz: control rate [Hz] > 0.
     substeps: plant steps per control tick (zero-order hold over all of them).
     seed: seed of the measurement noise.
     noise: measurement noise seen by the controller.
     disturbance: force disturbance at the plant input.
+    latency_ticks: control latency [ticks] ≥ 0: the controller at tick k sees
+        the measurement of tick ``k − latency_ticks`` (the reset measurement
+        before that), i.e. sensing plus transport delay of the whole loop.
     log_every: keep every n-th tick in the result (1: all).
     """
 
@@ -164,17 +173,26 @@ class LoopConfig:
     ramp_time: float = 0.5
     plant: PlantKind = "mujoco"
     plant_options: Mapping[str, Any] = field(default_factory=dict)
+    plant_design: PlatformDesign | None = None
     duration: float = 10.0
     rate_hz: float = 1000.0
     substeps: int = 1
     seed: int = 0
     noise: MeasurementNoise = field(default_factory=MeasurementNoise)
     disturbance: Disturbance = field(default_factory=Disturbance)
+    latency_ticks: int = 0
     log_every: int = 1
 
     def __post_init__(self) -> None:
         if not isinstance(self.design, PlatformDesign):
             raise InputError(f"design must be a PlatformDesign, got {type(self.design).__name__}")
+        if self.plant_design is not None and not isinstance(self.plant_design, PlatformDesign):
+            raise InputError("plant_design must be a PlatformDesign (or None: the plant is "
+                             f"built from design), got {type(self.plant_design).__name__}")
+        lat = self.latency_ticks
+        if isinstance(lat, bool) or not isinstance(lat, int | np.integer) or lat < 0:
+            raise InputError(f"latency_ticks must be an integer >= 0 [ticks], got {lat!r}")
+        object.__setattr__(self, "latency_ticks", int(lat))
         if not isinstance(self.controller, ControllerParams):
             raise InputError("controller must be a controller parameter object "
                              "(e.g. stewart.control.PaperAdaptivePIDParams()), got "
@@ -205,6 +223,11 @@ class LoopConfig:
     def ticks(self) -> int:
         """Number of control ticks."""
         return int(round(self.duration * self.rate_hz))
+
+    @property
+    def true_plant_design(self) -> PlatformDesign:
+        """The design the plant is built from (``plant_design`` or ``design``)."""
+        return self.plant_design if self.plant_design is not None else self.design
 
     def resolved_reference(self) -> Reference:
         """The reference actually used (the default one built if ``reference`` is None)."""
@@ -563,13 +586,15 @@ def _json_default(obj: Any) -> Any:
 
 
 def make_plant(config: LoopConfig) -> Plant:
-    """Build the plant named by ``config.plant`` for ``config.design``."""
+    """Build the plant named by ``config.plant`` for its true design
+    (``config.plant_design`` if set, else ``config.design``)."""
     options = dict(config.plant_options)
+    design = config.true_plant_design
     if config.plant == "mujoco":
         from .plants.mujoco import MujocoPlant
-        return MujocoPlant(config.design, **options)
+        return MujocoPlant(design, **options)
     from .plants.model import ModelPlant
-    return ModelPlant(config.design, **options)
+    return ModelPlant(design, **options)
 
 
 # ------------------------------------------------------------------ the loop
@@ -862,6 +887,9 @@ class _Run:
             self.noise_rate = rng.normal(0.0, config.noise.rate_std_m_s, (n_ticks, 6))
         self.dist = config.disturbance.forces(t0 + times) if config.disturbance.active \
             else None
+        # The measurements the controller has not seen yet (latency_ticks of them).
+        self.delayed: deque[Measurement] | None = \
+            deque(maxlen=config.latency_ticks + 1) if config.latency_ticks else None
         self.k = 0
         self.busy = 0.0  # [s] of work between the real-time pacing's sleeps
         self.diverged_reason: str | None = None
@@ -886,11 +914,19 @@ class _Run:
         k, sup, logs = self.k, self.supervisor, self.logs
         t = self.t0 + k * self.config.dt
         m_ctrl = meas
+        if self.delayed is not None:
+            # the reset measurement fills the pipe: the loop starts at rest
+            if not self.delayed:
+                self.delayed.extend([meas] * self.delayed.maxlen)  # type: ignore[operator]
+            else:
+                self.delayed.append(meas)
+            m_ctrl = self.delayed[0]
         if self.noise_len is not None:
-            m_ctrl = Measurement(time=meas.time, leg_lengths=meas.leg_lengths + self.noise_len[k],
-                                 leg_rates=meas.leg_rates + self.noise_rate[k],  # type: ignore[index]
-                                 actuator_forces=meas.actuator_forces, pose=meas.pose,
-                                 twist=meas.twist)
+            m_ctrl = Measurement(time=m_ctrl.time,
+                                 leg_lengths=m_ctrl.leg_lengths + self.noise_len[k],
+                                 leg_rates=m_ctrl.leg_rates + self.noise_rate[k],  # type: ignore[index]
+                                 actuator_forces=m_ctrl.actuator_forces, pose=m_ctrl.pose,
+                                 twist=m_ctrl.twist)
         ref = self._reference(t)
         if sup is not None:
             ref = sup.filter_reference(t, m_ctrl, ref)
@@ -1012,7 +1048,11 @@ def _metadata(config: LoopConfig, ctrl: Controller, plant: Plant, live: bool,
         "adaptive": bool(ctrl.adaptive),
         "gain_bound": float(ctrl.gain_bound),
         "design": config.design.name,
-        "force_limit_n": float(config.design.actuator.force),
+        # the plant's own limit: saturation is where the true actuators clip
+        "force_limit_n": float(getattr(plant, "design", config.true_plant_design)
+                               .actuator.force),
+        "plant_design_perturbed": config.plant_design is not None,
+        "latency_ticks": config.latency_ticks,
         "duration_s": config.duration,
         "rate_hz": config.rate_hz,
         "dt_s": config.dt,
