@@ -43,6 +43,9 @@ def _add_engine(p: argparse.ArgumentParser) -> None:
     p.add_argument("--serial", action="store_true",
                    help="run in this process, without Dask (debugging, tiny studies)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--flush-seconds", type=float, default=2.0,
+                   help="write finished rows as a new Parquet part at least this often [s] "
+                        "(what a killed client can lose; 0: every row)")
 
 
 def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> None:
@@ -90,7 +93,8 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
 
 def _engine(args: argparse.Namespace) -> dict[str, Any]:
     return {"scheduler": args.scheduler, "workers": args.workers, "dashboard": args.dashboard,
-            "serial": args.serial, "progress": not args.no_progress}
+            "serial": args.serial, "progress": not args.no_progress,
+            "flush_seconds": max(0.0, args.flush_seconds)}
 
 
 def _finish(outcome: Any) -> int:

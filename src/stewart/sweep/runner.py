@@ -221,8 +221,8 @@ class _Cluster:
 class _Writer:
     """Buffers finished rows and flushes them as parts; counts outcomes."""
 
-    def __init__(self, store: SweepStore, study: Study, bar: Any) -> None:
-        self.store, self.study, self.bar = store, study, bar
+    def __init__(self, store: SweepStore, study: Study, bar: Any, flush_s: float) -> None:
+        self.store, self.study, self.bar, self.flush_s = store, study, bar, flush_s
         self.buffer: list[dict[str, Any]] = []
         self.last = time.monotonic()
         self.ran = self.failed = self.errors = self.diverged = 0
@@ -237,7 +237,7 @@ class _Writer:
             self.bar.update(1)
             self.bar.set_postfix(failed=self.failed + self.errors, diverged=self.diverged,
                                  refresh=False)
-        if len(self.buffer) >= FLUSH_ROWS or time.monotonic() - self.last >= FLUSH_SECONDS:
+        if len(self.buffer) >= FLUSH_ROWS or time.monotonic() - self.last >= self.flush_s:
             self.flush()
 
     def flush(self) -> None:
@@ -302,7 +302,7 @@ def _distributed(client: Any, study: Study, todo: Sequence[int], writer: _Writer
 
 def _drive(store: SweepStore, study: Study, limit: int | None, *, serial: bool,
            scheduler: str | None, workers: int | None, dashboard: bool, progress: bool,
-           say: Callable[[str], None]) -> SweepOutcome:
+           say: Callable[[str], None], flush_s: float) -> SweepOutcome:
     total = study.n_runs if limit is None else min(limit, study.n_runs)
     done = store.done_indices()
     todo = [i for i in range(total) if i not in done]
@@ -312,7 +312,7 @@ def _drive(store: SweepStore, study: Study, limit: int | None, *, serial: bool,
 
         bar = tqdm(total=total, initial=len(done & set(range(total))), unit="run",
                    file=sys.stderr, desc=study.name, smoothing=0.1, dynamic_ncols=True)
-    writer = _Writer(store, study, bar)
+    writer = _Writer(store, study, bar, flush_s)
     t0 = time.perf_counter()
     interrupted = False
     cancelled: tuple[int, ...] = ()
@@ -356,7 +356,8 @@ def _say(message: str) -> None:
 def run_study(study: Study, out: str | Path, *, limit: int | None = None,
               scheduler: str | None = None, workers: int | None = None,
               dashboard: bool = False, serial: bool = False, progress: bool = True,
-              say: Callable[[str], None] = _say) -> SweepOutcome:
+              say: Callable[[str], None] = _say,
+              flush_seconds: float = FLUSH_SECONDS) -> SweepOutcome:
     """Run ``study`` (its first ``limit`` runs) into the new sweep folder ``out``.
 
     ``serial`` runs in this process without Dask; otherwise ``scheduler``
@@ -368,14 +369,16 @@ def run_study(study: Study, out: str | Path, *, limit: int | None = None,
     store = SweepStore.create(out, study, limit=limit)
     try:
         return _drive(store, study, limit, serial=serial, scheduler=scheduler, workers=workers,
-                      dashboard=dashboard, progress=progress, say=say)
+                      dashboard=dashboard, progress=progress, say=say,
+                      flush_s=flush_seconds)
     finally:
         store.unlock()
 
 
 def resume_study(out: str | Path, *, limit: int | None = None, scheduler: str | None = None,
                  workers: int | None = None, dashboard: bool = False, serial: bool = False,
-                 progress: bool = True, say: Callable[[str], None] = _say) -> SweepOutcome:
+                 progress: bool = True, say: Callable[[str], None] = _say,
+                 flush_seconds: float = FLUSH_SECONDS) -> SweepOutcome:
     """Continue the sweep in ``out``: run every run below the limit that has no row.
 
     Refuses when the stored study no longer matches its hash or the package
@@ -399,6 +402,7 @@ def resume_study(out: str | Path, *, limit: int | None = None, scheduler: str | 
         else:
             limit = None if stored is None else int(stored)
         return _drive(store, study, limit, serial=serial, scheduler=scheduler, workers=workers,
-                      dashboard=dashboard, progress=progress, say=say)
+                      dashboard=dashboard, progress=progress, say=say,
+                      flush_s=flush_seconds)
     finally:
         store.unlock()
