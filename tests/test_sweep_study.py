@@ -256,3 +256,42 @@ def test_perturbed_plant_run_reports_its_own_force_limit() -> None:
 
 def test_a_study_error_is_a_stewart_error() -> None:
     assert issubclass(StudyError, StewartError)
+
+
+# ------------------------------------------------------------------ reports
+
+
+def test_report_ranks_factors_and_lists_the_worst(tmp_path: Path) -> None:
+    from stewart.sweep.report import main_effects, sensitivity_ranking, write_report
+    from stewart.sweep.runner import run_study
+
+    text = BASE + """samples = 4
+[factors]
+"controller.gamma" = { levels = [0.05, 0.5] }
+"controller.lam_per_s" = { levels = [5.0, 10.0] }
+"plant.payload_kg" = { distribution = "uniform", low = 0.0, high = 0.5 }
+"""
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    out = tmp_path / "sweep"
+    run_study(load_study(path), out, serial=True, progress=False)
+    written = write_report(out)
+    assert {p.name for p in written} == {"heatmaps.png", "distributions.png", "report.md"}
+    md = (out / "report.md").read_text()
+    for part in ("## Stable region", "## The 10 worst runs", "First-order sensitivity",
+                 "stewart sweep rerun"):
+        assert part in md
+    # 16 runs, the worst-10 table has 10 rows
+    table = md.split("## The 10 worst runs")[1]
+    assert sum(line.startswith("| ") and line[2].isdigit() for line in table.splitlines()) == 10
+
+    # the ranking finds a planted linear dependence, and ignores noise
+    rng = np.random.default_rng(0)
+    rows = [{"a": float(a), "b": float(b), "y": float(3 * a + 0.1 * b)}
+            for a, b in rng.random((50, 2))]
+    ranked, r2 = sensitivity_ranking(rows, ["a", "b"], "y")
+    assert [f for f, _, _ in ranked] == ["a", "b"] and r2 == pytest.approx(1.0)
+    assert ranked[0][1] > 0.95
+    grid = [{"g": g, "h": h, "y": float(10 * g + h)} for g in (0, 1) for h in (0, 1)]
+    effects = dict(main_effects(grid, ["g", "h"], "y"))
+    assert effects["g"] == pytest.approx(100 / 101) and effects["h"] == pytest.approx(1 / 101)
