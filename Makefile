@@ -42,9 +42,13 @@ validate: $(STAMP)
 compare: $(STAMP)
 	$(VENV)/bin/stewart compare --out out/compare
 
-# docs/sensitivity.md is regenerated here, from stewart compare's own output
-sensitivity-doc: compare
-	cp out/compare/sensitivity.md docs/sensitivity.md
+# docs/sensitivity.md is regenerated here (and only here) from the shipped
+# study; a stopped sweep is resumed, its finished rows kept (docs/sweeps.md)
+SENS_OUT ?= out/paper-sensitivity
+sensitivity-doc: $(STAMP)
+	if [ -f $(SENS_OUT)/sweep.json ]; then $(VENV)/bin/stewart sweep resume $(SENS_OUT); \
+	else $(VENV)/bin/stewart sweep run studies/paper-sensitivity.toml --out $(SENS_OUT); fi
+	$(VENV)/bin/stewart sweep report $(SENS_OUT) --markdown docs/sensitivity.md
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py

@@ -74,6 +74,8 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     rep = sub.add_parser("report", help="figures and report.md into the sweep folder",
                          epilog=EPILOG, formatter_class=formatter_class)
     rep.add_argument("dir", type=Path, help="the sweep folder")
+    rep.add_argument("--markdown", type=Path, default=None, metavar="FILE.md",
+                     help="also write the report to FILE.md, its figures copied beside it")
     rep.set_defaults(func=_cmd_report)
 
     rr = sub.add_parser("rerun", help="replay one run as a normal run folder", epilog=EPILOG,
@@ -125,7 +127,7 @@ def _cmd_resume(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from ..sweep.report import write_report
 
-    paths = write_report(args.dir)
+    paths = write_report(args.dir, markdown=args.markdown)
     print(f"stewart sweep report: wrote {', '.join(str(p) for p in paths)}")
     return 0
 

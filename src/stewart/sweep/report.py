@@ -361,8 +361,14 @@ def _worst_lines(rows: Sequence[Mapping[str, Any]], study: Study, folder: Path) 
     return lines + [""]
 
 
-def write_report(path: str | Path) -> list[Path]:
-    """Write the figures and ``report.md`` into the sweep folder ``path``; returns the files."""
+def write_report(path: str | Path, *, markdown: str | Path | None = None) -> list[Path]:
+    """Write the figures and ``report.md`` into the sweep folder ``path``; returns the files.
+
+    ``markdown``: also write the report there (e.g. ``docs/sensitivity.md``),
+    with its figures copied beside it as ``<stem>-<figure>.png``.
+    """
+    import shutil
+
     from ..runs import output_file
 
     folder = Path(path)
@@ -384,8 +390,19 @@ def write_report(path: str | Path) -> list[Path]:
             _plot_distributions(rows, study, tmp.with_suffix(".png"))
             tmp.with_suffix(".png").replace(tmp)
         written.append(folder / "distributions.png")
+    text = _markdown(study, rows, store.meta(), heat, dist, folder)
     with output_file(folder / "report.md", force=True) as tmp:
-        tmp.write_text(_markdown(study, rows, store.meta(), heat, dist, folder),
-                       encoding="utf-8")
+        tmp.write_text(text, encoding="utf-8")
     written.append(folder / "report.md")
+    if markdown is not None:
+        target = Path(markdown)
+        for fig in [p for p in written if p.suffix == ".png"]:
+            copy = target.parent / f"{target.stem}-{fig.name}"
+            with output_file(copy, force=True) as tmp:
+                shutil.copyfile(fig, tmp)
+            text = text.replace(f"({fig.name})", f"({copy.name})")
+            written.append(copy)
+        with output_file(target, force=True) as tmp:
+            tmp.write_text(text, encoding="utf-8")
+        written.append(target)
     return written

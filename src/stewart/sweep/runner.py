@@ -34,7 +34,7 @@ from ..errors import InputError, StewartError
 from .store import METRIC_COLUMNS, SweepStore
 from .study import Study
 
-__all__ = ["SweepOutcome", "execute_run", "simulate", "run_study", "resume_study",
+__all__ = ["DaskMap", "SweepOutcome", "execute_run", "simulate", "run_study", "resume_study",
            "worker_versions", "FLUSH_SECONDS"]
 
 #: Rows are written to a new part at least this often while runs finish [s].
@@ -187,8 +187,15 @@ class _Cluster:
     def __enter__(self) -> Any:
         import logging
 
-        import dask
-        from distributed import Client, LocalCluster
+        try:
+            import dask
+            from distributed import Client, LocalCluster
+        except ModuleNotFoundError as exc:
+            from ..errors import DependencyError
+
+            raise DependencyError(f"sweeps run on Dask distributed, which is not installed "
+                                  f"({exc}); pip install 'stewart[sweep]', or pass --serial"
+                                  ) from exc
 
         if self.scheduler:
             try:
@@ -213,6 +220,32 @@ class _Cluster:
             self.client.close()
         if self.cluster is not None:
             self.cluster.close()
+
+
+class DaskMap:
+    """``executor.map`` over Dask: the one engine for many runs.
+
+    ``with DaskMap(workers=2) as ex: ex.map(fn, items)`` runs ``fn`` on each
+    item on a new LocalCluster (or ``scheduler``) and returns the results in
+    order — what :func:`stewart.experiments.compare_controllers` takes as its
+    ``executor`` (``stewart compare --jobs N``).
+    """
+
+    def __init__(self, *, workers: int | None = None, scheduler: str | None = None) -> None:
+        self._cluster = _Cluster(scheduler, workers, dashboard=False)
+        self.client: Any = None
+
+    def __enter__(self) -> DaskMap:
+        self.client = self._cluster.__enter__()
+        _check_versions(self.client)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._cluster.__exit__(*exc)
+
+    def map(self, fn: Callable[[Any], Any], items: Any) -> Iterator[Any]:
+        futures = self.client.map(fn, list(items), pure=False)
+        return iter(self.client.gather(futures))
 
 
 # ------------------------------------------------------------------ the driver

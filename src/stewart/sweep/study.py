@@ -137,6 +137,8 @@ class Factor:
     levels: tuple[Any, ...] = ()
     distribution: str | None = None
     params: tuple[tuple[str, float], ...] = ()
+    #: an integer setting (latency_ticks) takes each draw rounded down
+    integer: bool = False
 
     @property
     def is_grid(self) -> bool:
@@ -458,7 +460,7 @@ def _parse_factor(key: str, spec: Any, source: str, ctrl_keys: Mapping[str, Any]
     if dist not in DISTRIBUTIONS:
         raise StudyError(f"{where}: distribution must be one of {sorted(DISTRIBUTIONS)}, "
                          f"got {dist!r}")
-    if kinds[name] != "num":
+    if kinds[name] not in ("num", "int"):
         raise StudyError(f"{where}: {key} takes {kinds[name]} values; only numbers can have "
                          "a distribution (give levels)")
     need = DISTRIBUTIONS[dist]
@@ -481,7 +483,8 @@ def _parse_factor(key: str, spec: Any, source: str, ctrl_keys: Mapping[str, Any]
                          f"{params['low']}")
     if dist == "normal" and params["std"] <= 0:
         raise StudyError(f"{where}: std must be > 0, got {params['std']}")
-    return Factor(key=key, distribution=dist, params=tuple(params.items()))
+    return Factor(key=key, distribution=dist, params=tuple(params.items()),
+                  integer=kinds[name] == "int")
 
 
 def _draw(factors: tuple[Factor, ...], settings: Mapping[str, Any], source: str) -> np.ndarray:
@@ -505,7 +508,9 @@ def _draw(factors: tuple[Factor, ...], settings: Mapping[str, Any], source: str)
         u = qmc.Sobol(d=len(mc), scramble=True, seed=rng).random(n)
     else:
         u = rng.random((n, len(mc)))
-    return np.column_stack([f.from_unit(u[:, j]) for j, f in enumerate(mc)])
+    cols = [f.from_unit(u[:, j]) for j, f in enumerate(mc)]
+    return np.column_stack([np.floor(c) if f.integer else c for f, c in zip(mc, cols,
+                                                                                strict=True)])
 
 
 def _check_runs(study: Study) -> None:
