@@ -1,8 +1,9 @@
 """Sweep throughput: the shipped 64-run study on a 1-worker vs a 2-worker LocalCluster.
 
-The study is ``studies/paper-sensitivity.toml`` (64 runs of 10 s at 1 kHz on
-MuJoCo).  For each cluster size the script starts a ``LocalCluster`` (one
-single-threaded worker process per core asked for), warms every worker with
+The study is the first 64 runs of ``studies/paper-sensitivity.toml`` (the
+paper law's 8 × 8 γ × λ grid, 10 s at 1 kHz on MuJoCo).  For each cluster
+size the script starts a ``LocalCluster`` (one single-threaded worker process
+per core asked for), warms every worker with
 one short run (numba cache load + first MuJoCo compile: the worker's
 first-run cost, printed), then times ``run_study`` against that cluster's
 scheduler — the same client path as ``stewart sweep run --scheduler`` —

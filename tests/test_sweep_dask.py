@@ -76,8 +76,11 @@ def scheduler() -> Iterator[str]:
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = _env()
+    # as on stewart's own LocalCluster: a worker death fails the task at once
+    # (the client retries it), instead of the scheduler's three silent retries
+    sched_env = dict(env, DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="0")
     procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
-                               "--port", str(port), "--no-dashboard"], env=env,
+                               "--port", str(port), "--no-dashboard"], env=sched_env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     try:
         for _ in range(2):
@@ -240,3 +243,45 @@ def test_worker_version_mismatch_is_refused_with_both_versions(scheduler: str) -
                 _check_versions(client)
         finally:
             client.run(set_version, stewart.__version__, workers=[one])
+
+
+def test_a_run_that_kills_its_worker_is_retried_once_then_recorded_as_failed(
+        scheduler: str, study_file: Path, serial_rows: list[dict[str, Any]],
+        tmp_path: Path) -> None:
+    """Run 2 kills its worker once (the retry succeeds), run 5 every time (a failed
+    row with the error); the `dask worker` nannies restart the dead workers."""
+    from distributed import Client
+
+    from stewart.sweep.runner import execute_run
+
+    marker = tmp_path / "run2-crashed-once"
+
+    def crashing(study: Any, index: int) -> dict[str, Any]:  # sent by value
+        import os as _os
+
+        if index == 5 or (index == 2 and not marker.exists()):
+            marker.touch()
+            _os._exit(17)  # the worker process dies, as on a segfault
+        return execute_run(study, index)
+
+    out = tmp_path / "crashy"
+    messages: list[str] = []
+    outcome = run_study(load_study(study_file), out, scheduler=scheduler, progress=False,
+                        say=messages.append, task=crashing)
+    rows = read_rows(out).to_pylist()
+    assert [r["run_index"] for r in rows] == list(range(N_RUNS))  # nothing dropped
+    failed = rows[5]
+    assert failed["status"] == "failed" and "KilledWorker" in failed["error"]
+    assert failed["leg_rms_error_m"] is None
+    assert compare_row(serial_rows[2], rows[2]) == []  # the retry gave the real row
+    # Dask cannot tell which run killed a worker: a run that was on the same
+    # worker (rare: one run per worker thread) may be failed with it, never dropped
+    for r, ref in zip(rows, serial_rows, strict=True):
+        if r["run_index"] not in (2, 5):
+            assert compare_row(ref, r) == [] or (r["status"] == "failed"
+                                                  and "KilledWorker" in r["error"])
+    assert outcome.failed == sum(r["status"] == "failed" for r in rows) >= 1
+    assert any("run 5: failed twice" in m for m in messages)
+    assert any("run 2: its worker failed" in m and "retrying" in m for m in messages)
+    with Client(scheduler, timeout="10s") as c:  # the nannies brought them back
+        c.wait_for_workers(2, timeout=60)

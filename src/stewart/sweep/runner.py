@@ -5,7 +5,7 @@
   (``scheduler="tcp://HOST:PORT"``, also ``DASK_SCHEDULER_ADDRESS``), the same
   client code either way.  Before anything is submitted every worker's stewart
   version must equal the client's.
-* **What a task is**: :func:`execute_run` — the study (scattered once) and a
+* **What a task is**: :func:`execute_run` — the study (sent with each task) and a
   run index in, one row out.  A run is a pure function of the two (its seeds
   come from the index, :mod:`stewart.sweep.study`), so a row does not depend
   on the worker.  A run that raises is a row with ``status = "error"``; a run
@@ -279,27 +279,45 @@ class _Writer:
         self.last = time.monotonic()
 
 
-def _serial(study: Study, todo: Sequence[int], writer: _Writer) -> tuple[int, ...]:
+def _serial(study: Study, todo: Sequence[int], writer: _Writer, task: Task) -> None:
     for index in todo:
-        writer.add(execute_run(study, index))
-    return ()
+        writer.add(task(study, index))
+
+
+#: What a worker runs for one index: ``(study, index) -> row``.
+Task = Callable[[Study, int], dict[str, Any]]
+
+
+def _failure(fut: Any) -> str:
+    """What ended a future that did not finish (an error, or a cancel by the cluster)."""
+    if fut.status == "cancelled":
+        return "cancelled by the cluster (its worker or its data was lost)"
+    try:
+        exc = fut.exception()
+    except Exception as err:  # noqa: BLE001 - whatever the future says is the reason
+        exc = err
+    return f"{type(exc).__name__}: {exc}"
 
 
 def _distributed(client: Any, study: Study, todo: Sequence[int], writer: _Writer,
-                 say: Callable[[str], None]) -> tuple[int, ...]:
+                 say: Callable[[str], None], task: Task) -> tuple[int, ...]:
     """Submit ``todo`` with a bounded window; returns the runs cancelled by Ctrl-C."""
     from distributed import as_completed
 
-    n_threads = sum(client.nthreads().values()) or 1
-    window = max(4, 2 * n_threads)
-    shared = client.scatter(study, broadcast=True, hash=False)
+    # One run in flight per worker thread: a run queued behind one that kills
+    # its worker would die with it (and count against its own retry); the
+    # client's round trip between runs is milliseconds against runs of seconds.
+    window = sum(client.nthreads().values()) or 1
+    # The study goes with every task (a few kB), not scattered once: scattered
+    # data dies with the workers that hold it, and a run's retry must not
+    # depend on which workers survived.
     pending: Iterator[int] = iter(todo)
     inflight: dict[str, tuple[int, int, Any]] = {}
     queue = as_completed()
     token = f"{os.getpid()}-{time.time_ns()}"
 
     def submit(index: int, attempt: int) -> None:
-        fut = client.submit(execute_run, shared, index, key=f"stewart-run-{index}-{attempt}-"
+        fut = client.submit(task, study, index, key=f"stewart-run-{index}-{attempt}-"
                             f"{token}", pure=False, retries=0)
         inflight[fut.key] = (index, attempt, fut)
         queue.add(fut)
@@ -317,8 +335,7 @@ def _distributed(client: Any, study: Study, todo: Sequence[int], writer: _Writer
             if fut.status == "finished":
                 writer.add(fut.result())
             else:
-                exc = fut.exception()
-                error = f"{type(exc).__name__}: {exc}"
+                error = _failure(fut)
                 if attempt == 0:
                     say(f"run {index}: its worker failed ({error}); retrying it once")
                     submit(index, 1)
@@ -335,7 +352,7 @@ def _distributed(client: Any, study: Study, todo: Sequence[int], writer: _Writer
 
 def _drive(store: SweepStore, study: Study, limit: int | None, *, serial: bool,
            scheduler: str | None, workers: int | None, dashboard: bool, progress: bool,
-           say: Callable[[str], None], flush_s: float) -> SweepOutcome:
+           say: Callable[[str], None], flush_s: float, task: Task) -> SweepOutcome:
     total = study.n_runs if limit is None else min(limit, study.n_runs)
     done = store.done_indices()
     todo = [i for i in range(total) if i not in done]
@@ -354,7 +371,7 @@ def _drive(store: SweepStore, study: Study, limit: int | None, *, serial: bool,
             pass
         elif serial:
             try:
-                _serial(study, todo, writer)
+                _serial(study, todo, writer, task)
             except KeyboardInterrupt:
                 interrupted = True
         else:
@@ -362,7 +379,7 @@ def _drive(store: SweepStore, study: Study, limit: int | None, *, serial: bool,
                 n = _check_versions(client)
                 say(f"{len(todo)} runs on {n} Dask worker(s) at {client.scheduler.address}")
                 try:
-                    cancelled = _distributed(client, study, todo, writer, say)
+                    cancelled = _distributed(client, study, todo, writer, say, task)
                 except KeyboardInterrupt:
                     cancelled = ()
                 interrupted = bool(cancelled) or writer.ran < len(todo)
@@ -390,7 +407,7 @@ def run_study(study: Study, out: str | Path, *, limit: int | None = None,
               scheduler: str | None = None, workers: int | None = None,
               dashboard: bool = False, serial: bool = False, progress: bool = True,
               say: Callable[[str], None] = _say,
-              flush_seconds: float = FLUSH_SECONDS) -> SweepOutcome:
+              flush_seconds: float = FLUSH_SECONDS, task: Task = execute_run) -> SweepOutcome:
     """Run ``study`` (its first ``limit`` runs) into the new sweep folder ``out``.
 
     ``serial`` runs in this process without Dask; otherwise ``scheduler``
@@ -403,7 +420,7 @@ def run_study(study: Study, out: str | Path, *, limit: int | None = None,
     try:
         return _drive(store, study, limit, serial=serial, scheduler=scheduler, workers=workers,
                       dashboard=dashboard, progress=progress, say=say,
-                      flush_s=flush_seconds)
+                      flush_s=flush_seconds, task=task)
     finally:
         store.unlock()
 
@@ -411,7 +428,8 @@ def run_study(study: Study, out: str | Path, *, limit: int | None = None,
 def resume_study(out: str | Path, *, limit: int | None = None, scheduler: str | None = None,
                  workers: int | None = None, dashboard: bool = False, serial: bool = False,
                  progress: bool = True, say: Callable[[str], None] = _say,
-                 flush_seconds: float = FLUSH_SECONDS) -> SweepOutcome:
+                 flush_seconds: float = FLUSH_SECONDS, task: Task = execute_run
+                 ) -> SweepOutcome:
     """Continue the sweep in ``out``: run every run below the limit that has no row.
 
     Refuses when the stored study no longer matches its hash or the package
@@ -436,6 +454,6 @@ def resume_study(out: str | Path, *, limit: int | None = None, scheduler: str | 
             limit = None if stored is None else int(stored)
         return _drive(store, study, limit, serial=serial, scheduler=scheduler, workers=workers,
                       dashboard=dashboard, progress=progress, say=say,
-                      flush_s=flush_seconds)
+                      flush_s=flush_seconds, task=task)
     finally:
         store.unlock()
