@@ -7,7 +7,7 @@ PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed-stamp
 OUT     ?= out/run
 
-.PHONY: run test lint typecheck pytest slow bench validate compare sensitivity-doc system-deps firmware clean
+.PHONY: run test lint typecheck pytest slow bench validate compare sensitivity-doc robustness-doc system-deps firmware clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -49,6 +49,13 @@ sensitivity-doc: $(STAMP)
 	if [ -f $(SENS_OUT)/sweep.json ]; then $(VENV)/bin/stewart sweep resume $(SENS_OUT); \
 	else $(VENV)/bin/stewart sweep run studies/paper-sensitivity.toml --out $(SENS_OUT); fi
 	$(VENV)/bin/stewart sweep report $(SENS_OUT) --markdown docs/sensitivity.md
+
+# docs/robustness.md: the shipped Monte Carlo of 200 uncertain plants × 2 laws
+ROB_OUT ?= out/robustness
+robustness-doc: $(STAMP)
+	if [ -f $(ROB_OUT)/sweep.json ]; then $(VENV)/bin/stewart sweep resume $(ROB_OUT); \
+	else $(VENV)/bin/stewart sweep run studies/robustness.toml --out $(ROB_OUT); fi
+	$(VENV)/bin/stewart sweep report $(ROB_OUT) --markdown docs/robustness.md
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py

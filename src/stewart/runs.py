@@ -58,6 +58,7 @@ __all__ = [
     "recover",
     "git_commit",
     "output_file",
+    "lock_file",
 ]
 
 #: The file that makes a folder a stewart run folder.
@@ -205,15 +206,10 @@ class RunFolder:
 
     def __enter__(self) -> RunFolder:
         self.final.parent.mkdir(parents=True, exist_ok=True)
-        lock = self.final.parent / f".{self.final.name}.lock"
-        fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError as exc:
-            os.close(fd)
-            raise OutputError(f"another stewart run is writing {self.final} now; wait for "
-                              "it to finish or give another --out") from exc
-        self._lock_fd = fd
+        self._lock_fd = lock_file(
+            self.final.parent / f".{self.final.name}.lock",
+            f"another stewart run is writing {self.final} now; wait for it to finish or "
+            "give another --out")
         self.recovered = recover(self.final)
         if self.path.exists():
             shutil.rmtree(self.path)
@@ -266,6 +262,19 @@ class RunFolder:
             self.between_renames()
         self.path.rename(self.final)
         shutil.rmtree(aside, ignore_errors=True)
+
+
+def lock_file(path: Path, busy: str) -> int:
+    """``flock`` ``path`` (created if missing) without waiting; returns the open fd
+    (close it to unlock).  Raises :class:`OutputError` with ``busy`` if another
+    process holds it."""
+    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError as exc:
+        os.close(fd)
+        raise OutputError(busy) from exc
+    return fd
 
 
 def check_output_file(path: str | Path, *, force: bool = False) -> Path:

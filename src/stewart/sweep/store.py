@@ -18,7 +18,6 @@ the limit with no row (docs/sweeps.md, "resume").
 
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import json
 import os
@@ -57,12 +56,10 @@ def _sha256(data: bytes) -> str:
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    from ..runs import output_file
+
+    with output_file(path, force=True) as tmp:
+        tmp.write_bytes(data)
 
 
 def _schema(study: Study) -> Any:
@@ -119,14 +116,11 @@ class SweepStore:
 
     def lock(self) -> None:
         """Take the folder's lock (refuse if another client holds it)."""
-        fd = os.open(self.path / ".lock", os.O_CREAT | os.O_RDWR, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError as exc:
-            os.close(fd)
-            raise InputError(f"another stewart sweep client is writing {self.path} now; "
-                             "wait for it or stop it first") from exc
-        self._lock_fd = fd
+        from ..runs import lock_file
+
+        self._lock_fd = lock_file(self.path / ".lock",
+                                  f"another stewart sweep client is writing {self.path} now; "
+                                  "wait for it or stop it first")
 
     def unlock(self) -> None:
         if self._lock_fd is not None:
@@ -194,11 +188,12 @@ class SweepStore:
             if not final.exists():
                 break
             seq += 1
-        tmp = parts / f".{final.name}.tmp"
-        pq.write_table(table, tmp)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, final)
+        from ..runs import output_file
+
+        with output_file(final) as tmp:
+            pq.write_table(table, tmp)
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())  # the rows are on disk before the part is named
         return final
 
     def done_indices(self) -> set[int]:
