@@ -309,38 +309,47 @@ def _stable_region(groups: Mapping[str, Sequence[Mapping[str, Any]]], study: Stu
     return lines
 
 
+def _ranked(rows: Sequence[Mapping[str, Any]], mc: list[str], grid: list[str], metric: str
+            ) -> tuple[list[tuple[str, float, float | None]], float | None]:
+    ranked: list[tuple[str, float, float | None]] = []
+    r2 = None
+    if mc:
+        src, r2 = sensitivity_ranking(rows, mc, metric)
+        ranked += [(f, v, rho) for f, v, rho in src]
+    ranked += [(f, v, None) for f, v in main_effects(rows, grid, metric)]
+    ranked.sort(key=lambda t: -t[1])
+    return ranked, r2
+
+
 def _ranking_lines(groups: Mapping[str, Sequence[Mapping[str, Any]]], study: Study) -> list[str]:
     mc = [f.key for f in study.mc_factors]
     grid = [f.key for f in study.grid_factors if f.key != KIND and len(f.levels) > 1]
     if not mc and not grid:
         return []
-    metric = "leg_rms_error_last_5s_m"
-    lines = ["## First-order sensitivity of the last-5 s RMS error", ""]
+    lines = ["## First-order sensitivity", ""]
     if mc:
         lines += ["Monte-Carlo factors: squared standardized regression coefficients (SRC², a "
-                  "first-order index when R² is near 1) and Spearman's ρ, over the runs that "
-                  "did not diverge.", ""]
+                  "first-order index when R² is near 1) and Spearman's ρ.", ""]
     if grid:
         lines += ["Grid factors: first-order (main-effect) index Var(E[Y | level]) / Var(Y) "
-                  "over the full factorial, runs that did not diverge.", ""]
+                  "over the full factorial.", ""]
+    lines += ["The last-5 s RMS error is ranked over the runs that did not diverge; "
+              "divergence (0/1) over every run with a result.", ""]
     for name, g in groups.items():
         ok = _ok(g)
-        lines += [f"**{name}** ({len(ok)} runs):", "", "| rank | factor | index | "
-                  "Spearman ρ |", "|---|---|---|---|"]
-        ranked: list[tuple[str, float, float | None]] = []
-        r2 = None
-        if mc:
-            src, r2 = sensitivity_ranking(ok, mc, metric)
-            ranked += [(f, v, rho) for f, v, rho in src]
-        ranked += [(f, v, None) for f, v in main_effects(ok, grid, metric)]
-        ranked.sort(key=lambda t: -t[1])
-        for k, (f, v, rho) in enumerate(ranked, 1):
-            lines.append(f"| {k} | `{f}` | {v:.3f} | {_fmt(rho, digits=2)} |")
-        if r2 is not None:
-            lines += ["", f"R² of the linear fit on the Monte-Carlo factors: {r2:.3f}."]
-        if ranked:
-            lines += ["", f"The factor that drives it most: `{ranked[0][0]}`."]
-        lines.append("")
+        done = [r for r in g if r.get("diverged") is not None]
+        for title, rows, metric in (("last-5 s RMS error", ok, "leg_rms_error_last_5s_m"),
+                                    ("divergence", done, "diverged")):
+            ranked, r2 = _ranked(rows, mc, grid, metric)
+            if not ranked:
+                continue
+            lines += [f"**{name}: {title}** ({len(rows)} runs):", "",
+                      "| rank | factor | index | Spearman ρ |", "|---|---|---|---|"]
+            for k, (f, v, rho) in enumerate(ranked, 1):
+                lines.append(f"| {k} | `{f}` | {v:.3f} | {_fmt(rho, digits=2)} |")
+            if r2 is not None:
+                lines += ["", f"R² of the linear fit on the Monte-Carlo factors: {r2:.3f}."]
+            lines += ["", f"The factor that drives the {title} most: `{ranked[0][0]}`.", ""]
     return lines
 
 
