@@ -1,7 +1,8 @@
 """Sweep throughput: the shipped 64-run study on a 1-worker vs a 2-worker LocalCluster.
 
 The study is the first 64 runs of ``studies/paper-sensitivity.toml`` (the
-paper law's 8 × 8 γ × λ grid, 10 s at 1 kHz on MuJoCo).  For each cluster
+paper law's 8 × 8 γ × λ grid on MuJoCo at 1 kHz) with each run shortened to
+``--duration`` seconds (default 2 s; the shipped 10 s with ``--duration 10``).  For each cluster
 size the script starts a ``LocalCluster`` (one single-threaded worker process
 per core asked for), warms every worker with
 one short run (numba cache load + first MuJoCo compile: the worker's
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import sys
 import tempfile
 import time
@@ -31,7 +33,7 @@ from stewart.design import paper_design
 from stewart.dynamics import inverse_dynamics
 from stewart.plants.mujoco import MujocoPlant
 from stewart.sweep.runner import run_study
-from stewart.sweep.study import load_study
+from stewart.sweep.study import Study, parse_study
 
 STUDY = Path(__file__).resolve().parents[1] / "studies" / "paper-sensitivity.toml"
 SPEEDUP_TARGET = 1.7
@@ -58,10 +60,16 @@ def _bare_step_s(steps: int = 10_000) -> float:
     return (time.perf_counter() - t0) / steps
 
 
-def _timed(workers: int, runs: int) -> tuple[float, list[float], int]:
+def _study(duration: float) -> Study:
+    """The shipped study with its run duration replaced (the file's text, edited)."""
+    text = STUDY.read_text(encoding="utf-8")
+    edited = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {duration!r}", text)
+    return parse_study(edited.encode(), source=f"{STUDY.name} (duration_s = {duration:g})")
+
+
+def _timed(study: Study, workers: int, runs: int) -> tuple[float, list[float], int]:
     from distributed import Client, LocalCluster
 
-    study = load_study(STUDY)
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                       dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
             Client(cluster) as client:
@@ -78,18 +86,21 @@ def _timed(workers: int, runs: int) -> tuple[float, list[float], int]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", type=int, default=64)
+    ap.add_argument("--duration", type=float, default=2.0, help="simulated time per run [s]")
     args = ap.parse_args()
+    study = _study(args.duration)
     print(f"machine: {machine_info()}; MuJoCo {mujoco.__version__}")
     bare = _bare_step_s()
     print(f"bare mj_step of the default model: {1e6 * bare:.1f} µs per step")
     results = {}
     for workers in (1, 2):
-        wall, warm, ran = _timed(workers, args.runs)
+        wall, warm, ran = _timed(study, workers, args.runs)
         results[workers] = wall
         per_run = wall * workers / max(ran, 1)
-        print(f"{workers} worker(s): {ran} runs in {wall:.1f} s wall "
-              f"({per_run:.2f} s of a worker per 10 s run = {per_run / (10_000 * bare):.2f}× "
-              f"10 000 bare mj_step); worker first-run warm-up "
+        steps = round(args.duration * 1000)
+        print(f"{workers} worker(s): {ran} runs of {args.duration:g} s in {wall:.1f} s wall "
+              f"({per_run:.2f} s of a worker per run = {per_run / (steps * bare):.2f}× "
+              f"{steps} bare mj_step); worker first-run warm-up "
               f"{', '.join(f'{w:.2f}' for w in warm)} s")
     speedup = results[1] / results[2]
     ok = speedup >= SPEEDUP_TARGET
