@@ -29,6 +29,7 @@ COMMAND_MODULES = (
     "import_mjcf",
     "sensor",
     "teleop",
+    "sweep",
 )
 
 
