@@ -28,6 +28,8 @@ COMMAND_MODULES = (
     "export_mjcf",
     "sensor",
     "teleop",
+    "export",
+    "view",
 )
 
 

@@ -56,6 +56,7 @@ examples:
   stewart run --inject stuck-leg:2@2 --duration 3   # SAFE_STOP, exit code 3
   stewart run --controller paper-as-printed   # the supervisor stops the law as printed (3)
   stewart run --no-supervise --controller paper-as-printed   # bare: it diverges (exit 0)
+  stewart run --mcap out/run.mcap              # also MCAP (ROS 2 messages, docs/logs.md)
 exit code: 0 done (a diverged run is a result: see summary.json), 1 error, 2 usage error,
   3 stopped by the supervisor, 130 interrupted
 """
@@ -119,6 +120,9 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     from ..fault_specs import add_inject_argument
 
     add_inject_argument(p)
+    from ..view.mcap_cli import add_mcap_arguments
+
+    add_mcap_arguments(p)
     p.set_defaults(func=_run)
 
 
@@ -268,6 +272,9 @@ def _run(args: argparse.Namespace) -> int:
     # every output path is checked before any work (README, "run folders")
     folder = RunFolder(args.out, command=getattr(args, "argv", ["stewart", *sys.argv[1:]]),
                        force=args.force)
+    from ..view.mcap_cli import check_mcap_target
+
+    check_mcap_target(args.mcap, force=args.force, run_dir=args.out)
     config = build_config(args)
     if args.inject and not args.supervise:
         raise InputError("--inject needs the supervisor (faults are injected to show what it "
@@ -312,6 +319,8 @@ def _run_into(args: argparse.Namespace, config: Any, run: Any) -> int:
               f"{len(faults)} faults" + (f"; first: {faults[0].reason.value} at "
                                          f"t = {faults[0].time:.4f} s" if faults else ""))
     print(f"  wrote {written}, {final / 'manifest.json'}")
+    if args.mcap is not None:
+        _write_mcap(args, result, sup)
     if interrupted:
         run.status = "interrupted"
         print(f"stewart run: interrupted at t = {summary['simulated_s']:.3f} s; the partial "
@@ -325,6 +334,18 @@ def _run_into(args: argparse.Namespace, config: Any, run: Any) -> int:
     elif summary["diverged"]:
         print("stewart run: the run DIVERGED (see the reasons above)", file=sys.stderr)
     return code
+
+
+def _write_mcap(args: argparse.Namespace, result: Any, sup: Any) -> None:
+    """The run as MCAP (``--mcap``), with the supervisor's events (docs/logs.md)."""
+    from ..view.mcap_cli import describe, write_checked_mcap
+    from ..view.runlog import RunLog
+
+    events = None if sup is None else [e.to_dict() for e in sup.events]
+    written = write_checked_mcap(RunLog.from_result(result, events=events), args.mcap,
+                                 every=args.mcap_every, force=args.force,
+                                 metadata={"command": "stewart run", "run_dir": args.out})
+    print(f"  {describe(written)}")
 
 
 def _run_supervised(config: Any, args: argparse.Namespace, out: Path) -> tuple[Any, Any]:

@@ -48,6 +48,7 @@ examples:
   stewart teleop --motion cone --controller paper-adaptive --out out/cone
   stewart teleop --feedforward inverse-dynamics       # robust adaptive + model feedforward
   stewart teleop --inject sensor-dropout@1.5 --seconds 3   # HOLD, then SAFE_STOP (exit 3)
+  stewart teleop --seconds 60 --mcap out/teleop.mcap --mcap-every 10   # MCAP at 100 Hz
 status line: t [s] | link state, frame rate [Hz], frames lost, bad frames (CRC) |
   roll, pitch desired/actual [deg] | max |leg error| [mm] | max |force| [N] (both since
   the last line) | supervisor state | how late the last tick ran [ms]
@@ -106,6 +107,9 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                    help="read the link in its own thread, or poll it once per tick")
     p.add_argument("--quiet", action="store_true", help="no status line and no event lines")
     add_inject_argument(p)
+    from ..view.mcap_cli import add_mcap_arguments
+
+    add_mcap_arguments(p)
     p.set_defaults(func=_teleop)
 
 
@@ -120,6 +124,9 @@ def _teleop(args: argparse.Namespace) -> int:
     # every output path is checked before any work (README, "run folders")
     folder = RunFolder(args.out, command=getattr(args, "argv", ["stewart", *sys.argv[1:]]),
                        force=args.force)
+    from ..view.mcap_cli import check_mcap_target
+
+    check_mcap_target(args.mcap, force=args.force, run_dir=args.out)
     design = load_design(args.design) if args.design is not None else paper_design()
     calibration = Calibration.load(args.calibration) if args.calibration else None
     if calibration is None and args.port not in ("emulated", "hil"):
@@ -157,7 +164,17 @@ def _teleop(args: argparse.Namespace) -> int:
             session = run_teleop(config, out_dir=run.path, hooks=front.hooks())
         if session.result is None:
             run.status = "failed" if session.refused else "interrupted"
-        return _report(session, config, Path(args.out), exit_code)
+        code = _report(session, config, Path(args.out), exit_code)
+    if args.mcap is not None and session.result is not None:
+        from ..view.mcap_cli import describe, write_checked_mcap
+        from ..view.runlog import RunLog
+
+        log = RunLog.from_result(session.result, events=[e.to_dict() for e in session.events])
+        written = write_checked_mcap(log, args.mcap, every=args.mcap_every, force=args.force,
+                                     metadata={"command": "stewart teleop",
+                                               "run_dir": args.out})
+        print(f"  {describe(written)}")
+    return code
 
 
 def _report(session: Any, config: Any, out: Path, exit_code: Any) -> int:
