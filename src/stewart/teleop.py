@@ -331,15 +331,22 @@ class Operator:
         c = text.strip().lower()[:1]
         self.log.append((self.tele.session_time(), c))
         if c == "e":
-            self.sup.estop("operator e-stop")
+            self.estop("console")
         elif c == "a":
-            self._arm()
+            self.arm()
         elif c == "q":
             self.tele.stop_requested = True
         else:
             self.say(OPERATOR_HELP)
 
-    def _arm(self) -> None:
+    def estop(self, source: str) -> None:
+        """The operator's e-stop from ``source`` (``"console"``, a browser page):
+        the supervisor's own stop path, named in its event."""
+        self.sup.estop(f"operator e-stop ({source})")
+
+    def arm(self, source: str = "console") -> None:
+        """Release the e-stop and re-arm at rest (``a``; see the class doc)."""
+        del source  # the supervisor's ARMED event says "armed by the operator"
         state = self.sup.state
         if state in (SafetyState.RUNNING, SafetyState.ARMED, SafetyState.HOLD):
             self.say(f"stewart teleop: already {state.value}; nothing to arm")

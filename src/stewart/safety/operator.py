@@ -65,6 +65,7 @@ class OperatorActions:
         run = self._run
         run.need_start = run.mode != "live"
         run.armed_at = run.now()
+        run.operator_hold = False
 
     def disarm(self) -> None:
         """ARMED → DISARMED."""
@@ -79,6 +80,31 @@ class OperatorActions:
                            "platform keeps its pose; arm() and a fresh reference are "
                            "needed to move")
         self._rearm()
+
+    def hold(self, message: str) -> bool:
+        """RUNNING → HOLD at the last valid pose because the operator's front end
+        lost its page (docs/safety.md, "the operator's view"); no automatic
+        resume until :meth:`resume_control` or a re-arm.  Returns True if it
+        held (False: not running, nothing to hold)."""
+        machine = self._machine
+        if machine.state is not SafetyState.RUNNING:
+            return False
+        planner = self._parts.planner
+        held = planner.last_valid_pose()
+        if machine.fire(Trigger.STALE, Reason.CONTROL_LOST, message,
+                        {"pose_m_rad": held}):
+            planner.begin_hold(held)
+            self._run.operator_hold = True
+            return True
+        return False
+
+    def resume_control(self, message: str) -> None:
+        """The operator is back: a HOLD of :meth:`hold` may resume on a fresh,
+        continuous reference (as after a stale stream)."""
+        if self._run.operator_hold:
+            self._run.operator_hold = False
+            self._machine.record(Reason.CONTROL_RESUMED, self._machine.state, message,
+                                 force=True)
 
     def estop(self, message: str = "software e-stop") -> None:
         """Software e-stop: from every state to SAFE_STOP (FAULT stays FAULT), latched."""

@@ -27,11 +27,14 @@ class RunState:
     ``start()`` is needed before motion; armed_at: the loop time of the last
     arming [s]; last_ok: the last reference accepted; since_ok: ticks since
     then (≥ 1); out: the reference given to the controller last; sent: the
-    forces sent last [N] (None before the first tick).
+    forces sent last [N] (None before the first tick); operator_hold: a HOLD
+    the operator's front end asked for (its page went away) — no automatic
+    resume until the operator resumes or re-arms.
     """
 
     __slots__ = ("t", "meas", "last_finite_meas", "mode", "batch_pose", "batch_t0",
-                 "need_start", "armed_at", "last_ok", "since_ok", "out", "sent", "nan6")
+                 "need_start", "armed_at", "last_ok", "since_ok", "out", "sent", "nan6",
+                 "operator_hold")
 
     def __init__(self) -> None:
         self.t: float | None = None
@@ -47,6 +50,7 @@ class RunState:
         self.out: LegReference | None = None
         self.sent: Array | None = None
         self.nan6 = np.full(6, np.nan)
+        self.operator_hold = False
 
     def now(self) -> float:
         """The loop time [s] events are stamped with (0 before the first tick)."""

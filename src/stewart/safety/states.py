@@ -120,6 +120,8 @@ class Reason(enum.StrEnum):
     PLANT_ERROR = "plant-error"
     ESTOP = "e-stop"
     ESTOP_RELEASED = "e-stop-released"
+    CONTROL_LOST = "control-lost"
+    CONTROL_RESUMED = "control-resumed"
     STOPPED = "stopped"
     LIMITS_CHANGED = "limits-changed"
 
@@ -130,7 +132,7 @@ FAULT_REASONS = frozenset({
     Reason.STREAM_STALE, Reason.HOLD_TIMEOUT, Reason.FOLLOWING_ERROR, Reason.RATE_FOLLOWING_ERROR,
     Reason.ACTUATOR_FORCE,
     Reason.FORCE_LIMIT, Reason.GAIN_LIMIT, Reason.DEADLINE, Reason.NON_FINITE,
-    Reason.INTERNAL_ERROR, Reason.PLANT_ERROR, Reason.ESTOP,
+    Reason.INTERNAL_ERROR, Reason.PLANT_ERROR, Reason.ESTOP, Reason.CONTROL_LOST,
 })
 
 

@@ -365,6 +365,18 @@ class Supervisor:
         with self._lock:
             self._ops.release_estop()
 
+    def hold(self, message: str) -> bool:
+        """RUNNING → HOLD at the last valid pose (the operator's page went away,
+        docs/safety.md); it stays held (then times out into SAFE_STOP) until
+        :meth:`resume_control` or a re-arm.  True if it held.  Any thread."""
+        with self._lock:
+            return self._ops.hold(message)
+
+    def resume_control(self, message: str = "the operator's control is back") -> None:
+        """Allow a :meth:`hold` to resume on a fresh, continuous reference."""
+        with self._lock:
+            self._ops.resume_control(message)
+
     def fault(self, message: str, *, reason: Reason = Reason.INTERNAL_ERROR,
               values: dict[str, Any] | None = None) -> None:
         """Enter FAULT because of an internal error found outside the supervisor."""

@@ -277,7 +277,7 @@ class ReferencePath:
                               {"held_s": held})
             return planner.reference(t)
         hold = planner.reference(t)
-        if lim.auto_resume and self._fresh(t):
+        if lim.auto_resume and not self.run.operator_hold and self._fresh(t):
             res = self.screen.check(ref, hold, 1, self.run.trusted_row(t, lim.loop_period))
             if res.ok:
                 self.machine.fire(Trigger.RESUME, Reason.RESUMED,
