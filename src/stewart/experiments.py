@@ -80,7 +80,8 @@ def paper_experiment(config: LoopConfig | None = None, *, progress: bool = False
 
 def supervised_run(config: LoopConfig | None = None, *, supervisor: Supervisor | None = None,
                    plant: Plant | None = None, controller: Controller | None = None,
-                   reference: Any = None, progress: bool = False
+                   reference: Any = None, progress: bool = False,
+                   realtime: bool = False, observers: Sequence[Any] = ()
                    ) -> tuple[SimulationResult, Supervisor]:
     """Run ``config`` (default the paper's experiment) through an armed supervisor.
 
@@ -112,7 +113,7 @@ def supervised_run(config: LoopConfig | None = None, *, supervisor: Supervisor |
     # the loop does the wiring: it screens the reference before any kinematics
     # (a non-finite one is refused before motion) and guards the controller
     result = run_closed_loop(run_cfg, progress=progress, supervisor=sup, plant=the_plant,
-                             controller=inner)
+                             controller=inner, realtime=realtime, observers=observers)
     return result, sup
 
 

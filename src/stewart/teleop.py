@@ -288,11 +288,14 @@ class TeleopHooks:
         real-time loop, with the session set up: a front end reads its status
         (:attr:`TeleopSession.status`, :attr:`TeleopSession.link_status`) and
         may stop it (:meth:`TeleopSession.request_stop`, e.g. on Ctrl-C).
+    observers: more loop observers (:class:`stewart.loop.Observer`, e.g. the
+        live web view's tap, stewart.view.live) besides the status tap.
     """
 
     on_event: Callable[[str], None] = _discard
     commands: queue.SimpleQueue[str] | None = None
     running: Callable[[TeleopSession], AbstractContextManager[None]] | None = None
+    observers: tuple[Any, ...] = ()
 
 
 # ====================================================================== operator
@@ -711,7 +714,8 @@ class TeleopSession:
                 result = run_closed_loop(
                     self.plan.loop, progress=False, supervisor=self.supervisor,
                     live_reference=self.live_reference, realtime=True, plant=self.plan.plant,
-                    controller=self.plan.controller, observers=[self.tap])
+                    controller=self.plan.controller,
+                    observers=[self.tap, *self.hooks.observers])
             except SafetyError as exc:
                 refused = str(exc)
             except KeyboardInterrupt:

@@ -28,6 +28,7 @@ trajectory before motion; 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 from pathlib import Path
@@ -57,6 +58,7 @@ examples:
   stewart run --controller paper-as-printed   # the supervisor stops the law as printed (3)
   stewart run --no-supervise --controller paper-as-printed   # bare: it diverges (exit 0)
   stewart run --mcap out/run.mcap              # also MCAP (ROS 2 messages, docs/logs.md)
+  stewart run --web                            # in real time, with the live view + E-STOP
 exit code: 0 done (a diverged run is a result: see summary.json), 1 error, 2 usage error,
   3 stopped by the supervisor, 130 interrupted
 """
@@ -123,6 +125,9 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     from ..view.mcap_cli import add_mcap_arguments
 
     add_mcap_arguments(p)
+    from .view import add_live_view_arguments
+
+    add_live_view_arguments(p)
     p.set_defaults(func=_run)
 
 
@@ -279,7 +284,13 @@ def _run(args: argparse.Namespace) -> int:
     if args.inject and not args.supervise:
         raise InputError("--inject needs the supervisor (faults are injected to show what it "
                          "does); drop --no-supervise")
-    with folder as run:
+    if args.web and not args.supervise:
+        raise InputError("--web needs the supervisor (its E-STOP is the supervisor's); drop "
+                         "--no-supervise")
+    from .view import open_live_view
+
+    with folder as run, open_live_view(args, config.design, config.controller) as view:
+        args.live_view = view
         return _run_into(args, config, run)
 
 
@@ -368,11 +379,17 @@ def _run_supervised(config: Any, args: argparse.Namespace, out: Path) -> tuple[A
     for line in injected.describe():
         print(f"stewart run: {line}", file=sys.stderr)
     sup = Supervisor(design, on_event=event_printer(sys.stderr, only_faults=False))
+    view = getattr(args, "live_view", None)
+    attached = contextlib.nullcontext() if view is None else view.attach(
+        sup, estop=lambda source: sup.estop(f"operator e-stop ({source})"))
     try:
-        result, _ = supervised_run(
-            config, supervisor=sup, plant=injected.plant,
-            controller=injected.controller if injected.controller is not None else controller,
-            reference=injected.reference, progress=not args.no_progress)
+        with attached:
+            result, _ = supervised_run(
+                config, supervisor=sup, plant=injected.plant,
+                controller=injected.controller if injected.controller is not None
+                else controller, reference=injected.reference,
+                progress=not args.no_progress and view is None, realtime=view is not None,
+                observers=() if view is None else (view.tap,))
     except SafetyError as exc:
         sup.events_to_json(out / "events.json")
         print(f"stewart run: {exc}; nothing moved (events in "

@@ -33,6 +33,7 @@ from types import FrameType
 from typing import TYPE_CHECKING, Any, TextIO
 
 from . import positive_float, sensor_rate_hz
+from .view import add_live_view_arguments, open_live_view
 
 if TYPE_CHECKING:
     from ..sensors.link import LinkStatus
@@ -49,6 +50,7 @@ examples:
   stewart teleop --feedforward inverse-dynamics       # robust adaptive + model feedforward
   stewart teleop --inject sensor-dropout@1.5 --seconds 3   # HOLD, then SAFE_STOP (exit 3)
   stewart teleop --seconds 60 --mcap out/teleop.mcap --mcap-every 10   # MCAP at 100 Hz
+  stewart teleop --web                                # + the live view, E-STOP in the page
 status line: t [s] | link state, frame rate [Hz], frames lost, bad frames (CRC) |
   roll, pitch desired/actual [deg] | max |leg error| [mm] | max |force| [N] (both since
   the last line) | supervisor state | how late the last tick ran [ms]
@@ -110,6 +112,7 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     from ..view.mcap_cli import add_mcap_arguments
 
     add_mcap_arguments(p)
+    add_live_view_arguments(p)
     p.set_defaults(func=_teleop)
 
 
@@ -158,10 +161,15 @@ def _teleop(args: argparse.Namespace) -> int:
     if args.seconds is None:
         print("stewart teleop: running until Ctrl-C", file=sys.stderr)
     use_stdin = not args.quiet and bool(getattr(sys.stdin, "isatty", lambda: False)())
-    with folder as run:
+    with folder as run, open_live_view(args, design, config.controller) as view:
         with TeleopConsole(sys.stderr, interval_s=config.status_interval_s,
                            enabled=not args.quiet, stdin=use_stdin) as front:
-            session = run_teleop(config, out_dir=run.path, hooks=front.hooks())
+            hooks = front.hooks()
+            if view is not None:
+                from ..view.live import teleop_hooks
+
+                hooks = teleop_hooks(view, hooks)
+            session = run_teleop(config, out_dir=run.path, hooks=hooks)
         if session.result is None:
             run.status = "failed" if session.refused else "interrupted"
         code = _report(session, config, Path(args.out), exit_code)

@@ -11,12 +11,15 @@ Served on 127.0.0.1 (``--host`` to change; a non-local address needs
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-__all__ = ["register", "add_web_arguments", "design_for_run"]
+__all__ = ["register", "add_web_arguments", "design_for_run", "add_live_view_arguments",
+           "open_live_view"]
 
 _EPILOG = """examples:
   stewart view out/run                        # then open the printed URL
@@ -34,6 +37,41 @@ def add_web_arguments(p: argparse.ArgumentParser, *, prefix: str = "") -> None:
                    help="port of the view (0: any free port; taken: the next free one)")
     p.add_argument(f"--{prefix}allow-remote", action="store_true",
                    help="allow a non-loopback --host (prints a warning)")
+
+
+def add_live_view_arguments(p: argparse.ArgumentParser) -> None:
+    """``--web`` and its ``--web-host``/``--web-port``/``--web-allow-remote``
+    (``stewart run`` and ``stewart teleop``)."""
+    p.add_argument("--web", action="store_true",
+                   help="serve the live view (3D, plots, events, E-STOP; control with the "
+                        "printed token) while the session runs (docs/operator-view.md)")
+    add_web_arguments(p, prefix="web-")
+
+
+@contextlib.contextmanager
+def open_live_view(args: argparse.Namespace, design: Any, controller: Any
+                   ) -> Iterator[Any]:
+    """The :class:`~stewart.view.live.LiveView` of ``--web`` (None without it),
+    its URL and token printed; closed at the end of the session."""
+    if not getattr(args, "web", False):
+        yield None
+        return
+    from ..view.live import HEARTBEAT_TIMEOUT_S, LiveView
+
+    try:
+        labels = tuple(controller.build(design, dt=1e-3).state_labels().get("gains", []))
+    except Exception:  # noqa: BLE001 - the labels are cosmetic; the plot numbers them
+        labels = ()
+    view = LiveView(design, host=args.web_host, port=args.web_port,
+                    allow_remote=args.web_allow_remote, gain_labels=labels)
+    print(f"stewart: live view at {view.url}  control token: {view.token}  (E-STOP works "
+          "without it; the page holding control is lost after "
+          f"{HEARTBEAT_TIMEOUT_S * 1e3:.0f} ms without a heartbeat -> HOLD)",
+          file=sys.stderr, flush=True)
+    try:
+        yield view
+    finally:
+        view.close()
 
 
 def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> None:

@@ -42,7 +42,7 @@ _BANNER_COLOURS = {"RUNNING": "#2b8a3e", "ARMED": "#1971c2", "DISARMED": "#49505
                    "HOLD": "#e67700", "SAFE_STOP": "#c92a2a", "FAULT": "#862e9c",
                    "UNSUPERVISED": "#495057"}
 #: Samples per plotted curve (a plot is for people: decimated)
-PLOT_POINTS = 400
+PLOT_POINTS = 250
 _LEG_COLOURS = ("#e03131", "#2f9e44", "#1971c2", "#f08c00", "#9c36b5", "#0c8599")
 _CURSOR = "#212529"
 
@@ -215,9 +215,10 @@ class ViewServer:
                                                  label=title)
         self.host = host
         self.port = server.get_port()
-        server.gui.configure_theme(control_layout="fixed", control_width="large",
-                                   show_share_button=False,
+        server.gui.configure_theme(control_width="large", show_share_button=False,
                                    show_logo=False, dark_mode=False)
+        # the panel docked beside the canvas (not over it): the canvas is the 3D view alone
+        server.gui.main_panel.dock_right()
         server.scene.set_up_direction("+z")
         # no environment map and no shadows: the page must render at a useful
         # rate with software WebGL (docs/operator-view.md, "performance")
@@ -242,7 +243,7 @@ class ViewServer:
             with self.lock:
                 self.geometry.set_robot_visible(bool(self.show_robot.value))
 
-        with gui.add_folder("plots") as folder:
+        with gui.add_folder("plots", expand_by_default=False) as folder:
             self.plots = {
                 "error": _Plot(gui, folder, "leg error", [f"leg{i}" for i in range(6)],
                                _LEG_COLOURS, "mm"),
@@ -291,6 +292,9 @@ class ViewServer:
         self.server.stop()
 
 
+#: the plots' cursor is redrawn at most this often [s] (each redraw resends
+#: four charts' curves, the page's heaviest update)
+_CURSOR_PERIOD_S = 0.5
 _SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "4")
 
 
@@ -298,8 +302,8 @@ class ReplayView:
     """A saved run in the view: a time slider, play/pause and speed.
 
     The player advances the slider on the wall clock × speed at up to
-    ``fps`` frames per second; the plots' cursor follows at ≤ 5 Hz while
-    playing (each redraw resends the curves) and at once when the slider stops.
+    ``fps`` frames per second; the plots' cursor follows at ≤ 5 Hz (each
+    redraw resends the curves), the last position always drawn.
     """
 
     def __init__(self, log: RunLog, design: PlatformDesign, *, host: str = "127.0.0.1",
@@ -330,6 +334,14 @@ class ReplayView:
         self.playing = False
         self._last_cursor = 0.0
         self._cursor_pending = True
+        self._cursor_at = float(t[0])
+        self._event_times = np.array([float(e.get("time_s", 0.0)) for e in log.events])
+        order = np.argsort(self._event_times, kind="stable")
+        self._event_times = self._event_times[order]
+        self.log_events = [log.events[i] for i in order]
+        self._shown_events = -1
+        self._banner_state = ""
+        self._banner_at = 0.0
         self._stop = threading.Event()
 
         @self.slider.on_update
@@ -364,15 +376,25 @@ class ReplayView:
         code = int(self.states[k])
         state = next((s for s, c in STATE_CODES.items() if c == code), "?")
         peak = float(np.max(np.abs(log.forces_applied[k])))
-        view.banner.content = banner_html(state, float(log.time[k]),
-                                          f"peak |force| {peak:.1f} N")
-        tk = float(log.time[k])
-        view.events.content = events_html([e for e in log.events
-                                           if float(e.get("time_s", 0.0)) <= tk + 1e-12])
         now = time.perf_counter()
-        if not self.playing or now - self._last_cursor >= 0.2:
-            view.show_cursor(tk)
+        # the banner's text changes every frame: redrawn at most at 5 Hz (a
+        # state change at once), a page re-render less per frame
+        if state != self._banner_state or now - self._banner_at >= 0.2:
+            self._banner_state, self._banner_at = state, now
+            view.banner.content = banner_html(state, float(log.time[k]),
+                                              f"peak |force| {peak:.1f} N")
+        tk = float(log.time[k])
+        n_events = int(np.searchsorted(self._event_times, tk + 1e-12, side="right"))
+        if n_events != self._shown_events:
+            self._shown_events = n_events
+            view.events.content = events_html(self.log_events[:n_events])
+        # the plots' cursor follows at most every 0.5 s (each redraw resends the
+        # curves); the player thread draws the last one when the slider rests
+        self._cursor_at = tk
+        now = time.perf_counter()
+        if now - self._last_cursor >= _CURSOR_PERIOD_S:
             self._last_cursor = now
+            view.show_cursor(tk)
             self._cursor_pending = False
         else:
             self._cursor_pending = True
@@ -390,11 +412,11 @@ class ReplayView:
         while not self._stop.wait(period):
             now = time.perf_counter()
             step, last = now - last, now
+            if self._cursor_pending and now - self._last_cursor >= _CURSOR_PERIOD_S:
+                self._cursor_pending = False
+                self._last_cursor = now
+                self.view.show_cursor(self._cursor_at)
             if not self.playing:
-                if self._cursor_pending:
-                    self.view.show_cursor(float(self.log.time[self.index_at(
-                        float(self.slider.value))]))
-                    self._cursor_pending = False
                 continue
             speed = float(self.speed.value)
             t = float(self.slider.value) + step * speed

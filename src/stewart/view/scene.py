@@ -35,6 +35,8 @@ _JOINT = (60, 60, 70)
 _PLATFORM = (70, 110, 200)
 _GHOST = (120, 220, 255)
 _GHOST_OPACITY = 0.3
+#: facets of the discs (few: software WebGL draws every triangle on the CPU)
+_SEGMENTS = 24
 #: levels of the force colour map (a leg's colour is resent only when it changes level)
 _COLOUR_LEVELS = 20
 
@@ -110,13 +112,11 @@ class DesignGeometry:
         base_r = float(np.max(np.hypot(b[:, 0], b[:, 1]))) + 0.025
         plat_r = float(np.max(np.hypot(p[:, 0], p[:, 1]))) + 0.015
         z_base = float(np.min(b[:, 2]))
-        scene.add_grid("/grid", width=0.8, height=0.8, cell_size=0.05,
-                       position=(0.0, 0.0, z_base - 0.012))
         scene.add_cylinder("/base", radius=base_r, height=0.01, color=_BASE_GREY,
-                           position=(0.0, 0.0, z_base - 0.006))
+                           radial_segments=_SEGMENTS, position=(0.0, 0.0, z_base - 0.006))
         for i, bi in enumerate(b):
             scene.add_icosphere(f"/base_joint{i}", radius=0.011, color=_JOINT,
-                                position=tuple(bi))
+                                subdivisions=1, position=tuple(bi))
         home = np.asarray(self.design.home_pose, dtype=np.float64)
         q0 = tuple(wxyz(home[3:]))
         nodes = self._nodes
@@ -124,21 +124,23 @@ class DesignGeometry:
                                             axes_radius=0.002, wxyz=q0,
                                             position=tuple(home[:3]))
         scene.add_cylinder("/platform/plate", radius=plat_r, height=0.012, color=_PLATFORM,
+                           radial_segments=_SEGMENTS,
                            position=(0.0, 0.0, float(np.mean(p[:, 2])) + 0.008))
         for i, pi in enumerate(p):
             scene.add_icosphere(f"/platform/joint{i}", radius=0.01, color=_JOINT,
-                                position=tuple(pi))
+                                subdivisions=1, position=tuple(pi))
         nodes["ghost"] = scene.add_frame("/ghost", show_axes=False, wxyz=q0,
                                          position=tuple(home[:3]))
         scene.add_cylinder("/ghost/plate", radius=plat_r, height=0.012, color=_GHOST,
                            opacity=_GHOST_OPACITY, cast_shadow=False,
+                           radial_segments=_SEGMENTS,
                            position=(0.0, 0.0, float(np.mean(p[:, 2])) + 0.008))
         r = self.leg_radius
         for i in range(6):
             lower = scene.add_cylinder(f"/legs/leg{i}_lower", radius=r, height=1.0,
-                                       color=force_colour(0.0))
+                                       color=force_colour(0.0), radial_segments=10)
             upper = scene.add_cylinder(f"/legs/leg{i}_upper", radius=0.65 * r, height=1.0,
-                                       color=force_colour(0.0))
+                                       color=force_colour(0.0), radial_segments=10)
             self._legs.append((lower, upper))
         self.show(home, home, np.zeros(6))
 

@@ -1,0 +1,160 @@
+"""Headless Chromium for the operator-view tests (docs/operator-view.md, "tests").
+
+Debian's ``/usr/bin/chromium`` (scripts/install-system-deps.sh) driven by
+playwright with the system executable (playwright's own browser download
+cannot work offline), software WebGL (SwiftShader), a small viewport, the
+page's frame rate capped (``requestAnimationFrame`` throttled) and the
+browser niced: it is a heavy neighbour of the control loop on 2 cores.
+Under CI (``CI=true``) a missing browser fails, never skips.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+CHROMIUM = "/usr/bin/chromium"
+VIEWPORT = {"width": 880, "height": 520}
+#: the page's animation-frame cap [frames/s]
+FPS_CAP = 30
+NICE = 10
+FLAGS = ["--use-angle=swiftshader", "--use-gl=angle", "--enable-unsafe-swiftshader",
+         "--ignore-gpu-blocklist", "--disable-dev-shm-usage", "--mute-audio",
+         "--disable-background-networking", "--no-first-run"]
+
+# caps requestAnimationFrame at FPS_CAP and counts the frames it runs
+_INIT_SCRIPT = """
+(() => {
+  const raf = window.requestAnimationFrame.bind(window);
+  const minGap = 1000 / %d - 1;
+  let last = 0;
+  window.__stewartFrames = 0;
+  window.requestAnimationFrame = (cb) => raf(function tick(ts) {
+    if (ts - last >= minGap) { last = ts; window.__stewartFrames++; cb(ts); }
+    else raf(tick);
+  });
+})();
+""" % FPS_CAP
+
+
+def require_chromium() -> str:
+    """The browser's path; a missing one fails under CI and skips elsewhere."""
+    missing = [what for what, ok in (("chromium", os.access(CHROMIUM, os.X_OK)),)
+               if not ok]
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        missing.append("playwright (pip)")
+    if missing:
+        msg = (f"the browser tests need {', '.join(missing)}: run "
+               "scripts/install-system-deps.sh as root and pip install -e .[dev]")
+        if os.environ.get("CI") == "true":
+            pytest.fail(msg)
+        pytest.skip(msg)
+    return CHROMIUM
+
+
+def _niced_wrapper(folder: Path) -> Path:
+    path = folder / "chromium-niced"
+    nice = shutil.which("nice") or "/usr/bin/nice"
+    path.write_text(f'#!/bin/sh\nexec {nice} -n {NICE} {CHROMIUM} "$@"\n')
+    path.chmod(path.stat().st_mode | stat.S_IXUSR)
+    return path
+
+
+@contextmanager
+def browser(folder: Path) -> Iterator[Any]:
+    """A headless, niced Chromium (playwright ``Browser``)."""
+    require_chromium()
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(_niced_wrapper(folder)), headless=True,
+                              args=FLAGS)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+def open_page(b: Any, url: str) -> Any:
+    """A page on ``url`` with the 3D canvas up and the software-WebGL notice closed."""
+    page = b.new_page(viewport=VIEWPORT)
+    page.add_init_script(_INIT_SCRIPT)
+    page.goto(url)
+    page.wait_for_selector("canvas", timeout=60_000)
+    # viser's notice about software WebGL covers part of the canvas
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline:
+        notice = page.get_by_text("Software WebGL rendering detected")
+        if notice.count():
+            close = page.locator(".mantine-Notification-closeButton")
+            if close.count():
+                close.first.click()
+            break
+        time.sleep(0.2)
+    return page
+
+
+def canvas_image(page: Any, path: Path | None = None) -> np.ndarray:
+    """A screenshot of the 3D canvas alone as an (h, w, 3) uint8 array."""
+    import io
+
+    from matplotlib.image import imread
+
+    png = page.locator("canvas").first.screenshot(timeout=60_000)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(png)
+    img = imread(io.BytesIO(png), format="png")
+    return (np.asarray(img)[..., :3] * 255).astype(np.uint8)
+
+
+def settled_canvas(page: Any, *, tries: int = 40, path: Path | None = None,
+                   differs_from: np.ndarray | None = None) -> np.ndarray:
+    """The canvas once two screenshots in a row agree (the scene has rendered);
+    with ``differs_from``, only once it has changed from that image (a change
+    asked for has reached the page)."""
+    prev = canvas_image(page)
+    for _ in range(tries):
+        time.sleep(0.3)
+        img = canvas_image(page)
+        same = img.shape == prev.shape and np.abs(img.astype(int) - prev).max() <= 2
+        changed = differs_from is None or img.shape != differs_from.shape or \
+            np.abs(img.astype(int) - differs_from).max() > 40
+        if same and changed and img.std() > 1.0:
+            if path is not None:
+                canvas_image(page, path)
+            return img
+        prev = img
+    raise AssertionError("the canvas never settled (or never changed) after "
+                         f"{tries} screenshots")
+
+
+def wait_for(cond: Callable[[], bool], timeout_s: float, what: str,
+             poll_s: float = 0.01) -> float:
+    """Wait until ``cond()``; returns ``time.perf_counter()`` when it held."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if cond():
+            return time.perf_counter()
+        time.sleep(poll_s)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def artifacts_dir(tmp: Path) -> Path:
+    """Where screenshots and measured figures go: ``$STEWART_VIEW_ARTIFACTS``
+    (docs/images when the docs are refreshed) or a temporary folder."""
+    env = os.environ.get("STEWART_VIEW_ARTIFACTS")
+    out = Path(env) if env else tmp
+    out.mkdir(parents=True, exist_ok=True)
+    return out

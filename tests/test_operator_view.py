@@ -1,0 +1,262 @@
+"""The operator's view in a real browser (docs/operator-view.md): headless Debian
+Chromium with software WebGL, driven by playwright.
+
+* replay: the 3D canvas alone shows the platform (compared with the same view
+  with the platform hidden); moving the time slider moves the platform;
+* live (an emulated teleop session in real time): the E-STOP button ends in
+  SAFE_STOP through the supervisor's own e-stop, the event log names the
+  browser as the source, nothing moves afterwards; control needs the token;
+  closing the page that holds control during motion → HOLD.
+
+Measured figures (click → supervisor event, click → rest, frame rates, tick
+lateness) are written to ``view-figures.json`` in the artifacts folder
+(``$STEWART_VIEW_ARTIFACTS``, e.g. docs/images) for docs/operator-view.md;
+they are reported, not asserted (speed is not a test's verdict here).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from browser_support import (
+    artifacts_dir,
+    browser,
+    open_page,
+    require_chromium,
+    settled_canvas,
+    wait_for,
+)
+
+from stewart import paper_design
+from stewart.cli import main
+from stewart.errors import InputError
+
+FIGURES: dict[str, Any] = {}
+
+
+def _save_figures(folder: Path) -> None:
+    path = folder / "view-figures.json"
+    old = json.loads(path.read_text()) if path.exists() else {}
+    old.update(FIGURES)
+    path.write_text(json.dumps(old, indent=2) + "\n")
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    require_chromium()
+    out = tmp_path_factory.mktemp("view") / "run"
+    assert main(["run", "--plant", "model", "--duration", "1.5", "--out", str(out),
+                 "--no-progress"]) == 0
+    return out
+
+
+def _robot_mask(shown: np.ndarray, hidden: np.ndarray) -> np.ndarray:
+    return np.abs(shown.astype(int) - hidden.astype(int)).max(axis=2) > 40
+
+
+def test_replay_shows_the_platform_and_the_slider_moves_it(run_dir: Path,
+                                                          tmp_path: Path) -> None:
+    from stewart.view.app import ReplayView
+    from stewart.view.runlog import load_run
+
+    art = artifacts_dir(tmp_path)
+    view = ReplayView(load_run(run_dir), paper_design(), port=0)
+    try:
+        with browser(tmp_path) as b:
+            page = open_page(b, view.url)
+            shown = settled_canvas(page)
+            page.screenshot(path=str(art / "operator-view-replay.png"))
+            box = page.get_by_text("show platform")
+            box.click()  # the page's own checkbox hides the platform, legs and ghost
+            wait_for(lambda: view.view.show_robot.value is False, 10, "the checkbox")
+            hidden = settled_canvas(page, differs_from=shown)
+            mask = _robot_mask(shown, hidden)
+            h, w = mask.shape
+            frac = float(mask.mean())
+            assert frac > 0.01, f"the platform covers only {frac:.4f} of the canvas"
+            ys, xs = np.nonzero(mask)
+            # the robot is drawn in the middle of the canvas, not a panel edge
+            assert 0.15 * w < xs.mean() < 0.85 * w and 0.1 * h < ys.mean() < 0.9 * h
+            page.get_by_text("show platform").click()
+            wait_for(lambda: view.view.show_robot.value is True, 10, "the checkbox")
+            start = settled_canvas(page, differs_from=hidden)
+            assert np.abs(start.astype(int) - shown).max() <= 40
+            # the page's slider: focus its thumb, End = the last logged tick
+            slider = page.get_by_role("slider").first
+            slider.focus()
+            page.keyboard.press("End")
+            t_end = float(view.log.time[-1])
+            wait_for(lambda: abs(float(view.slider.value) - t_end) < 1e-9, 10,
+                     "the slider at the end")
+            end = settled_canvas(page, differs_from=start)
+            page.screenshot(path=str(art / "operator-view-replay-end.png"))
+            y0, y1 = ys.min(), ys.max() + 1
+            x0, x1 = xs.min(), xs.max() + 1
+            region = np.abs(end[y0:y1, x0:x1].astype(int) - start[y0:y1, x0:x1]).max(axis=2)
+            moved = float((region > 40).mean())
+            assert moved > 0.02, f"only {moved:.4f} of the platform's region changed"
+            # scrubbing: drag the slider's thumb across its track for ~3 s
+            track = page.locator(".mantine-Slider-root").first.bounding_box()
+            assert track is not None
+            y = track["y"] + track["height"] / 2
+            page.mouse.move(track["x"] + track["width"] - 2, y)
+            page.mouse.down()
+            frames0 = view.view.frames
+            raf0 = page.evaluate("window.__stewartFrames")
+            t0 = time.perf_counter()
+            for k in range(90):
+                page.mouse.move(track["x"] + track["width"] * (1 - (k + 1) / 90), y)
+                time.sleep(0.03)
+            dt = time.perf_counter() - t0
+            page.mouse.up()
+            frames = view.view.frames - frames0
+            FIGURES["scrub_server_frames_per_s"] = frames / dt
+            FIGURES["scrub_browser_frames_per_s"] = \
+                (page.evaluate("window.__stewartFrames") - raf0) / dt
+            FIGURES["scrub_duration_s"] = dt
+            assert frames >= 2, "dragging the slider did not move the view"
+            assert float(view.slider.value) < 0.2 * t_end
+    finally:
+        view.close()
+        _save_figures(art)
+
+
+@contextlib.contextmanager
+def _captured(store: dict[str, Any]) -> Iterator[Any]:
+    def running(session: Any) -> Any:
+        store["session"] = session
+        return contextlib.nullcontext()
+
+    yield running
+
+
+def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
+    from stewart.safety import SafetyState
+    from stewart.teleop import TeleopConfig, TeleopHooks, run_teleop
+    from stewart.view.live import HEARTBEAT_TIMEOUT_S, LiveView, teleop_hooks
+
+    art = artifacts_dir(tmp_path)
+    lines: list[tuple[float, str]] = []
+    store: dict[str, Any] = {}
+    view = LiveView(paper_design(), port=0)
+    with _captured(store) as capture:
+        hooks = teleop_hooks(view, TeleopHooks(
+            on_event=lambda text: lines.append((time.perf_counter(), text)),
+            running=capture))
+    cfg = TeleopConfig(seconds=20.0, motion="paper")
+    result: dict[str, Any] = {}
+
+    def session_thread() -> None:
+        try:
+            result["r"] = run_teleop(cfg, hooks=hooks)
+        except BaseException as exc:  # noqa: BLE001 - reported by the test
+            result["error"] = exc
+
+    thread = threading.Thread(target=session_thread, daemon=True)
+    try:
+        with browser(tmp_path) as b:
+            page = open_page(b, view.url)
+            thread.start()
+            wait_for(lambda: "session" in store or "error" in result, 60, "the session")
+            assert "error" not in result, result.get("error")
+            session = store["session"]
+            sup = session.supervisor
+            # no page holds control: the session is not "lost"
+            wait_for(lambda: view.tap.ticks > 1500, 30, "1.5 s of motion")
+            assert sup.state is SafetyState.RUNNING, [str(e) for e in sup.events]
+            # the frame rate the view publishes and the page renders
+            p0, f0, t0 = view.published, page.evaluate("window.__stewartFrames"), \
+                time.perf_counter()
+            time.sleep(2.0)
+            dt = time.perf_counter() - t0
+            FIGURES["live_published_frames_per_s"] = (view.published - p0) / dt
+            FIGURES["live_browser_frames_per_s"] = \
+                (page.evaluate("window.__stewartFrames") - f0) / dt
+            page.screenshot(path=str(art / "operator-view-live.png"))
+
+            # ---- E-STOP: the supervisor's own e-stop, the page named as its source
+            n_lines = len(lines)
+            t_click = time.perf_counter()
+            page.get_by_role("button", name="E-STOP").click()
+            t_event = wait_for(lambda: any("operator e-stop (browser page" in text
+                                           for _, text in lines[n_lines:]), 5,
+                               "the e-stop event")
+            t_event = next(t for t, text in lines[n_lines:]
+                           if "operator e-stop (browser page" in text)
+            t_rest = wait_for(lambda: not sup.moving, 5, "rest after the e-stop", 0.001)
+            FIGURES["estop_click_to_event_ms"] = (t_event - t_click) * 1e3
+            FIGURES["estop_click_to_rest_ms"] = (t_rest - t_click) * 1e3
+            assert sup.state in (SafetyState.SAFE_STOP, SafetyState.FAULT)
+            estops = [e for e in sup.events if e.reason.value == "e-stop"]
+            assert estops and "browser page, client" in estops[-1].message
+            wait_for(lambda: "operator e-stop (browser page" in
+                     page.locator("#stewart-events").inner_text(), 10,
+                     "the event in the page's log")
+            time.sleep(0.1)
+            held = np.array(view.tap.latest.pose)
+            time.sleep(0.5)
+            drift = np.abs(np.array(view.tap.latest.pose) - held)
+            assert drift[:3].max() < 1e-4 and drift[3:].max() < 1e-3  # nothing moves
+            page.screenshot(path=str(art / "operator-view-estop.png"))
+
+            # ---- control needs the token; re-arm from the page that holds it
+            token = page.get_by_label("token")
+            token.fill("not-the-token")
+            page.get_by_role("button", name="take control").click()
+            wait_for(lambda: any(a.action == "take-refused" for a in view.actions), 10,
+                     "the refusal")
+            assert view.holder is None
+            token.fill(view.token)
+            page.get_by_role("button", name="take control").click()
+            wait_for(lambda: view.holder is not None, 10, "control taken")
+            page.get_by_role("button", name="re-arm").click()
+            wait_for(lambda: sup.state is SafetyState.RUNNING, 10, "RUNNING again")
+            n_ticks = view.tap.ticks
+            wait_for(lambda: view.tap.ticks > n_ticks + 1200, 30, "motion again")
+            assert sup.state is SafetyState.RUNNING, [str(e) for e in sup.events[-5:]]
+
+            # ---- the page holding control goes away during motion -> HOLD
+            t_close = time.perf_counter()
+            page.close()
+            wait_for(lambda: any(e.reason.value == "control-lost" for e in sup.events),
+                     5 * HEARTBEAT_TIMEOUT_S + 2, "HOLD on the lost page")
+            FIGURES["page_close_to_hold_ms"] = (time.perf_counter() - t_close) * 1e3
+            lost = next(e for e in sup.events if e.reason.value == "control-lost")
+            assert lost.from_state is SafetyState.RUNNING
+            assert lost.to_state is SafetyState.HOLD
+            assert "browser page holding control" in lost.message
+            session.request_stop()
+            thread.join(timeout=30)
+    finally:
+        if "session" in store:
+            store["session"].request_stop()
+        thread.join(timeout=30) if thread.is_alive() else None
+        view.close()
+    res = result.get("r")
+    assert res is not None, result.get("error")
+    late = res.report["loop"]["tick_lateness_ms"] if "loop" in res.report else None
+    FIGURES["live_tick_lateness_ms"] = late or res.report.get("tick_lateness_ms")
+    FIGURES["live_deadline_faults"] = sum(1 for e in res.events
+                                          if e.reason.value == "deadline-overrun")
+    FIGURES["live_view_observer"] = res.result.metadata.get("observers") \
+        if res.result is not None else None
+    _save_figures(art)
+
+
+def test_binds_loopback_unless_allowed(capsys: pytest.CaptureFixture[str]) -> None:
+    from stewart.view.app import check_bind
+
+    check_bind("127.0.0.1", False)
+    check_bind("::1", False)
+    with pytest.raises(InputError, match="--allow-remote"):
+        check_bind("0.0.0.0", False)
+    check_bind("0.0.0.0", True)
+    assert "reachable from other machines" in capsys.readouterr().err
