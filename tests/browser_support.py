@@ -35,7 +35,7 @@ FLAGS = ["--use-angle=swiftshader", "--use-gl=angle", "--enable-unsafe-swiftshad
 _INIT_SCRIPT = """
 (() => {
   const raf = window.requestAnimationFrame.bind(window);
-  const minGap = 1000 / %d - 1;
+  const minGap = 1000 / __FPS__ - 1;
   let last = 0;
   window.__stewartFrames = 0;
   window.requestAnimationFrame = (cb) => raf(function tick(ts) {
@@ -43,7 +43,7 @@ _INIT_SCRIPT = """
     else raf(tick);
   });
 })();
-""" % FPS_CAP
+""".replace("__FPS__", str(FPS_CAP))
 
 
 def require_chromium() -> str:

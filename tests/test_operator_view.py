@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+
 from browser_support import (
     artifacts_dir,
     browser,
@@ -34,7 +35,6 @@ from browser_support import (
     settled_canvas,
     wait_for,
 )
-
 from stewart import paper_design
 from stewart.cli import main
 from stewart.errors import InputError
