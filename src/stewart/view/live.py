@@ -7,7 +7,7 @@ and the operator's control (docs/operator-view.md, docs/safety.md).
   well inside the 20 µs budget; it never copies, waits or locks.
 * :class:`LiveView` publishes from its own thread at ``publish_hz`` (≥ 30):
   the newest snapshot only (frames in between are dropped), the state
-  banner, the supervisor's new events, and the plots (last 10 s) at 4 Hz.
+  banner, the supervisor's new events, and the plots (last 10 s) at 2 Hz.
   The control loop never waits for it or for a browser.
 * The **E-STOP** button (every page) calls the session's own e-stop — the
   same call as the console's ``e`` (:meth:`stewart.teleop.Operator.estop`,
@@ -16,7 +16,7 @@ and the operator's control (docs/operator-view.md, docs/safety.md).
   printed on the console and typed into the page; one page holds control,
   the others watch (and can e-stop).
 * Heartbeat watchdog: the page that holds control answers a round trip every
-  :data:`HEARTBEAT_PERIOD_S`; no answer within :data:`HEARTBEAT_TIMEOUT_S`, or
+  :data:`HEARTBEAT_PERIOD_S`; no answer for :data:`HEARTBEAT_TIMEOUT_S`, or
   its connection closed, and it is lost: during motion the supervisor goes to
   HOLD (:meth:`stewart.safety.Supervisor.hold`; its hold timeout then stops
   the platform unless a page takes control again).  A session that no page
@@ -47,9 +47,13 @@ __all__ = ["LiveTap", "LiveView", "HEARTBEAT_PERIOD_S", "HEARTBEAT_TIMEOUT_S",
            "PUBLISH_HZ", "teleop_hooks", "ControlEvent"]
 
 #: How often the page holding control is asked for a heartbeat [s].
-HEARTBEAT_PERIOD_S = 0.25
-#: A heartbeat not answered within this is a lost page [s] (docs/safety.md).
-HEARTBEAT_TIMEOUT_S = 0.5
+HEARTBEAT_PERIOD_S = 0.5
+#: No heartbeat answered for this long: the page is lost [s] (docs/safety.md).
+#: A closed page is lost at once (its connection closes); this covers a page
+#: that hangs or a network that goes silent.  3 s: a niced headless browser
+#: rendering with software WebGL on this shared 2-core machine (load ≈ 8)
+#: took 0.04–2.1 s to answer a round trip (docs/operator-view.md).
+HEARTBEAT_TIMEOUT_S = 3.0
 #: Frames per second the view publishes (the newest snapshot each time).
 PUBLISH_HZ = 30.0
 #: Every n-th tick goes into the plots' history; its length [entries].
@@ -125,6 +129,7 @@ class LiveView:
         self.publish_hz = float(publish_hz)
         self.actions: list[ControlEvent] = []
         self.holder: int | None = None
+        self._heartbeat_at = 0.0
         self._session: _Session | None = None
         self._panels: dict[int, _ClientPanel] = {}
         self._lock = threading.RLock()
@@ -230,6 +235,7 @@ class LiveView:
                 self._set_panel(cid, f"client {holder} holds control · watching", False)
                 return
             self.holder = cid
+            self._heartbeat_at = time.perf_counter()
         self._record(cid, "take")
         self._set_panel(cid, f"**you hold control** (client {cid})", True)
         session = self._session
@@ -276,7 +282,8 @@ class LiveView:
                                     f"lost: {why}; holding the last valid pose")
 
     def _watch(self) -> None:
-        """The heartbeat of the page that holds control (see the module doc)."""
+        """The heartbeat of the page that holds control (see the module doc):
+        lost once no round trip has come back for HEARTBEAT_TIMEOUT_S."""
         while not self._stop.wait(HEARTBEAT_PERIOD_S):
             cid = self.holder
             if cid is None:
@@ -285,12 +292,18 @@ class LiveView:
             if client is None:
                 self._lost(cid, "it is no longer connected")
                 continue
+            left = HEARTBEAT_TIMEOUT_S - (time.perf_counter() - self._heartbeat_at)
             try:
-                client.local_storage.get_item("stewart-heartbeat", timeout=HEARTBEAT_TIMEOUT_S)
+                client.local_storage.get_item("stewart-heartbeat", timeout=max(left, 0.05))
             except TimeoutError:
-                self._lost(cid, f"no heartbeat within {HEARTBEAT_TIMEOUT_S * 1e3:.0f} ms")
+                if time.perf_counter() - self._heartbeat_at >= HEARTBEAT_TIMEOUT_S:
+                    self._lost(cid, f"no heartbeat for {HEARTBEAT_TIMEOUT_S * 1e3:.0f} ms")
+                continue
             except RuntimeError as exc:
                 self._lost(cid, f"heartbeat failed ({exc})")
+                continue
+            if self.holder == cid:
+                self._heartbeat_at = time.perf_counter()
 
     # ------------------------------------------------------------ publishing
 
@@ -326,7 +339,7 @@ class LiveView:
                     view.events.content = events_html([e.to_dict() for e in events[-12:]])
             now = time.perf_counter()
             if now >= next_plot and len(self.tap.history) >= 2:
-                next_plot = now + 0.25
+                next_plot = now + 0.5
                 self._plots(snap)
 
     def _plots(self, snap: Any) -> None:

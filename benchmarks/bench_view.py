@@ -1,0 +1,124 @@
+"""Benchmark: tick lateness of live teleoperation with the live web view closed
+and open (docs/performance.md, "the operator's view").
+
+Run: ``.venv/bin/python benchmarks/bench_view.py [SECONDS]`` (default 10 s
+per session).  Two sessions of ``stewart.teleop.run_teleop`` on the emulated
+sensor (the paper's motion, the default limits, 1 kHz):
+
+* view closed: the console's hooks only;
+* view open: :class:`stewart.view.live.LiveView` publishing at 30 Hz with a
+  page open in Debian's headless Chromium (software WebGL, 880×520, frame
+  rate capped at 30 fps, niced +10) — the tests' browser.
+
+Per session: tick lateness after the first 100 ticks (median / p99 / max),
+deadline faults, the supervisor's final state; with the view the frames it
+published per second and the frames the page drew per second, and the ratio
+of the lateness p99 to the closed view's.  A bare ``mj_step`` of the default
+model is timed in the same run.  Target (issue 13): with the view open no
+deadline fault and lateness p99 ≤ 2 ms.  Wall-clock figures on a shared
+machine: they vary with its load (printed).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from _bench import machine_info
+from bench_teleop import _bare_mj_step_us
+from stewart import paper_design
+from stewart.teleop import TeleopConfig, TeleopHooks, run_teleop
+
+P99_TARGET_MS = 2.0
+CHROMIUM = "/usr/bin/chromium"
+_CAP = """(() => { const raf = window.requestAnimationFrame.bind(window); let last = 0;
+window.__frames = 0; window.requestAnimationFrame = (cb) => raf(function tick(ts) {
+if (ts - last >= 1000 / 30 - 1) { last = ts; window.__frames++; cb(ts); } else raf(tick); });
+})();"""
+
+
+def _figures(res: Any) -> dict[str, Any]:
+    rt = res.report["realtime"]
+    late = rt["tick_lateness_after_100_ticks_ms"]
+    faults = [e for e in res.events if e.is_fault]
+    return {"p99": late["p99"], "median": late["median"], "max": late["max"],
+            "deadline": sum(e.reason.value == "deadline-overrun" for e in faults),
+            "faults": [str(e) for e in faults[:3]], "state": res.final_state.value,
+            "observers": res.result.metadata.get("observers") if res.result else None}
+
+
+def _closed(seconds: float) -> dict[str, Any]:
+    return _figures(run_teleop(TeleopConfig(seconds=seconds), hooks=TeleopHooks()))
+
+
+def _open(seconds: float) -> dict[str, Any]:
+    from playwright.sync_api import sync_playwright
+
+    from stewart.view.live import LiveView, teleop_hooks
+
+    view = LiveView(paper_design(), port=0)
+    with tempfile.TemporaryDirectory() as tmp, sync_playwright() as p:
+        wrapper = Path(tmp) / "chromium"
+        wrapper.write_text(f'#!/bin/sh\nexec {shutil.which("nice")} -n 10 {CHROMIUM} "$@"\n')
+        wrapper.chmod(wrapper.stat().st_mode | stat.S_IXUSR)
+        b = p.chromium.launch(executable_path=str(wrapper), headless=True,
+                              args=["--use-angle=swiftshader", "--use-gl=angle",
+                                    "--enable-unsafe-swiftshader", "--mute-audio"])
+        page = b.new_page(viewport={"width": 880, "height": 520})
+        page.add_init_script(_CAP)
+        page.goto(view.url)
+        page.wait_for_selector("canvas", timeout=60_000)
+        time.sleep(3.0)
+        f0, p0, t0 = page.evaluate("window.__frames"), view.published, time.perf_counter()
+        res = run_teleop(TeleopConfig(seconds=seconds), hooks=teleop_hooks(view, TeleopHooks()))
+        dt = time.perf_counter() - t0
+        out = _figures(res)
+        out["page_fps"] = (page.evaluate("window.__frames") - f0) / dt
+        out["published_fps"] = (view.published - p0) / dt
+        b.close()
+    view.close()
+    return out
+
+
+def _print(label: str, f: dict[str, Any]) -> None:
+    extra = ""
+    if "page_fps" in f:
+        extra = (f"; view published {f['published_fps']:.1f} frames/s, the page drew "
+                 f"{f['page_fps']:.1f} frames/s")
+    print(f"  {label}: tick lateness median {f['median']:.3f} ms, p99 {f['p99']:.3f} ms, "
+          f"max {f['max']:.2f} ms; deadline faults {f['deadline']}; final "
+          f"{f['state']}{extra}")
+    for line in f["faults"]:
+        print(f"      {line}")
+    if f.get("observers"):
+        print(f"      observers: {f['observers']}")
+
+
+def main() -> int:
+    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
+    if not os.access(CHROMIUM, os.X_OK):
+        print(f"bench_view: {CHROMIUM} is missing (scripts/install-system-deps.sh)")
+        return 1
+    print(f"bench_view: {seconds:g} s sessions, emulated sensor, 1 kHz; {machine_info()}")
+    print(f"  bare mj_step of the default model: {_bare_mj_step_us():.1f} µs")
+    closed = _closed(seconds)
+    _print("view closed", closed)
+    opened = _open(seconds)
+    _print("view open (headless Chromium page)", opened)
+    ratio = opened["p99"] / closed["p99"] if closed["p99"] else float("nan")
+    print(f"  lateness p99 open / closed: {ratio:.2f}")
+    ok = opened["deadline"] == 0 and opened["p99"] <= P99_TARGET_MS
+    print(f"  target (no deadline fault, p99 ≤ {P99_TARGET_MS} ms with the view open): "
+          f"{'met' if ok else 'MISSED'}")
+    print(f"  bare mj_step again: {_bare_mj_step_us():.1f} µs")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
