@@ -2,11 +2,12 @@
 # Install the Debian packages the hardware-in-the-loop tests need (docs/protocol.md):
 # the AVR toolchain that builds the firmware, simavr that runs it, and the
 # Arduino AVR core (arduino-core-avr) with which `make -C firmware/adxl335_stream
-# arduino` builds the sketch as the Arduino IDE does.
+# arduino` builds the sketch as the Arduino IDE does; and chromium, the headless
+# browser of the operator-view tests (docs/operator-view.md, driven by playwright).
 # As root (CI, the team's machines) it installs what is missing; otherwise it
 # says what to install.  Under CI a missing package is an error, never a skip.
 set -euo pipefail
-PKGS="gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev pkg-config gcc make arduino-core-avr"
+PKGS="gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev pkg-config gcc make arduino-core-avr chromium"
 missing=""
 for p in $PKGS; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
@@ -26,5 +27,5 @@ else
     if [ "${CI:-}" = "true" ]; then
         exit 1
     fi
-    echo "(the HIL tests will fail until they are installed)" >&2
+    echo "(the HIL and browser tests will fail until they are installed)" >&2
 fi

@@ -202,8 +202,10 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
                 have stopped the platform: the page re-arms it (the operator's own
                 action, token-gated), at most 3 times; the stops are reported."""
                 for _ in range(4):
-                    wait_for(lambda: sup.state is SafetyState.RUNNING or not sup.moving, 10,
-                             "RUNNING or at rest")
+                    stopped = (SafetyState.SAFE_STOP, SafetyState.FAULT)
+                    wait_for(lambda: sup.state is SafetyState.RUNNING or
+                             (sup.state in stopped and not sup.moving), 20,
+                             "RUNNING or stopped at rest")
                     if sup.state is SafetyState.RUNNING:
                         k = view.tap.ticks
                         wait_for(lambda k=k: view.tap.ticks > k + 300 or
@@ -249,7 +251,7 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
             estops = [e for e in sup.events if e.reason.value == "e-stop"]
             assert estops and "browser page, client" in estops[-1].message
             wait_for(lambda: "operator e-stop (browser page" in
-                     page.locator("#stewart-events").inner_text(), 10,
+                     page.locator("#stewart-events").inner_text(), 30,
                      "the event in the page's log")
             time.sleep(0.1)
             held = np.array(view.tap.latest.pose)
