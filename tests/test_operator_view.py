@@ -141,12 +141,14 @@ def _captured(store: dict[str, Any]) -> Iterator[Any]:
 def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
     from stewart.safety import SafetyLimits, SafetyState
     from stewart.teleop import TeleopConfig, TeleopHooks, run_teleop
-    from stewart.view.live import HEARTBEAT_TIMEOUT_S, LiveView, teleop_hooks
+    from stewart.view.live import LiveView, teleop_hooks
 
     art = artifacts_dir(tmp_path)
     lines: list[tuple[float, str]] = []
     store: dict[str, Any] = {}
-    view = LiveView(paper_design(), port=0)
+    # the niced page on this loaded machine sometimes answers the heartbeat
+    # only after seconds; the path under test (a closed page) is immediate
+    view = LiveView(paper_design(), port=0, heartbeat_timeout_s=15.0)
     with _captured(store) as capture:
         hooks = teleop_hooks(view, TeleopHooks(
             on_event=lambda text: lines.append((time.perf_counter(), text)),
@@ -201,8 +203,8 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
                 """RUNNING for 0.3 s; a timing fault of this shared machine may
                 have stopped the platform: the page re-arms it (the operator's own
                 action, token-gated), at most 3 times; the stops are reported."""
+                stopped = (SafetyState.SAFE_STOP, SafetyState.FAULT)
                 for _ in range(4):
-                    stopped = (SafetyState.SAFE_STOP, SafetyState.FAULT)
                     wait_for(lambda: sup.state is SafetyState.RUNNING or
                              (sup.state in stopped and not sup.moving), 20,
                              "RUNNING or stopped at rest")
@@ -269,7 +271,7 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
             t_close = time.perf_counter()
             page.close()
             wait_for(lambda: any(e.reason.value == "control-lost" for e in sup.events),
-                     HEARTBEAT_TIMEOUT_S + 2, "HOLD on the lost page")
+                     5.0, "HOLD on the closed page")
             FIGURES["page_close_to_hold_ms"] = (time.perf_counter() - t_close) * 1e3
             lost = next(e for e in sup.events if e.reason.value == "control-lost")
             assert lost.from_state is SafetyState.RUNNING

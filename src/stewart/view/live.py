@@ -113,13 +113,16 @@ class LiveView:
     """The view of a running loop (see the module doc).
 
     ``token`` None draws a fresh one (:attr:`token`); :meth:`attach` binds the
-    session's supervisor and operator actions while it runs.
+    session's supervisor and operator actions while it runs;
+    ``heartbeat_timeout_s``: how long the page holding control may not answer
+    before it is lost (a closed connection is lost at once).
     """
 
     def __init__(self, design: PlatformDesign, *, host: str = "127.0.0.1", port: int = 8080,
                  allow_remote: bool = False, title: str = "stewart live",
                  publish_hz: float = PUBLISH_HZ, token: str | None = None,
-                 gain_labels: tuple[str, ...] = ()) -> None:
+                 gain_labels: tuple[str, ...] = (),
+                 heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S) -> None:
         self.view = view = ViewServer(design, host=host, port=port, allow_remote=allow_remote,
                                       title=title, gain_labels=gain_labels,
                                       subtitle="**live session** · E-STOP works from every "
@@ -127,6 +130,7 @@ class LiveView:
         self.tap = LiveTap()
         self.token = token if token is not None else secrets.token_hex(4)
         self.publish_hz = float(publish_hz)
+        self.heartbeat_timeout_s = float(heartbeat_timeout_s)
         self.actions: list[ControlEvent] = []
         self.holder: int | None = None
         self._heartbeat_at = 0.0
@@ -292,12 +296,13 @@ class LiveView:
             if client is None:
                 self._lost(cid, "it is no longer connected")
                 continue
-            left = HEARTBEAT_TIMEOUT_S - (time.perf_counter() - self._heartbeat_at)
+            timeout = self.heartbeat_timeout_s
+            left = timeout - (time.perf_counter() - self._heartbeat_at)
             try:
                 client.local_storage.get_item("stewart-heartbeat", timeout=max(left, 0.05))
             except TimeoutError:
-                if time.perf_counter() - self._heartbeat_at >= HEARTBEAT_TIMEOUT_S:
-                    self._lost(cid, f"no heartbeat for {HEARTBEAT_TIMEOUT_S * 1e3:.0f} ms")
+                if time.perf_counter() - self._heartbeat_at >= timeout:
+                    self._lost(cid, f"no heartbeat for {timeout * 1e3:.0f} ms")
                 continue
             except RuntimeError as exc:
                 self._lost(cid, f"heartbeat failed ({exc})")

@@ -61,6 +61,22 @@ def wxyz(euler: Array) -> Array:
     return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
 
 
+def _unit_tube(segments: int = 10) -> tuple[Array, Array]:
+    """A closed cylinder of radius 1 along z from −0.5 to 0.5: (vertices, faces)."""
+    a = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    ring = np.column_stack([np.cos(a), np.sin(a)])
+    bottom = np.column_stack([ring, np.full(segments, -0.5)])
+    top = np.column_stack([ring, np.full(segments, 0.5)])
+    verts = np.vstack([bottom, top, [[0.0, 0.0, -0.5], [0.0, 0.0, 0.5]]])
+    faces = []
+    cb, ct = 2 * segments, 2 * segments + 1
+    for i in range(segments):
+        j = (i + 1) % segments
+        faces += [(i, j, segments + j), (i, segments + j, segments + i),
+                  (cb, j, i), (ct, segments + i, segments + j)]
+    return verts.astype(np.float32), np.array(faces, dtype=np.uint32)
+
+
 def _z_to(directions: Array) -> Array:
     """``(w, x, y, z)`` of the shortest-arc rotations from e_z to each unit
     direction (n, 3) — the leg frames of docs/conventions.md."""
@@ -103,8 +119,8 @@ class DesignGeometry:
         self.upper_len = up if up > 0 else smin / 2
         self.leg_radius = max(float(design.leg_diameter) / 2, 0.004)
         self._nodes: dict[str, Any] = {}
-        self._colours: list[tuple[int, int, int] | None] = [None] * 6
-        self._legs: list[tuple[Any, Any]] = []
+        self._colours: list[tuple[int, int, int]] = []
+        self._legs: Any = None
 
     def draw(self, scene: Any) -> None:
         b = self.base_joints
@@ -135,13 +151,15 @@ class DesignGeometry:
                            opacity=_GHOST_OPACITY, cast_shadow=False,
                            radial_segments=_SEGMENTS,
                            position=(0.0, 0.0, float(np.mean(p[:, 2])) + 0.008))
-        r = self.leg_radius
-        for i in range(6):
-            lower = scene.add_cylinder(f"/legs/leg{i}_lower", radius=r, height=1.0,
-                                       color=force_colour(0.0), radial_segments=10)
-            upper = scene.add_cylinder(f"/legs/leg{i}_upper", radius=0.65 * r, height=1.0,
-                                       color=force_colour(0.0), radial_segments=10)
-            self._legs.append((lower, upper))
+        # the twelve tubes are one batched mesh: one message per property and
+        # frame instead of four per tube (the page's cost is per message)
+        verts, faces = _unit_tube()
+        n = 12
+        self._legs = scene.add_batched_meshes_simple(
+            "/legs", verts, faces, batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+            batched_positions=np.zeros((n, 3)), batched_scales=np.ones((n, 3)),
+            batched_colors=np.tile(force_colour(0.0), (n, 1)).astype(np.uint8),
+            cast_shadow=False, receive_shadow=False, lod="off")
         self.show(home, home, np.zeros(6))
 
     def show(self, pose: Array, pose_desired: Array, forces: Array) -> None:
@@ -160,27 +178,25 @@ class DesignGeometry:
         nodes["ghost"].wxyz = tuple(wxyz(pd[3:]))
         lo = np.minimum(self.lower_len, lengths)
         up = np.minimum(self.upper_len, lengths)
+        r = self.leg_radius
+        positions = np.vstack([self.base_joints + n * (lo / 2)[:, None],
+                               tops - n * (up / 2)[:, None]])
+        scales = np.vstack([np.column_stack([np.full(6, r), np.full(6, r), lo]),
+                            np.column_stack([np.full(6, 0.65 * r), np.full(6, 0.65 * r), up])])
+        legs = self._legs
+        legs.batched_positions = positions
+        legs.batched_wxyzs = np.vstack([q, q])
+        legs.batched_scales = scales
         frac = np.abs(np.asarray(forces, dtype=np.float64)) / self.limit
-        for i, (lower, upper) in enumerate(self._legs):
-            quat = tuple(q[i])
-            lower.position = tuple(self.base_joints[i] + n[i] * lo[i] / 2)
-            lower.wxyz = quat
-            lower.scale = (1.0, 1.0, float(lo[i]))
-            upper.position = tuple(tops[i] - n[i] * up[i] / 2)
-            upper.wxyz = quat
-            upper.scale = (1.0, 1.0, float(up[i]))
-            colour = force_colour(float(frac[i]))
-            if colour != self._colours[i]:
-                lower.color = colour
-                upper.color = colour
-                self._colours[i] = colour
+        colours = [force_colour(float(f)) for f in frac]
+        if colours != self._colours:
+            self._colours = list(colours)
+            legs.batched_colors = np.array(colours + colours, dtype=np.uint8)
 
     def set_robot_visible(self, visible: bool) -> None:
         self._nodes["platform"].visible = visible
         self._nodes["ghost"].visible = visible
-        for lower, upper in self._legs:
-            lower.visible = visible
-            upper.visible = visible
+        self._legs.visible = visible
 
 
 def geometry_for(design: PlatformDesign, metadata: dict[str, Any] | None = None
