@@ -252,6 +252,9 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
             assert sup.state in (SafetyState.SAFE_STOP, SafetyState.FAULT)
             estops = [e for e in sup.events if e.reason.value == "e-stop"]
             assert estops and "browser page, client" in estops[-1].message
+            banner = page.locator("#stewart-banner").inner_text()
+            FIGURES["page_banner_at_estop_event"] = banner
+            FIGURES["loop_t_at_estop_event_s"] = float(view.tap.latest.t_s)
             wait_for(lambda: "operator e-stop (browser page" in
                      page.locator("#stewart-events").inner_text(), 30,
                      "the event in the page's log")
@@ -285,6 +288,7 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
         thread.join(timeout=30) if thread.is_alive() else None
         print("control actions:", view.actions)
         view.close()
+        _save_figures(art)
     res = result.get("r")
     assert res is not None, result.get("error")
     FIGURES["live_tick_lateness_ms"] = \

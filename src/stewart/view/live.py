@@ -46,7 +46,7 @@ if TYPE_CHECKING:
 __all__ = ["LiveTap", "LiveView", "HEARTBEAT_PERIOD_S", "HEARTBEAT_TIMEOUT_S",
            "PUBLISH_HZ", "teleop_hooks", "ControlEvent"]
 
-#: How often the page holding control is asked for a heartbeat [s].
+#: The page holding control is asked for a heartbeat at least this often [s].
 HEARTBEAT_PERIOD_S = 0.5
 #: No heartbeat answered for this long: the page is lost [s] (docs/safety.md).
 #: A closed page is lost at once (its connection closes); this covers a page
@@ -58,6 +58,9 @@ HEARTBEAT_TIMEOUT_S = 3.0
 PUBLISH_HZ = 30.0
 #: Every n-th tick goes into the plots' history; its length [entries].
 _HISTORY_EVERY = 10
+#: every n-th frame the publisher waits until the pages have caught up, at most [s]
+_SYNC_EVERY = 3
+_SYNC_TIMEOUT_S = 2.0
 _HISTORY_LEN = 1000
 
 
@@ -287,28 +290,18 @@ class LiveView:
 
     def _watch(self) -> None:
         """The heartbeat of the page that holds control (see the module doc):
-        lost once no round trip has come back for HEARTBEAT_TIMEOUT_S."""
-        while not self._stop.wait(HEARTBEAT_PERIOD_S):
+        lost once its connection closed, or no round trip (the publisher's,
+        :meth:`_sync_pages`) has come back for ``heartbeat_timeout_s``."""
+        while not self._stop.wait(HEARTBEAT_PERIOD_S / 5):
             cid = self.holder
             if cid is None:
                 continue
-            client = self.view.server.get_clients().get(cid)
-            if client is None:
+            if self.view.server.get_clients().get(cid) is None:
                 self._lost(cid, "it is no longer connected")
                 continue
             timeout = self.heartbeat_timeout_s
-            left = timeout - (time.perf_counter() - self._heartbeat_at)
-            try:
-                client.local_storage.get_item("stewart-heartbeat", timeout=max(left, 0.05))
-            except TimeoutError:
-                if time.perf_counter() - self._heartbeat_at >= timeout:
-                    self._lost(cid, f"no heartbeat for {timeout * 1e3:.0f} ms")
-                continue
-            except RuntimeError as exc:
-                self._lost(cid, f"heartbeat failed ({exc})")
-                continue
-            if self.holder == cid:
-                self._heartbeat_at = time.perf_counter()
+            if time.perf_counter() - self._heartbeat_at >= timeout:
+                self._lost(cid, f"no heartbeat for {timeout * 1e3:.0f} ms")
 
     # ------------------------------------------------------------ publishing
 
@@ -328,6 +321,9 @@ class LiveView:
                 next_frame = time.perf_counter()  # late: drop, never catch up
             snap = self.tap.latest
             session = self._session
+            if self.published % _SYNC_EVERY == 0 or \
+                    time.perf_counter() - self._heartbeat_at > HEARTBEAT_PERIOD_S:
+                self._sync_pages()
             if snap is not None and snap is not last:
                 last = snap
                 view.show_frame(snap.pose, snap.pose_desired, snap.forces_applied)
@@ -346,6 +342,22 @@ class LiveView:
             if now >= next_plot and len(self.tap.history) >= 2:
                 next_plot = now + 0.5
                 self._plots(snap)
+
+    def _sync_pages(self) -> None:
+        """Wait (this thread only) until every page has handled what was sent:
+        a page slower than the publisher would otherwise fall seconds behind
+        (measured: 5 s on this machine), its e-stop still instant but its view
+        and event log stale.  Frames the wait skips are dropped.  The answer of
+        the page holding control is its heartbeat (one round trip at a time
+        per page: two at once lose each other's answers in viser)."""
+        for client in list(self.view.server.get_clients().values()):
+            cid = int(client.client_id)
+            try:
+                client.local_storage.get_item("stewart-sync", timeout=_SYNC_TIMEOUT_S)
+            except (TimeoutError, RuntimeError):
+                continue
+            if self.holder == cid:
+                self._heartbeat_at = time.perf_counter()
 
     def _plots(self, snap: Any) -> None:
         hist = list(self.tap.history)
