@@ -7,7 +7,7 @@ and the operator's control (docs/operator-view.md, docs/safety.md).
   well inside the 20 µs budget; it never copies, waits or locks.
 * :class:`LiveView` publishes from its own thread at ``publish_hz`` (≥ 30):
   the newest snapshot only (frames in between are dropped), the state
-  banner, the supervisor's new events, and the plots (last 10 s) at 2 Hz.
+  banner, the supervisor's new events, and the plots (last 10 s, 250 points) at 1 Hz.
   The control loop never waits for it or for a browser.
 * The **E-STOP** button (every page) calls the session's own e-stop — the
   same call as the console's ``e`` (:meth:`stewart.teleop.Operator.estop`,
@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .app import STATE_CODES, ViewServer, banner_html, events_html
+from .app import STATE_CODES, ViewServer, _decimate, banner_html, events_html
 
 if TYPE_CHECKING:
     from ..design import PlatformDesign
@@ -340,7 +340,7 @@ class LiveView:
                     view.events.content = events_html([e.to_dict() for e in events[-12:]])
             now = time.perf_counter()
             if now >= next_plot and len(self.tap.history) >= 2:
-                next_plot = now + 0.5
+                next_plot = now + 1.0
                 self._plots(snap)
 
     def _sync_pages(self) -> None:
@@ -360,7 +360,9 @@ class LiveView:
                 self._heartbeat_at = time.perf_counter()
 
     def _plots(self, snap: Any) -> None:
-        hist = list(self.tap.history)
+        full = list(self.tap.history)
+        # decimated like the replay's curves: each update resends four charts
+        hist = [full[i] for i in _decimate(len(full))]
         t = np.array([s.t_s for s in hist])
         err = np.array([s.leg_lengths - s.leg_lengths_desired for s in hist])
         force = np.array([s.forces_applied for s in hist])
