@@ -943,3 +943,28 @@ def test_rate_following_limits_are_validated() -> None:
     with pytest.raises(InputError, match=r"rate_following_time must be finite and > 0 \[s\]"):
         SafetyLimits(rate_following_time=0.0)
     assert SafetyLimits(rate_following_error=None).rate_following_error is None
+
+
+def test_a_lost_operator_page_holds_without_auto_resume_until_control_is_back() -> None:
+    """Supervisor.hold (the live view's lost page, docs/operator-view.md): RUNNING →
+    HOLD at the last valid pose; a fresh, continuous stream does not resume it
+    until resume_control; not running: nothing to hold."""
+    rig = Rig(DESIGN).running()
+    for _ in range(5):
+        rig.tick()
+    assert rig.sup.hold("the page holding control is lost") is True
+    ev = first_event(rig.sup, Reason.CONTROL_LOST)
+    assert (ev.from_state, ev.to_state) == (S.RUNNING, S.HOLD) and ev.is_fault
+    back = leg_reference(DESIGN, HOME)
+    for _ in range(100):  # 0.1 s of fresh, continuous samples: still held
+        out = rig.tick(back, fresh=True)
+        assert rig.sup.state is S.HOLD and out is not back
+    rig.sup.resume_control("control taken again")
+    assert count_events(rig.sup, Reason.CONTROL_RESUMED) == 1
+    assert rig.tick(back, fresh=True) is back and rig.sup.state is S.RUNNING
+    # held too long: the hold timeout stops the platform as for a silent stream
+    assert rig.sup.hold("lost again") is True
+    for _ in range(int(rig.sup.limits.hold_timeout / DT) + 5):
+        rig.tick(back, fresh=True)
+    assert rig.sup.state is S.SAFE_STOP
+    assert rig.sup.hold("not running") is False
