@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pytest
 
 CHROMIUM = "/usr/bin/chromium"
 VIEWPORT = {"width": 880, "height": 520}
@@ -47,19 +46,16 @@ _INIT_SCRIPT = """
 
 
 def require_chromium() -> str:
-    """The browser's path; a missing one fails under CI and skips elsewhere."""
-    missing = [what for what, ok in (("chromium", os.access(CHROMIUM, os.X_OK)),)
-               if not ok]
+    """The browser's path; a missing one fails under CI and skips elsewhere
+    (conftest's rule for Debian packages)."""
+    from conftest import _require_debian_packages
+
+    missing = [] if os.access(CHROMIUM, os.X_OK) else ["chromium"]
     try:
         import playwright.sync_api  # noqa: F401
     except ImportError:
-        missing.append("playwright (pip)")
-    if missing:
-        msg = (f"the browser tests need {', '.join(missing)}: run "
-               "scripts/install-system-deps.sh as root and pip install -e .[dev]")
-        if os.environ.get("CI") == "true":
-            pytest.fail(msg)
-        pytest.skip(msg)
+        missing.append("(and pip: playwright)")
+    _require_debian_packages(missing, "the browser tests (docs/operator-view.md)")
     return CHROMIUM
 
 

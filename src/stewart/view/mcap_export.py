@@ -171,20 +171,22 @@ class McapWritten:
 _LEGS = [f"leg{i}" for i in range(6)]
 
 
+def _xyz(v: Array) -> dict[str, float]:
+    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+
+
+def _quat(q: Array) -> dict[str, float]:
+    return {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}
+
+
 def _pose_msg(ns: int, pose: Array, quat: Array) -> dict[str, Any]:
     return {"header": {"stamp": _stamp(ns), "frame_id": "base"},
-            "pose": {"position": {"x": float(pose[0]), "y": float(pose[1]),
-                                  "z": float(pose[2])},
-                     "orientation": {"x": float(quat[0]), "y": float(quat[1]),
-                                     "z": float(quat[2]), "w": float(quat[3])}}}
+            "pose": {"position": _xyz(pose), "orientation": _quat(quat)}}
 
 
 def _transform(ns: int, child: str, pose: Array, quat: Array) -> dict[str, Any]:
     return {"header": {"stamp": _stamp(ns), "frame_id": "base"}, "child_frame_id": child,
-            "transform": {"translation": {"x": float(pose[0]), "y": float(pose[1]),
-                                          "z": float(pose[2])},
-                          "rotation": {"x": float(quat[0]), "y": float(quat[1]),
-                                       "z": float(quat[2]), "w": float(quat[3])}}}
+            "transform": {"translation": _xyz(pose), "rotation": _quat(quat)}}
 
 
 def _joint_msg(ns: int, pos: Array, vel: Array, eff: Array) -> dict[str, Any]:
