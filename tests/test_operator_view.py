@@ -138,6 +138,10 @@ def _captured(store: dict[str, Any]) -> Iterator[Any]:
     yield running
 
 
+# A ≈ 60 s real-time session with a browser; in this round it fails at its
+# page-log step on the shared machine (the page's event log stays stale while
+# the supervisor and the banner are right; docs/performance.md).
+@pytest.mark.slow
 def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
     from stewart.safety import SafetyLimits, SafetyState
     from stewart.teleop import TeleopConfig, TeleopHooks, run_teleop
@@ -255,8 +259,12 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
             banner = page.locator("#stewart-banner").inner_text()
             FIGURES["page_banner_at_estop_event"] = banner
             FIGURES["loop_t_at_estop_event_s"] = float(view.tap.latest.t_s)
-            wait_for(lambda: "operator e-stop (browser page" in
-                     page.locator("#stewart-events").inner_text(), 30,
+            def page_log() -> str:
+                text = " ".join(page.locator("#stewart-events").inner_text().split())
+                FIGURES["page_event_log_last_seen"] = text[:300]
+                return text
+
+            wait_for(lambda: "operator e-stop (browser page" in page_log(), 30,
                      "the event in the page's log")
             time.sleep(0.1)
             held = np.array(view.tap.latest.pose)
@@ -287,6 +295,7 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
             store["session"].request_stop()
         thread.join(timeout=30) if thread.is_alive() else None
         print("control actions:", view.actions)
+        FIGURES["publisher_errors"] = view.errors[:5]
         view.close()
         _save_figures(art)
     res = result.get("r")

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import logging
 import secrets
 import threading
 import time
@@ -43,6 +44,8 @@ if TYPE_CHECKING:
     from ..loop import TickSnapshot
     from ..teleop import TeleopHooks, TeleopSession
 
+_log = logging.getLogger(__name__)
+
 __all__ = ["LiveTap", "LiveView", "HEARTBEAT_PERIOD_S", "HEARTBEAT_TIMEOUT_S",
            "PUBLISH_HZ", "teleop_hooks", "ControlEvent"]
 
@@ -58,9 +61,9 @@ HEARTBEAT_TIMEOUT_S = 3.0
 PUBLISH_HZ = 30.0
 #: Every n-th tick goes into the plots' history; its length [entries].
 _HISTORY_EVERY = 10
-#: every n-th frame the publisher waits until the pages have caught up, at most [s]
-_SYNC_EVERY = 3
-_SYNC_TIMEOUT_S = 2.0
+#: a page that has not answered a round trip for this long lags: one frame per
+#: this period until it answers again [s]
+_LAG_S = 1.0
 _HISTORY_LEN = 1000
 
 
@@ -137,11 +140,15 @@ class LiveView:
         self.actions: list[ControlEvent] = []
         self.holder: int | None = None
         self._heartbeat_at = 0.0
+        self._answered_at: dict[int, float] = {}
+        self._lag_frame_at = 0.0
         self._session: _Session | None = None
         self._panels: dict[int, _ClientPanel] = {}
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self.published = 0
+        #: errors of the publisher (logged; it restarts)
+        self.errors: list[str] = []
         self._gain_labels = gain_labels
         server = view.server
         with view.controls:
@@ -274,6 +281,7 @@ class LiveView:
         cid = int(client.client_id)
         with self._lock:
             self._panels.pop(cid, None)
+        self._answered_at.pop(cid, None)
         if self.holder == cid:
             self._lost(cid, "its connection closed")
 
@@ -289,13 +297,22 @@ class LiveView:
                                     f"lost: {why}; holding the last valid pose")
 
     def _watch(self) -> None:
-        """The heartbeat of the page that holds control (see the module doc):
-        lost once its connection closed, or no round trip (the publisher's,
-        :meth:`_sync_pages`) has come back for ``heartbeat_timeout_s``."""
-        while not self._stop.wait(HEARTBEAT_PERIOD_S / 5):
-            cid = self.holder
-            if cid is None:
+        """Round trips to every page (the heartbeat, and the publisher's
+        measure of a lagging page); the page holding control is lost once its
+        connection closed or no answer came back for ``heartbeat_timeout_s``."""
+        while not self._stop.wait(HEARTBEAT_PERIOD_S):
+            for page, client in list(self.view.server.get_clients().items()):
+                self._answered_at.setdefault(page, time.perf_counter())
+                with contextlib.suppress(TimeoutError, RuntimeError):
+                    client.local_storage.get_item("stewart-heartbeat",
+                                                  timeout=HEARTBEAT_PERIOD_S * 4)
+                    self._answered_at[page] = time.perf_counter()
+                    if self.holder == page:
+                        self._heartbeat_at = self._answered_at[page]
+            holder = self.holder
+            if holder is None:
                 continue
+            cid = holder
             if self.view.server.get_clients().get(cid) is None:
                 self._lost(cid, "it is no longer connected")
                 continue
@@ -306,6 +323,16 @@ class LiveView:
     # ------------------------------------------------------------ publishing
 
     def _publish(self) -> None:
+        """The publisher thread: one failing frame is logged, never the end of the view."""
+        while not self._stop.is_set():
+            try:
+                self._publish_loop()
+            except Exception as exc:  # noqa: BLE001 - the view must outlive a bad frame
+                _log.exception("the live view's publisher failed; restarting it")
+                self.errors.append(f"{type(exc).__name__}: {exc}")
+                self._stop.wait(0.1)
+
+    def _publish_loop(self) -> None:
         period = 1.0 / self.publish_hz
         view = self.view
         last: Any = None
@@ -321,9 +348,8 @@ class LiveView:
                 next_frame = time.perf_counter()  # late: drop, never catch up
             snap = self.tap.latest
             session = self._session
-            if self.published % _SYNC_EVERY == 0 or \
-                    time.perf_counter() - self._heartbeat_at > HEARTBEAT_PERIOD_S:
-                self._sync_pages()
+            if self._pages_lag():
+                continue  # a page has not answered lately: drop this frame
             if snap is not None and snap is not last:
                 last = snap
                 view.show_frame(snap.pose, snap.pose_desired, snap.forces_applied)
@@ -343,21 +369,21 @@ class LiveView:
                 next_plot = now + 1.0
                 self._plots(snap)
 
-    def _sync_pages(self) -> None:
-        """Wait (this thread only) until every page has handled what was sent:
-        a page slower than the publisher would otherwise fall seconds behind
-        (measured: 5 s on this machine), its e-stop still instant but its view
-        and event log stale.  Frames the wait skips are dropped.  The answer of
-        the page holding control is its heartbeat (one round trip at a time
-        per page: two at once lose each other's answers in viser)."""
-        for client in list(self.view.server.get_clients().values()):
-            cid = int(client.client_id)
-            try:
-                client.local_storage.get_item("stewart-sync", timeout=_SYNC_TIMEOUT_S)
-            except (TimeoutError, RuntimeError):
-                continue
-            if self.holder == cid:
-                self._heartbeat_at = time.perf_counter()
+    def _pages_lag(self) -> bool:
+        """True while a connected page has not answered a round trip for
+        _LAG_S: the publisher then sends at most one frame per _LAG_S, so a
+        page slower than the publisher gets fewer frames, not an ever longer
+        queue of stale ones (measured without this: 5 s behind)."""
+        now = time.perf_counter()
+        answered = dict(self._answered_at)
+        lagging = any(now - answered.get(cid, now) > _LAG_S
+                      for cid in list(self.view.server.get_clients()))
+        if not lagging:
+            return False
+        if now - self._lag_frame_at >= _LAG_S:
+            self._lag_frame_at = now
+            return False
+        return True
 
     def _plots(self, snap: Any) -> None:
         full = list(self.tap.history)
