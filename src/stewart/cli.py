@@ -30,6 +30,8 @@ COMMAND_MODULES = (
     "sensor",
     "teleop",
     "sweep",
+    "export",
+    "view",
 )
 
 

@@ -315,11 +315,14 @@ class TeleopHooks:
         real-time loop, with the session set up: a front end reads its status
         (:attr:`TeleopSession.status`, :attr:`TeleopSession.link_status`) and
         may stop it (:meth:`TeleopSession.request_stop`, e.g. on Ctrl-C).
+    observers: more loop observers (:class:`stewart.loop.Observer`, e.g. the
+        live web view's tap, stewart.view.live) besides the status tap.
     """
 
     on_event: Callable[[str], None] = _discard
     commands: queue.SimpleQueue[str] | None = None
     running: Callable[[TeleopSession], AbstractContextManager[None]] | None = None
+    observers: tuple[Any, ...] = ()
 
 
 # ====================================================================== operator
@@ -362,15 +365,22 @@ class Operator:
         c = text.strip().lower()[:1]
         self.log.append((self.tele.session_time(), c))
         if c == "e":
-            self.sup.estop("operator e-stop")
+            self.estop("console")
         elif c == "a":
-            self._arm()
+            self.arm()
         elif c == "q":
             self.tele.stop_requested = True
         else:
             self.say(OPERATOR_HELP)
 
-    def _arm(self) -> None:
+    def estop(self, source: str) -> None:
+        """The operator's e-stop from ``source`` (``"console"``, a browser page):
+        the supervisor's own stop path, named in its event."""
+        self.sup.estop(f"operator e-stop ({source})")
+
+    def arm(self, source: str = "console") -> None:
+        """Release the e-stop and re-arm at rest (``a``; see the class doc)."""
+        del source  # the supervisor's ARMED event says "armed by the operator"
         state = self.sup.state
         if state in (SafetyState.RUNNING, SafetyState.ARMED, SafetyState.HOLD):
             self.say(f"stewart teleop: already {state.value}; nothing to arm")
@@ -746,7 +756,8 @@ class TeleopSession:
                     self.plan.loop, progress=False, supervisor=self.supervisor,
                     live_reference=self.live_reference,
                     realtime=self.config.clock == "wall", plant=self.plan.plant,
-                    controller=self.plan.controller, observers=[self.tap, *self.extra_observers])
+                    controller=self.plan.controller,
+                    observers=[self.tap, *self.extra_observers, *self.hooks.observers])
             except SafetyError as exc:
                 refused = str(exc)
             except KeyboardInterrupt:

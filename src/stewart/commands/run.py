@@ -28,6 +28,7 @@ trajectory before motion; 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 from pathlib import Path
@@ -59,6 +60,8 @@ examples:
   stewart run --controller paper-as-printed   # the supervisor stops the law as printed (3)
   stewart run --no-supervise --controller paper-as-printed   # bare: it diverges (exit 0)
   stewart run --plant tests/models/b_weld_offsets.xml   # against a third-party model
+  stewart run --mcap out/run.mcap              # also MCAP (ROS 2 messages, docs/logs.md)
+  stewart run --web                            # in real time, with the live view + E-STOP
 exit code: 0 done (a diverged run is a result: see summary.json), 1 error, 2 usage error,
   3 stopped by the supervisor, 130 interrupted
 """
@@ -142,6 +145,12 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     from ..fault_specs import add_inject_argument
 
     add_inject_argument(p)
+    from ..view.mcap_cli import add_mcap_arguments
+
+    add_mcap_arguments(p)
+    from .view import add_live_view_arguments
+
+    add_live_view_arguments(p)
     p.set_defaults(func=_run)
 
 
@@ -396,11 +405,20 @@ def _run(args: argparse.Namespace) -> int:
     # every output path is checked before any work (README, "run folders")
     folder = RunFolder(args.out, command=getattr(args, "argv", ["stewart", *sys.argv[1:]]),
                        force=args.force)
+    from ..view.mcap_cli import check_mcap_target
+
+    check_mcap_target(args.mcap, force=args.force, run_dir=args.out)
     config = build_config(args)
     if args.inject and not args.supervise:
         raise InputError("--inject needs the supervisor (faults are injected to show what it "
                          "does); drop --no-supervise")
-    with folder as run:
+    if args.web and not args.supervise:
+        raise InputError("--web needs the supervisor (its E-STOP is the supervisor's); drop "
+                         "--no-supervise")
+    from .view import open_live_view
+
+    with folder as run, open_live_view(args, config.design, config.controller) as view:
+        args.live_view = view
         return _run_into(args, config, run)
 
 
@@ -453,6 +471,8 @@ def _run_into(args: argparse.Namespace, config: Any, run: Any) -> int:
     if imported is not None:
         written += f", {final / 'import_report.json'}"
     print(f"  wrote {written}, {final / 'manifest.json'}")
+    if args.mcap is not None:
+        _write_mcap(args, result, sup)
     if interrupted:
         run.status = "interrupted"
         print(f"stewart run: interrupted at t = {summary['simulated_s']:.3f} s; the partial "
@@ -483,6 +503,18 @@ def _external_summary(config: Any, plant: Any, imported: Any) -> dict[str, Any]:
     }
 
 
+def _write_mcap(args: argparse.Namespace, result: Any, sup: Any) -> None:
+    """The run as MCAP (``--mcap``), with the supervisor's events (docs/logs.md)."""
+    from ..view.mcap_cli import describe, write_checked_mcap
+    from ..view.runlog import RunLog
+
+    events = None if sup is None else [e.to_dict() for e in sup.events]
+    written = write_checked_mcap(RunLog.from_result(result, events=events), args.mcap,
+                                 every=args.mcap_every, force=args.force,
+                                 metadata={"command": "stewart run", "run_dir": args.out})
+    print(f"  {describe(written)}")
+
+
 def _run_supervised(config: Any, args: argparse.Namespace, out: Path, plant: Any
                     ) -> tuple[Any, Any]:
     """Run ``config`` through an armed supervisor with the injected faults.
@@ -503,11 +535,17 @@ def _run_supervised(config: Any, args: argparse.Namespace, out: Path, plant: Any
         print(f"stewart run: {line}", file=sys.stderr)
     sup = Supervisor(design, SafetyLimits(loop_period=config.dt),
                      on_event=event_printer(sys.stderr, only_faults=False))
+    view = getattr(args, "live_view", None)
+    attached = contextlib.nullcontext() if view is None else view.attach(
+        sup, estop=lambda source: sup.estop(f"operator e-stop ({source})"))
     try:
-        result, _ = supervised_run(
-            config, supervisor=sup, plant=injected.plant,
-            controller=injected.controller if injected.controller is not None else controller,
-            reference=injected.reference, progress=not args.no_progress)
+        with attached:
+            result, _ = supervised_run(
+                config, supervisor=sup, plant=injected.plant,
+                controller=injected.controller if injected.controller is not None
+                else controller, reference=injected.reference,
+                progress=not args.no_progress and view is None, realtime=view is not None,
+                observers=() if view is None else (view.tap,))
     except SafetyError as exc:
         sup.events_to_json(out / "events.json")
         print(f"stewart run: {exc}; nothing moved (events in "

@@ -33,6 +33,7 @@ from types import FrameType
 from typing import TYPE_CHECKING, Any, TextIO
 
 from . import positive_float, sensor_rate_hz
+from .view import add_live_view_arguments, open_live_view
 
 if TYPE_CHECKING:
     from ..sensors.link import LinkStatus
@@ -49,6 +50,8 @@ examples:
   stewart teleop --feedforward inverse-dynamics       # robust adaptive + model feedforward
   stewart teleop --inject sensor-dropout@1.5 --seconds 3   # HOLD, then SAFE_STOP (exit 3)
   stewart teleop --simulated-clock --inject sensor-dropout@1.5 --seconds 3  # same, unpaced
+  stewart teleop --seconds 60 --mcap out/teleop.mcap --mcap-every 10   # MCAP at 100 Hz
+  stewart teleop --web                                # + the live view, E-STOP in the page
 status line: t [s] | link state, frame rate [Hz], frames lost, bad frames (CRC) |
   roll, pitch desired/actual [deg] | max |leg error| [mm] | max |force| [N] (both since
   the last line) | supervisor state | how late the last tick ran [ms]
@@ -110,6 +113,10 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                         "no load can make late; needs --port emulated; docs/teleop.md)")
     p.add_argument("--quiet", action="store_true", help="no status line and no event lines")
     add_inject_argument(p)
+    from ..view.mcap_cli import add_mcap_arguments
+
+    add_mcap_arguments(p)
+    add_live_view_arguments(p)
     p.set_defaults(func=_teleop)
 
 
@@ -129,6 +136,9 @@ def _teleop(args: argparse.Namespace) -> int:
     # every output path is checked before any work (README, "run folders")
     folder = RunFolder(args.out, command=getattr(args, "argv", ["stewart", *sys.argv[1:]]),
                        force=args.force)
+    from ..view.mcap_cli import check_mcap_target
+
+    check_mcap_target(args.mcap, force=args.force, run_dir=args.out)
     plant, plant_options, imported = plant_from_args(args)
     design = design_from_args(args, imported)
     control_hz = model_rate_hz(imported, "teleop") or 1000.0
@@ -164,13 +174,28 @@ def _teleop(args: argparse.Namespace) -> int:
     if args.seconds is None:
         print("stewart teleop: running until Ctrl-C", file=sys.stderr)
     use_stdin = not args.quiet and bool(getattr(sys.stdin, "isatty", lambda: False)())
-    with folder as run:
+    with folder as run, open_live_view(args, design, config.controller) as view:
         with TeleopConsole(sys.stderr, interval_s=config.status_interval_s,
                            enabled=not args.quiet, stdin=use_stdin) as front:
-            session = run_teleop(config, out_dir=run.path, hooks=front.hooks())
+            hooks = front.hooks()
+            if view is not None:
+                from ..view.live import teleop_hooks
+
+                hooks = teleop_hooks(view, hooks)
+            session = run_teleop(config, out_dir=run.path, hooks=hooks)
         if session.result is None:
             run.status = "failed" if session.refused else "interrupted"
-        return _report(session, config, Path(args.out), exit_code)
+        code = _report(session, config, Path(args.out), exit_code)
+    if args.mcap is not None and session.result is not None:
+        from ..view.mcap_cli import describe, write_checked_mcap
+        from ..view.runlog import RunLog
+
+        log = RunLog.from_result(session.result, events=[e.to_dict() for e in session.events])
+        written = write_checked_mcap(log, args.mcap, every=args.mcap_every, force=args.force,
+                                     metadata={"command": "stewart teleop",
+                                               "run_dir": args.out})
+        print(f"  {describe(written)}")
+    return code
 
 
 def _report(session: Any, config: Any, out: Path, exit_code: Any) -> int:
