@@ -153,9 +153,10 @@ def _real_time_held(rep: dict, events: list[dict], sensor: dict) -> bool:
     ``deadline-overrun`` FAULT with the loop really more than its limit behind
     the wall clock, or a ``stream-stale`` HOLD after a silence really longer than
     the watchdog's window that the stream then recovered from (``resumed``),
-    while the samples' arrivals had a gap, samples reached the loop late or the
-    loop itself fell behind — and they return False; any other fault fails the
-    test."""
+    or a ``reference-refused`` by a smoothness check (speed, acceleration, a
+    step) of the live reference bent by a late sample — while the samples'
+    arrivals had a gap, samples reached the loop late or the loop itself fell
+    behind — and they return False; any other fault fails the test."""
     first = rep["supervisor"]["first_fault"]
     if first is None:
         return True
@@ -165,10 +166,18 @@ def _real_time_held(rep: dict, events: list[dict], sensor: dict) -> bool:
         assert values["lateness_s"] > values["limit_s"], first
         assert rt["tick_lateness_ms"]["max"] > 1e3 * values["limit_s"] * 0.9, rt
         return False
+    late = max(rt["tick_lateness_ms"]["max"], rt["knot_delivery_delay_ms"]["max"])
+    if first["reason"] == "reference-refused":
+        # a sample that reached the loop late bends the live reference (the
+        # Hermite segment to it is steeper): refused by a smoothness check, held
+        assert values["check"] in ("speed", "acceleration", "leg_step", "translation_step",
+                                   "rotation_step"), first
+        gap = 1e3 * float(np.max(np.diff(sensor["t_arrival_s"])))
+        assert late > 5.0 or gap > 2e3 * PERIOD, (rt, gap)
+        return False
     assert first["reason"] == "stream-stale", first
     assert values["silence_s"] > 2.5 * PERIOD, first
     assert any(e["reason"] == "resumed" for e in events), events
-    late = max(rt["tick_lateness_ms"]["max"], rt["knot_delivery_delay_ms"]["max"])
     gap = 1e3 * float(np.max(np.diff(sensor["t_arrival_s"])))
     # a stall the session measured, not a bug in the chain
     assert late > 5.0 or gap > 2e3 * PERIOD, (rt, gap)
