@@ -16,6 +16,7 @@ from stewart import (
     JointLimits,
     PlatformDesign,
     RigidBody,
+    SlideSprings,
     load_design,
     paper_design,
     save_design,
@@ -250,6 +251,57 @@ def test_toml_round_trip(which: str, request: pytest.FixtureRequest, tmp_path: P
     for key in ("base_joints_m", "stroke_m", "home_orientation_deg", "actuator_force_n",
                 "inertia_kg_m2"):
         assert key in text  # units are part of every key
+
+
+# ------------------------------------------------------------------ slide springs
+
+_SPRINGS = SlideSprings(stiffness=[500.0, 0.0, 250.5, 500.0, 1e3, 3.0],
+                        rest_length=[0.34, 0.0, 0.35, 0.30, 0.4, 0.36])
+
+
+def test_slide_springs_default_off_and_broadcast_a_number(paper: PlatformDesign) -> None:
+    assert not paper.spring.active
+    assert np.array_equal(paper.spring.stiffness, np.zeros(6))
+    s = SlideSprings(stiffness=500.0, rest_length=0.34)
+    assert s.active
+    assert np.array_equal(s.stiffness, np.full(6, 500.0))
+    assert np.array_equal(s.rest_length, np.full(6, 0.34))
+    with pytest.raises(ValueError):
+        s.stiffness[0] = 1.0  # frozen arrays
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"stiffness": [1.0, 1.0, -2.0, 1.0, 1.0, 1.0]}, r"spring.stiffness of leg 2 must be >= 0"),
+    ({"rest_length": -0.1}, r"spring.rest_length of leg 0 must be >= 0 m"),
+    ({"stiffness": [1.0, 2.0]}, r"spring.stiffness \[N/m\] must have shape \(6,\)"),
+    ({"stiffness": np.nan}, r"spring.stiffness \[N/m\] must be finite"),
+])
+def test_slide_springs_reject(kwargs: dict, match: str) -> None:
+    with pytest.raises(DesignError, match=match):
+        SlideSprings(**kwargs)
+
+
+def test_design_rejects_a_spring_that_is_not_slide_springs(paper: PlatformDesign) -> None:
+    with pytest.raises(DesignError, match="spring must be a SlideSprings"):
+        paper.replace(spring=500.0)
+
+
+def test_toml_round_trip_with_springs(paper: PlatformDesign, tmp_path: Path) -> None:
+    design = paper.replace(spring=_SPRINGS)
+    text = design_to_toml(design)
+    assert "[spring]" in text and "stiffness_n_per_m" in text and "rest_length_m" in text
+    back = load_design(save_design(design, tmp_path / "s.toml"))
+    assert back.spring == _SPRINGS
+    assert "slide springs" in design.summary()
+    # a design without springs writes no [spring] table (older files stay as they were)
+    assert "[spring]" not in design_to_toml(paper)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[spring]\nstiffness_n_per_m = [1, 2, 3]\n")
+    with pytest.raises(DesignError, match=r"spring.stiffness_n_per_m"):
+        load_design(bad)
+    bad.write_text("[spring]\nstiffness = [1, 2, 3, 4, 5, 6]\n")
+    with pytest.raises(DesignError, match=r"unknown key\(s\) \['stiffness'\] in \[spring\]"):
+        load_design(bad)
 
 
 def test_toml_partial_file_takes_defaults(tmp_path: Path) -> None:

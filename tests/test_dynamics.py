@@ -7,16 +7,27 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from dynamics_cases import FD8, paper_samples, random_trajectory
-from stewart import Friction, PlatformDesign, RigidBody, paper_design
+from stewart import Friction, PlatformDesign, RigidBody, SlideSprings, paper_design
 from stewart import dynamics as dy
 from stewart.errors import DesignError, InputError, SingularityError
 from stewart.kinematics import inverse_jacobian, leg_geometry, leg_rates
-from stewart.rotations import euler_rate_matrix, skew
+from stewart.rotations import euler_from_matrix, euler_rate_matrix, matrix_from_euler, skew
 
 G = 9.81
 NO_FRICTION = Friction(prismatic=0.0, base_joint=0.0, platform_joint=0.0)
+#: slide springs unlike each other (stiffness and rest lengths per leg)
+SPRINGS = SlideSprings(stiffness=[500.0, 320.0, 0.0, 810.0, 45.0, 1500.0],
+                       rest_length=[0.30, 0.42, 0.0, 0.36, 0.25, 0.38])
+
+
+def _pick(which: str, paper: PlatformDesign, general: PlatformDesign) -> PlatformDesign:
+    """"paper", "general", or "sprung" (the general design with SPRINGS)."""
+    if which == "sprung":
+        return general.replace(spring=SPRINGS)
+    return paper if which == "paper" else general
 
 
 def _massless_legs(design: PlatformDesign) -> PlatformDesign:
@@ -285,11 +296,12 @@ def _power_residual(design: PlatformDesign, times: np.ndarray, sampler, wrench: 
     return float(np.max(np.abs(p_in + p_fric - de))), peak
 
 
-@pytest.mark.parametrize("which", ["paper", "general"])
+@pytest.mark.parametrize("which", ["paper", "general", "sprung"])
 def test_power_balance(which: str, paper: PlatformDesign,
                        general_design: PlatformDesign) -> None:
-    """Σ F l̇ + P_ext + P_friction = d/dt (T + V) to ≤ 1e-6 of the peak power."""
-    design = paper if which == "paper" else general_design
+    """Σ F l̇ + P_ext + P_friction = d/dt (T + V) to ≤ 1e-6 of the peak power
+    (with springs, V holds their energy ½ k (l − l_rest)²)."""
+    design = _pick(which, paper, general_design)
     times = np.linspace(0.05, 4.0, 150)
     # the ramp of the paper reference is C² at 0 and 0.5 s: keep the stencil off its ends
     times = times[np.abs(times - 0.5) > 0.01]
@@ -354,11 +366,12 @@ def _lagrangian_forces(design: PlatformDesign, q: np.ndarray, qd: np.ndarray, qd
     return np.linalg.solve(inverse_jacobian(design, q).T, wrench_needed)
 
 
-@pytest.mark.parametrize("which", ["paper", "general"])
+@pytest.mark.parametrize("which", ["paper", "general", "sprung"])
 def test_inverse_dynamics_matches_lagrangian(which: str, paper: PlatformDesign,
                                              general_design: PlatformDesign) -> None:
-    """An independent check of the gyroscopic, Coriolis and spin terms."""
-    design = paper if which == "paper" else general_design
+    """An independent check of the gyroscopic, Coriolis and spin terms (and,
+    "sprung", of the springs' forces as the gradient of their energy)."""
+    design = _pick(which, paper, general_design)
     traj = random_trajectory(design, 17)
     times = np.linspace(0.0, 4.0, 9)
     q, q1, q2 = traj.euler(times)
@@ -518,3 +531,53 @@ def test_kinematic_singularity_raises() -> None:
     flat_joints = design.platform_joints
     with pytest.raises(DesignError, match="the home pose is not a valid pose: .*singularity"):
         PlatformDesign.from_points(flat_joints, flat_joints, stroke=(0.1, 0.5))
+
+
+# ---------------------------------------------------------------- slide springs
+
+
+def test_springs_add_k_times_stretch_to_each_leg(general_design: PlatformDesign) -> None:
+    """A slide spring acts along its leg only: the leg forces change by exactly
+    k (l − l_rest), at any state, and nothing else changes (M is the same)."""
+    sprung = general_design.replace(spring=SPRINGS)
+    traj = random_trajectory(general_design, 4)
+    pose, twist, twist_dot = traj.sample(np.linspace(0.0, 3.0, 25))
+    lengths = leg_geometry(general_design, pose).lengths
+    expected = SPRINGS.stiffness * (lengths - SPRINGS.rest_length)
+    expected[:, SPRINGS.stiffness == 0.0] = 0.0
+    diff = (dy.inverse_dynamics(sprung, pose, twist, twist_dot)
+            - dy.inverse_dynamics(general_design, pose, twist, twist_dot))
+    assert np.max(np.abs(expected)) > 10.0
+    np.testing.assert_allclose(diff, expected, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(dy.mass_matrix(sprung, pose[3]),
+                                  dy.mass_matrix(general_design, pose[3]))
+    dV = dy.potential_energy(sprung, pose) - dy.potential_energy(general_design, pose)
+    np.testing.assert_allclose(
+        dV, 0.5 * (SPRINGS.stiffness * (lengths - SPRINGS.rest_length) ** 2).sum(-1),
+        rtol=1e-12, atol=1e-12)
+
+
+def test_springs_potential_gradient_is_the_static_leg_force(paper: PlatformDesign) -> None:
+    """Virtual work, by finite differences of the energy alone: at rest, the
+    static leg forces satisfy (J⁻¹)ᵀ F = ∂V/∂x along each of six pose
+    directions (positions; small rotations about the platform origin)."""
+    sprung = paper.replace(spring=SPRINGS)
+    pose = paper.home_pose + np.array([0.01, -0.008, 0.02, 0.05, -0.04, 0.1])
+    F = dy.inverse_dynamics(sprung, pose, np.zeros(6), np.zeros(6))
+    h = 1e-5
+
+    def moved(k: int, s: float) -> np.ndarray:
+        q = pose.copy()
+        if k < 3:
+            q[k] += s
+        else:  # rotate by s about the base axis k−3 (the twist's ω)
+            axis = np.zeros(3)
+            axis[k - 3] = s
+            q[3:] = euler_from_matrix(Rotation.from_rotvec(axis).as_matrix()
+                                      @ matrix_from_euler(pose[3:]))
+        return q
+
+    grad = np.array([(dy.potential_energy(sprung, moved(k, h))
+                      - dy.potential_energy(sprung, moved(k, -h))) / (2 * h) for k in range(6)])
+    work = inverse_jacobian(sprung, pose).T @ F
+    np.testing.assert_allclose(work, grad, rtol=1e-6, atol=1e-6)

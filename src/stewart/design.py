@@ -40,6 +40,7 @@ from .rotations import matrix_from_euler, rotation_z_to
 __all__ = [
     "RigidBody",
     "Friction",
+    "SlideSprings",
     "ActuatorLimits",
     "JointLimits",
     "PlatformDesign",
@@ -172,6 +173,49 @@ class Friction:
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
+class SlideSprings:
+    """Linear springs in the legs' slides (none in the paper; CAD models of
+    gas-spring or gravity-balanced legs carry them, docs/external-models.md).
+
+    Leg i's spring pushes its leg back towards ``rest_length[i]`` with the
+    force ``−stiffness[i] · (l_i − rest_length[i])`` along the leg, so the
+    actuator must add ``+stiffness[i] · (l_i − rest_length[i])``; lengths are
+    joint-to-joint leg lengths (what the inverse kinematics gives).
+
+    Attributes
+    ----------
+    stiffness:
+        ``k_i`` [N/m], (6,), each ≥ 0 (a number is used for all six legs).
+        Zero (the default) is no spring.
+    rest_length:
+        ``l_rest,i`` [m], (6,), each ≥ 0: the leg length at which the spring
+        is relaxed (a number is used for all six legs).
+    """
+
+    stiffness: Array = field(default_factory=lambda: np.zeros(6))
+    rest_length: Array = field(default_factory=lambda: np.zeros(6))
+
+    def __post_init__(self) -> None:
+        for name, unit in (("stiffness", "N/m"), ("rest_length", "m")):
+            raw = getattr(self, name)
+            value = np.full(6, raw, dtype=np.float64) if np.ndim(raw) == 0 else raw
+            arr = _frozen_array(value, f"spring.{name} [{unit}]", (6,))
+            if np.any(arr < 0.0):
+                leg = int(np.flatnonzero(arr < 0.0)[0])
+                raise DesignError(f"spring.{name} of leg {leg} must be >= 0 {unit}, got "
+                                  f"{arr[leg]}; give six values >= 0")
+            object.__setattr__(self, name, arr)
+
+    @property
+    def active(self) -> bool:
+        """True if any leg has a spring."""
+        return bool(np.any(self.stiffness > 0.0))
+
+    __eq__ = _fields_equal
+    __hash__ = None  # type: ignore[assignment]
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
 class ActuatorLimits:
     """Limits of each linear actuator.
 
@@ -277,6 +321,8 @@ class PlatformDesign:
         Mass properties of the fixed base (reported, not simulated).
     friction:
         Viscous joint friction.
+    spring:
+        Springs in the slides (default: none).
     actuator:
         Actuator force and speed limits.
     joint_limits:
@@ -300,6 +346,7 @@ class PlatformDesign:
     platform: RigidBody = field(default_factory=_default_platform)
     base: RigidBody = field(default_factory=_default_base)
     friction: Friction = field(default_factory=Friction)
+    spring: SlideSprings = field(default_factory=SlideSprings)
     actuator: ActuatorLimits = field(default_factory=ActuatorLimits)
     joint_limits: JointLimits = field(default_factory=JointLimits)
     leg_diameter: float = 0.03
@@ -340,7 +387,8 @@ class PlatformDesign:
 
         for name, cls in (("lower_leg", RigidBody), ("upper_leg", RigidBody),
                           ("platform", RigidBody), ("base", RigidBody),
-                          ("friction", Friction), ("actuator", ActuatorLimits),
+                          ("friction", Friction), ("spring", SlideSprings),
+                          ("actuator", ActuatorLimits),
                           ("joint_limits", JointLimits)):
             if not isinstance(getattr(self, name), cls):
                 raise DesignError(
@@ -453,6 +501,8 @@ class PlatformDesign:
             f"  friction             Cp {self.friction.prismatic:g} N s/m, "
             f"Cu {self.friction.base_joint:g} N m s/rad, Cs {self.friction.platform_joint:g} "
             "N m s/rad",
+            f"  slide springs        k {np.round(self.spring.stiffness, 3).tolist()} N/m, rest "
+            f"{np.round(self.spring.rest_length * 1e3, 2).tolist()} mm",
             f"  actuator limits      ±{self.actuator.force:g} N, ±{self.actuator.speed:g} m/s",
             f"  joint cone limits    base {math.degrees(self.joint_limits.base_cone):.1f} deg, "
             f"platform {math.degrees(self.joint_limits.platform_cone):.1f} deg",
@@ -539,6 +589,9 @@ def design_to_toml(design: PlatformDesign) -> str:
             "base_joint_n_m_s_per_rad": design.friction.base_joint,
             "platform_joint_n_m_s_per_rad": design.friction.platform_joint,
         },
+        **({"spring": {"stiffness_n_per_m": design.spring.stiffness.tolist(),
+                       "rest_length_m": design.spring.rest_length.tolist()}}
+           if design.spring.active else {}),
         "platform": _body_to_dict(design.platform),
         "lower_leg": _body_to_dict(design.lower_leg),
         "upper_leg": _body_to_dict(design.upper_leg),
@@ -596,6 +649,7 @@ _VALUE_KINDS: dict[str, Any] = {
     "limits.base_cone_deg": "num", "limits.platform_cone_deg": "num",
     "friction.prismatic_n_s_per_m": "num", "friction.base_joint_n_m_s_per_rad": "num",
     "friction.platform_joint_n_m_s_per_rad": "num",
+    "spring.stiffness_n_per_m": ("vec", 6), "spring.rest_length_m": ("vec", 6),
     "body.mass_kg": "num", "body.com_m": ("vec", 3),
     # the diagonal (3 numbers) or the full matrix (3 rows of 3)
     "body.inertia_kg_m2": ("vec", 3, "or", ("mat", 3, 3)),
@@ -604,8 +658,8 @@ _VALUE_KINDS: dict[str, Any] = {
 
 def _check_document(doc: dict[str, Any], source: str) -> None:
     """Every section a table and every value of its kind, named by key path."""
-    for section in ("geometry", "limits", "friction", "platform", "lower_leg", "upper_leg",
-                    "base"):
+    for section in ("geometry", "limits", "friction", "spring", "platform", "lower_leg",
+                    "upper_leg", "base"):
         if section in doc and not isinstance(doc[section], dict):
             raise DesignError(f"{source}: [{section}] must be a table, got "
                               f"{doc[section]!r} ({kind_name(doc[section])})")
@@ -621,12 +675,14 @@ def _check_document(doc: dict[str, Any], source: str) -> None:
 
 
 _KNOWN_KEYS = {
-    "": {"name", "geometry", "limits", "friction", "platform", "lower_leg", "upper_leg", "base"},
+    "": {"name", "geometry", "limits", "friction", "spring", "platform", "lower_leg",
+         "upper_leg", "base"},
     "geometry": {"base_joints_m", "platform_joints_m", "stroke_m", "leg_diameter_m",
                  "home_position_m", "home_orientation_deg", "gravity_m_s2"},
     "limits": {"actuator_force_n", "actuator_speed_m_s", "base_cone_deg", "platform_cone_deg"},
     "friction": {"prismatic_n_s_per_m", "base_joint_n_m_s_per_rad",
                  "platform_joint_n_m_s_per_rad"},
+    "spring": {"stiffness_n_per_m", "rest_length_m"},
     "body": {"mass_kg", "com_m", "inertia_kg_m2"},
 }
 
@@ -650,6 +706,8 @@ def design_from_dict(doc: dict[str, Any], source: str = "<dict>") -> PlatformDes
     check_keys(lim, "limits", "limits")
     fr = doc.get("friction", {})
     check_keys(fr, "friction", "friction")
+    sp = doc.get("spring", {})
+    check_keys(sp, "spring", "spring")
     bodies = {}
     for name in ("platform", "lower_leg", "upper_leg", "base"):
         if name in doc:
@@ -683,6 +741,11 @@ def design_from_dict(doc: dict[str, Any], source: str = "<dict>") -> PlatformDes
                 base_joint=fr.get("base_joint_n_m_s_per_rad", default.friction.base_joint),
                 platform_joint=fr.get("platform_joint_n_m_s_per_rad",
                                       default.friction.platform_joint)),
+            spring=SlideSprings(
+                stiffness=np.asarray(sp.get("stiffness_n_per_m", default.spring.stiffness),
+                                     float),
+                rest_length=np.asarray(sp.get("rest_length_m", default.spring.rest_length),
+                                       float)),
             name=str(doc.get("name", Path(source).stem)),
             **bodies,
         )

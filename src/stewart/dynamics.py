@@ -16,7 +16,10 @@ The model (derived term by term in docs/derivations.md, Part A):
 * viscous friction: ``−Cp l̇`` on the slide, ``−Cu α̇`` and ``−Cu β̇`` as
   generalised forces of the two base hinges (exactly MuJoCo's hinge damping),
   ``∓Cs (ω_leg − ω_p)`` as equal and opposite torques on the upper part and
-  the platform.
+  the platform;
+* slide springs (``design.spring``): ``−k_i (l_i − l_rest,i)`` along leg i on
+  the upper part (the actuator carries ``+k_i (l_i − l_rest,i)``), the spring's
+  energy ``½ k_i (l_i − l_rest,i)²`` in the potential energy.
 
 Conventions (docs/conventions.md): pose ``[x, y, z, roll, pitch, yaw]`` [m, rad];
 twist ``[v; ω]`` of the platform origin in the base frame [m/s, rad/s];
@@ -27,7 +30,8 @@ Task-space form (the paper's eq. 6 with its transpose restored)::
     M(pose) · twist_dot + η(pose, twist) = (J⁻¹)ᵀ F + W
 
 ``M`` [kg, kg m, kg m²] is symmetric positive definite; ``η`` [N, N m] holds
-gravity, the velocity (Coriolis, centripetal, gyroscopic) terms and friction.
+gravity, the velocity (Coriolis, centripetal, gyroscopic) terms, friction and
+the slide springs.
 
 All per-sample work runs in numba kernels (docs/performance.md), one implementation each;
 the public functions validate their inputs (shape, finiteness) and broadcast
@@ -90,7 +94,10 @@ class DynamicsParameters:
     coms: their COMs in their own frames [m], (3, 3).
     inertias: their inertias about the COM in their own frames [kg m²], (3, 3, 3).
     gravity: [m/s²], (3,).
-    friction: ``[Cp, Cu, Cs]`` [N s/m, N m s/rad, N m s/rad], (3,).
+    friction: ``[Cp, Cu, Cs, k_1..k_6, l_rest,1..l_rest,6]`` [N s/m, N m s/rad,
+        N m s/rad, N/m, m], (15,): the viscous friction, then the slide springs
+        (the kernels read the springs only from a 15-array, so a 3-array of
+        zeros switches friction and springs off together).
     """
 
     base_joints: Array
@@ -117,8 +124,10 @@ def dynamics_parameters(design: PlatformDesign) -> DynamicsParameters:
         coms=np.ascontiguousarray(np.stack([b.com for b in bodies]), dtype=np.float64),
         inertias=np.ascontiguousarray(np.stack([b.inertia for b in bodies]), dtype=np.float64),
         gravity=np.ascontiguousarray(design.gravity, dtype=np.float64),
-        friction=np.array([design.friction.prismatic, design.friction.base_joint,
-                           design.friction.platform_joint], dtype=np.float64),
+        friction=np.concatenate([[design.friction.prismatic, design.friction.base_joint,
+                                  design.friction.platform_joint],
+                                 design.spring.stiffness, design.spring.rest_length]
+                                ).astype(np.float64),
     )
     # Designs are frozen, so the packed arrays stay valid; keep a few (keyed by
     # identity, holding the design so the id cannot be reused while cached).
@@ -330,6 +339,9 @@ def _task_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b:
         Mb[1] += rz * tmp[0] - rx * tmp[2]
         Mb[2] += rx * tmp[1] - ry * tmp[0]
         s_axial = n[0] * tmp[0] + n[1] * tmp[1] + n[2] * tmp[2] + Cp * ld
+        if fric.shape[0] > 3:
+            # the slide spring acts on the upper part along the leg (docs/external-models.md)
+            s_axial += fric[3 + i] * (length - fric[9 + i])
         _world_inertia(Rl, inertias[0], Iw)
         _euler_terms(Iw, wl, wld, Mb)
         _world_inertia(Rl, inertias[1], Iw)
@@ -549,6 +561,8 @@ def _energy_kernel(pos: Array, Rs: Array, tw: Array, b: Array, p: Array, F: Arra
             for j in range(3):
                 V -= mu * grav[j] * (b[i, j] + length * n[j] + rho[j])
             T = _add_rotational_energy(T, Rl, inertias[1], wl, Iw)
+            if fric.shape[0] > 3:
+                V += 0.5 * fric[3 + i] * (length - fric[9 + i]) ** 2
             # friction (power delivered by it, never positive)
             dw = (wl[0] - w[0]) ** 2 + (wl[1] - w[1]) ** 2 + (wl[2] - w[2]) ** 2
             P -= Cp * sc[1] ** 2 + Cu * (qd[0] ** 2 + qd[1] ** 2) + Cs * dw
@@ -827,7 +841,8 @@ def kinetic_energy(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike) ->
 
 
 def potential_energy(design: PlatformDesign, pose: ArrayLike) -> Array:
-    """Gravitational potential energy ``V = −Σ m gᵀ c`` [J] (COMs ``c`` in {B}), (...)."""
+    """Potential energy [J], (...): gravity's ``−Σ m gᵀ c`` (COMs ``c`` in {B})
+    plus the slide springs' ``Σ ½ k_i (l_i − l_rest,i)²``."""
     out, batch = _energies(design, pose, None)
     return out[:, 1].reshape(batch)
 

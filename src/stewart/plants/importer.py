@@ -27,8 +27,9 @@ model (docs/plants.md, "External models"):
   spread reported;
 * **friction, limits**: joint damping (Cp, Cu, Cs), slide ranges (stroke),
   hinge and ball ranges (joint cones), the actuators' gear, gain and ranges
-  (force limit); what the analytic model cannot hold (armature, dry
-  friction, springs, a spin joint, contacts) is listed in the report.
+  (force limit), the slides' springs (``jnt_stiffness``/``qpos_spring`` →
+  ``design.spring``); what the analytic model cannot hold (armature, dry
+  friction, springs on rotations, a spin joint, contacts) is listed in the report.
 
 Frames: the base frame {B} is the model's world frame; the platform frame {P}
 has its origin at the centroid of the six platform joint centres and the
@@ -49,7 +50,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._types import Array
-from ..design import ActuatorLimits, Friction, JointLimits, PlatformDesign, RigidBody
+from ..design import (
+    ActuatorLimits,
+    Friction,
+    JointLimits,
+    PlatformDesign,
+    RigidBody,
+    SlideSprings,
+)
 from ..errors import ConvergenceError, DependencyError, InputError, StewartError
 from ..rotations import rotation_z_to
 from .external_model import ExternalKinematics, LegMap
@@ -158,8 +166,9 @@ class LegReport:
     lower_mass_kg, upper_mass_kg: the leg's two parts as combined [kg].
     cardan_mass_kg: of that, the bodies between two joints (cardan crosses,
         rod ends) lumped into the part they move with [kg].
-    slide_stiffness_n_per_m: the slide's spring [N/m] (0: none; not in the
-        analytic model); slide_spring_rest_length_m: its rest length as a leg length [m].
+    slide_stiffness_n_per_m: the slide's spring [N/m] (0: none; in the design
+        as ``design.spring``); slide_spring_rest_length_m: its rest length as a
+        leg length [m].
     spin_joints: hinges about the leg's own axis (not in the analytic model).
     """
 
@@ -964,6 +973,7 @@ def _assemble(src: ExternalModel, sha: str, m: Any, d: Any, topo: _Topology, hom
     platform = _body_in(*_composite(m, d, topo.members[topo.platform]), x_P, R_P)
     base = _body_in(*_composite(m, d, topo.members[topo.ground]), p_B, R_B)
     friction = _friction(m, measured, notes)
+    springs = _springs(m, measured, lengths)
     stroke = _design_stroke(src, m, measured, lengths, notes)
     force = _force_limit(src, drives, notes)
     speed = src.actuator_speed_m_s
@@ -981,7 +991,7 @@ def _assemble(src: ExternalModel, sha: str, m: Any, d: Any, topo: _Topology, hom
     design = PlatformDesign(
         base_joints=(base_w - p_B) @ R_B, platform_joints=(plat_w - x_P) @ R_P, stroke=stroke,
         lower_leg=lower, upper_leg=upper, platform=platform, base=base, friction=friction,
-        actuator=ActuatorLimits(force=force, speed=speed), joint_limits=cones,
+        spring=springs, actuator=ActuatorLimits(force=force, speed=speed), joint_limits=cones,
         leg_diameter=diameter,
         home_pose=np.concatenate([R_B.T @ (x_P - p_B), euler_from_matrix(R_B.T @ R_P)]),
         gravity=R_B.T @ np.array(m.opt.gravity),
@@ -1065,6 +1075,23 @@ def _friction(m: Any, measured: list[_Measured], notes: list[str]) -> Friction:
                     platform_joint=max(cs, 0.0))
 
 
+def _springs(m: Any, measured: list[_Measured], lengths: Array) -> SlideSprings:
+    """The slides' springs as leg-length springs: MuJoCo's compiled
+    ``jnt_stiffness`` and ``qpos_spring`` (what ``stiffness``/``springref`` and
+    ``springdamper`` set), the reference mapped to a joint-to-joint length."""
+    k = np.array([float(m.jnt_stiffness[me.slide]) for me in measured])
+    rest = np.array([
+        float(lengths[i]) + me.sign * (float(m.qpos_spring[int(m.jnt_qposadr[me.slide])])
+                                       - me.q_home) if k[i] > 0.0 else 0.0
+        for i, me in enumerate(measured)])
+    if np.any(k > 0.0) and np.any(rest[k > 0.0] < 0.0):
+        leg = int(np.flatnonzero((k > 0.0) & (rest < 0.0))[0])
+        raise InputError(f"leg {leg}'s slide spring rests at a leg length of {rest[leg]:.4g} m "
+                         "(< 0): its springref is past the slide's end; check the model's "
+                         "springref")
+    return SlideSprings(stiffness=k, rest_length=np.maximum(rest, 0.0))
+
+
 def _design_stroke(src: ExternalModel, m: Any, measured: list[_Measured], lengths: Array,
                    notes: list[str]) -> tuple[float, float]:
     if src.stroke_m is not None:
@@ -1139,8 +1166,10 @@ def _model_notes(m: Any, topo: _Topology, measured: list[_Measured], notes: list
         notes.append("rotational joint armature is not in the analytic model")
     if any(float(m.dof_frictionloss[k]) > 0.0 for k in leg_dofs):
         notes.append("dry friction (frictionloss) is not in the analytic model")
-    if any(float(m.jnt_stiffness[int(m.dof_jntid[k])]) > 0.0 for k in leg_dofs):
-        notes.append("joint springs (stiffness) are not in the analytic model")
+    if any(float(m.jnt_stiffness[int(m.dof_jntid[k])]) > 0.0 for k in leg_dofs
+           if k not in slides):
+        notes.append("springs on rotational joints (stiffness) are not in the analytic model "
+                     "(the slides' springs are: design.spring)")
     spins = [_joint_name(m, j) for me in measured for j in me.spins]
     if spins:
         notes.append(f"hinges about a leg's own axis ({', '.join(spins)}) are not in the "

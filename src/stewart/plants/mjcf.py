@@ -17,8 +17,9 @@ Model:
   between the leg tip site and the platform joint site;
 * stiff closure and stroke-limit settings (:class:`ConstraintSettings`),
   contacts off, joint damping ``Cp`` on the slides and ``Cu`` on the base
-  joints, motors on the slides limited to the actuator force, implicitfast
-  integrator, Newton solver, 1 ms steps;
+  joints, the design's slide springs (``stiffness``/``springref``), motors on
+  the slides limited to the actuator force, implicitfast integrator, Newton
+  solver, 1 ms steps;
 * the XML is generated *assembled* at ``design.home_pose``: a ``connect``
   snaps whatever gap it finds at t = 0.
 
@@ -249,6 +250,12 @@ def _leg(design: PlatformDesign, i: int, base_joint: str, cs: ConstraintSettings
     # Visual part lengths: overlap at full extension, never poke through a joint.
     part = max(min(0.96 * lo, 0.52 * hi), 1e-3)
     damping = _fmt(design.friction.base_joint)
+    k = float(design.spring.stiffness[i])
+    # slide qpos = leg length − home length, so the spring's reference is its rest
+    # length less the home length (MuJoCo's passive force −k (q − springref))
+    spring = (f' stiffness="{_fmt(k)}" '
+              f'springref="{_fmt(float(design.spring.rest_length[i]) - length)}"'
+              if k > 0.0 else "")
     out = [f'    <body name="leg{i}_lower" pos="{_vec(design.base_joints[i])}" '
            f'zaxis="{_vec(design.home_directions[i])}">']
     if base_joint == "universal":
@@ -266,7 +273,8 @@ def _leg(design: PlatformDesign, i: int, base_joint: str, cs: ConstraintSettings
         f'      <body name="leg{i}_upper" pos="0 0 {_fmt(length)}">',
         f'        <joint name="leg{i}_slide" type="slide" axis="0 0 1" '
         f'range="{_fmt(lo - length)} {_fmt(hi - length)}" '
-        f'damping="{_fmt(design.friction.prismatic)}" solreflimit="{_vec(cs.limit_solref)}" '
+        f'damping="{_fmt(design.friction.prismatic)}"{spring} '
+        f'solreflimit="{_vec(cs.limit_solref)}" '
         f'solimplimit="{_vec(cs.limit_solimp)}"/>',
         f"        {_inertial(design.upper_leg)}",
         f'        <geom name="leg{i}_upper" type="capsule" fromto="0 0 0 0 0 {_fmt(-part)}" '
