@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from stewart import Friction, cli, paper_design, save_design
+from stewart import Friction, SlideSprings, cli, paper_design, save_design
 from stewart.errors import InputError
 from stewart.plants.external import ExternalPlant
 from stewart.plants.importer import ExternalModel, import_mjcf
@@ -85,14 +85,21 @@ def test_lumped_cardan_mass_is_reported(imported: dict[str, object]) -> None:
         assert leg.platform_end == "3 hinges"
 
 
-def test_spring_is_reported_not_hidden(imported: dict[str, object]) -> None:
+def test_springs_are_measured_into_the_design(imported: dict[str, object]) -> None:
     rep = imported["e_springs_2ms"].report  # type: ignore[attr-defined]
-    home = imported["e_springs_2ms"].design.home_lengths  # type: ignore[attr-defined]
+    design = imported["e_springs_2ms"].design  # type: ignore[attr-defined]
+    home = design.home_lengths
+    k, rest = CATALOGUE["e_springs_2ms"][1].spring  # built: 500 N/m, rest 20 mm short
     for i, leg in enumerate(rep.legs):
-        assert leg.slide_spring_rest_length_m == pytest.approx(home[i] - 0.02, abs=1e-12)
-    # the spring's 500 N/m x 20 mm is in the model's static forces and not the design's
-    assert rep.static_force_difference_n == pytest.approx(10.0, abs=1e-6)
-    assert any("springs" in n for n in rep.notes)
+        assert leg.slide_spring_rest_length_m == pytest.approx(home[i] + rest, abs=1e-12)
+    np.testing.assert_array_equal(design.spring.stiffness, np.full(6, k))
+    np.testing.assert_allclose(design.spring.rest_length, home + rest, rtol=0, atol=1e-12)
+    # the spring's 500 N/m x 20 mm = 10 N is now in the design's static forces as in the
+    # model's (it was the whole difference before the design held springs)
+    assert rep.static_force_difference_n <= 1e-9
+    assert not any("springs" in n and "not in the analytic" in n and "rotational" not in n
+                   for n in rep.notes)
+    assert not imported["a_connect"].design.spring.active  # type: ignore[attr-defined]
 
 
 @pytest.mark.parametrize("which,base_joint", [("paper", "universal"), ("paper", "spherical"),
@@ -116,6 +123,20 @@ def test_our_own_export_imports_back_to_the_same_design(tmp_path: Path, which: s
     assert got.stroke == pytest.approx(design.stroke, abs=1e-12)
     assert got.friction.prismatic == design.friction.prismatic
     assert got.actuator.force == design.actuator.force
+
+
+def test_our_own_export_with_springs_imports_back_the_springs(tmp_path: Path) -> None:
+    springs = SlideSprings(stiffness=[500.0, 320.0, 0.0, 810.0, 45.0, 1500.0],
+                           rest_length=[0.30, 0.42, 0.0, 0.36, 0.25, 0.38])
+    design = asymmetric_test_design().replace(spring=springs)
+    f = tmp_path / "sprung.xml"
+    f.write_text(build_mjcf(design))
+    imported = import_mjcf(f)
+    np.testing.assert_array_equal(imported.design.spring.stiffness, springs.stiffness)
+    np.testing.assert_allclose(imported.design.spring.rest_length, springs.rest_length,
+                               rtol=0, atol=1e-12)
+    # the generated model and the design agree on the static forces, springs included
+    assert imported.report.static_force_difference_n <= 1e-9
 
 
 def test_external_plant_is_the_generated_plant_on_our_own_export(tmp_path: Path) -> None:
@@ -226,15 +247,21 @@ def test_unsupported_models_are_refused_naming_what_was_found(tmp_path: Path) ->
         import_mjcf(ExternalModel(path=str(model_path("a_connect")), platform_body="nope"))
 
 
-@pytest.mark.parametrize("name", ["b_weld_offsets", "c_leg1_tree"])
+@pytest.mark.parametrize("name", ["b_weld_offsets", "c_leg1_tree", "e_springs_2ms"])
 def test_closed_loop_tracks_on_a_foreign_model(name: str) -> None:
-    from stewart.experiments import external_config, supervised_run
+    from stewart.experiments import external_config, kd_bound, supervised_run
 
     cfg = external_config(model_path(name), duration=10.0)
+    if name == "e_springs_2ms":
+        # its own 500 Hz, and the |k_D| bound scaled to that rate (docs/external-models.md)
+        assert cfg.rate_hz == pytest.approx(500.0)
+        assert cfg.controller.kd_max == pytest.approx(kd_bound(cfg.design, 500.0))
+        assert cfg.controller.kd_max < 0.6 * 2.0
     result, sup = supervised_run(cfg)
     s = result.summary()
     assert not s["diverged"] and s["saturated_fraction"] <= 0.01
-    assert s["leg_rms_error_last_5s_m"] <= 1e-3  # measured 0.84 / 0.64 mm (docs/external-models.md)
+    # measured 0.84 / 0.64 / 0.77 mm (docs/external-models.md)
+    assert s["leg_rms_error_last_5s_m"] <= 1e-3
     assert result.metadata["controller"] == "robust-adaptive"
     assert not [e for e in sup.events if e.is_fault]
     assert result.metadata["plant_description"]["sha256"] == \
@@ -266,9 +293,8 @@ def test_cli_run_on_a_2ms_model_uses_its_rate_and_records_the_model(tmp_path: Pa
     out = tmp_path / "run"
     code = cli.main(["run", "--plant", str(model_path("e_springs_2ms")), "--duration", "1",
                      "--no-progress", "--out", str(out)])
-    # the springs the design does not know stop the default law early at 500 Hz
-    # (docs/external-models.md); the run folder says what happened
-    assert code == 3
+    # the default law, with the springs in its feedforward, runs at 500 Hz
+    assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["rate_hz"] == pytest.approx(500.0)
     assert summary["plant_model"]["sha256"] == imported_sha(model_path("e_springs_2ms"))

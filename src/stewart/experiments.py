@@ -26,6 +26,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from .control import (
     ComputedTorqueParams,
     ControllerParams,
@@ -177,14 +179,19 @@ def external_config(model: Any, **overrides: Any) -> LoopConfig:
     really is; pass ``design=`` to give the controller another one (a model
     error study).  The default reference is :func:`reference_about_home` of
     the measured design; the default controller the robust adaptive PID with
-    the design's gravity fed forward and kP(0) = −2 N/mm.  Any other field of
+    the design's gravity fed forward and kP(0) = −2 N/mm; the default rate 1 kHz,
+    or the model's own when its timestep is longer than 1 ms.  Any other field of
     :class:`LoopConfig` may be overridden; ``plant_options`` are added to the
     plant's (``noise=``, ``noise_seed=``).
     """
     from .plants.importer import ExternalModel, import_mjcf
 
     src = model if isinstance(model, ExternalModel) else ExternalModel(path=str(model))
-    measured = import_mjcf(src).design
+    imported = import_mjcf(src)
+    measured = imported.design
+    timestep = float(imported.model.opt.timestep)
+    if "rate_hz" not in overrides and timestep > 1e-3 * (1.0 + 1e-9):
+        overrides["rate_hz"] = 1.0 / timestep  # docs/external-models.md, "Rates"
     design = overrides.pop("design", None)
     if design is None:
         design = measured
@@ -192,12 +199,34 @@ def external_config(model: Any, **overrides: Any) -> LoopConfig:
         overrides["reference"] = reference_about_home(measured)[0]
     if "controller" not in overrides:
         # the default law on a foreign model (docs/external-models.md): the paper's
-        # bare law saturates at 500 Hz and on heavier platforms (the sampled-data
-        # k_D limit of docs/derivations_control.md)
-        overrides["controller"] = RobustAdaptivePIDParams(feedforward="gravity",
-                                                          k0=(-2.0, -0.3, -0.3))
+        # bare law crosses the sampled-data k_D limit 2 m_min/Δt (docs/
+        # derivations_control.md §6) within 0.1–0.2 s at 500 Hz, so the robust
+        # variant with its |k_D| bound kept 23 % below that limit at this rate, and
+        # the design's static forces (gravity and slide springs) fed forward
+        rate = float(overrides.get("rate_hz", 1000.0))
+        overrides["controller"] = RobustAdaptivePIDParams(
+            feedforward="gravity", k0=(-2.0, -0.3, -0.3),
+            kd_max=min(RobustAdaptivePIDParams().kd_max, kd_bound(design, rate)))
     options = {**dict(overrides.pop("plant_options", {})), "model": src}
     return LoopConfig(design=design, plant="external", plant_options=options, **overrides)
+
+
+def least_leg_inertia(design: PlatformDesign) -> float:
+    """The least leg-space inertia ``m_min`` [kg] at home: the smallest
+    eigenvalue of ``M_l = Jᵀ M J`` (docs/derivations_control.md §2)."""
+    from .dynamics import mass_matrix
+    from .kinematics import inverse_jacobian
+
+    J = np.linalg.inv(inverse_jacobian(design, design.home_pose))
+    Ml = J.T @ mass_matrix(design, design.home_pose) @ J
+    return float(np.linalg.eigvalsh(0.5 * (Ml + Ml.T))[0])
+
+
+def kd_bound(design: PlatformDesign, rate_hz: float) -> float:
+    """The robust law's ``|k_D|`` bound [N·s/mm] 23 % below the sampled-data
+    limit ``2 m_min/Δt`` of docs/derivations_control.md §6 at ``rate_hz`` (the
+    margin of the 1 kHz default 2 N·s/mm on the paper's design)."""
+    return 0.77 * 2.0 * least_leg_inertia(design) * rate_hz * 1e-3
 
 
 def default_controllers(design: PlatformDesign) -> dict[str, ControllerParams]:
