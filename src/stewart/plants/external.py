@@ -40,18 +40,11 @@ from .._jit import kernel
 from .._types import Array
 from ..errors import DependencyError, InputError
 from ..kernels import euler_into
-from .base import (
-    Measurement,
-    MeasurementNoise,
-    Plant,
-    SeededNoise,
-    check_forces,
-    clip_into,
-    whole_steps,
-)
+from .base import Measurement, MeasurementNoise, SeededNoise, whole_steps
 from .divergence import DivergenceMonitor
 from .importer import ExternalModel, ImportedModel, import_mjcf
 from .mjcf import MUJOCO_REQUIREMENT
+from .mjstep import SteppedMujocoPlant, data_buffer
 
 try:
     import mujoco
@@ -68,63 +61,106 @@ _SPLIT_INTEGRATORS = (int(mujoco.mjtIntegrator.mjINT_EULER),
                       int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST))
 
 
+#: Slots of the measurement kernel's ``idx`` (offsets into the mjData buffer view,
+#: then model indices).
+_OFF_QPOS, _N_Q, _OFF_QVEL, _N_V, _OFF_QACC, _OFF_XPOS, _OFF_XMAT, _OFF_CVEL, _OFF_SUBCOM, \
+    _OFF_AFRC, _BODY, _ROOT = range(12)
+_SLIDE_Q, _SLIDE_D, _ACT = 12, 18, 24
+
+#: The mjData arrays the measurement reads, seen through one buffer view.
+_BUFFER_ARRAYS = ("qpos", "qvel", "qacc", "xpos", "xmat", "cvel", "subtree_com",
+                  "actuator_force")
+
+
 @kernel
-def _measure_kernel(qpos: Array, qvel: Array, qacc: Array, warnings: Array, xpos: Array,
-                    xmat: Array, cvel: Array, subtree_com: Array, actuator_force: Array,
-                    idx: IntArray, scal: Array, out: Array) -> int:
+def _rot(scal: Array, buf: Array, pm: int, i: int, j: int) -> float:
+    """Entry (i, j) of R_Bᵀ R_w: {B}'s axes in ``scal[3:12]``, the body's
+    ``xmat`` at ``buf[pm:pm + 9]`` (row-major)."""
+    acc = 0.0
+    for k in range(3):
+        acc += scal[3 + 3 * k + i] * buf[pm + 3 * k + j]
+    return acc
+
+
+@kernel
+def _measure_kernel(buf: Array, warnings: Array, idx: IntArray, scal: Array,
+                    out: Array) -> int:
     """Divergence checks and the measurement of an external model, one call.
 
-    ``idx`` = [platform body, its tree's root body, 6 slide qpos addresses, 6
-    slide dof addresses, 6 actuator ids]; ``scal`` = [origin of {B} in the
-    world (3), axes of {B} (9, row-major), home lengths (6), slide signs (6),
-    home slide coordinates (6), leg force per actuator force (6)].  ``out``
-    (5, 6): leg lengths, rates, applied forces, pose and twist of {P} in {B}.
-    Returns 1 if a MuJoCo warning counter is nonzero, 2 if the state is
-    non-finite, else 0 (:mod:`stewart.plants.divergence`).
+    ``buf`` is one view over the mjData arrays of ``_BUFFER_ARRAYS``
+    (:func:`~stewart.plants.mjstep.data_buffer`); ``idx`` = [their offsets and
+    sizes (the ``_OFF_*``/``_N_*`` slots), platform body, its tree's root body, 6
+    slide qpos addresses, 6 slide dof addresses, 6 actuator ids]; ``scal`` =
+    [origin of {B} in the world (3), axes of {B} (9, row-major), home lengths
+    (6), slide signs (6), home slide coordinates (6), leg force per actuator
+    force (6)].  ``out`` (5, 6): leg lengths, rates, applied forces, pose and
+    twist of {P} in {B}.  Returns 1 if a MuJoCo warning counter is nonzero, 2
+    if the state is non-finite, else 0 (:mod:`stewart.plants.divergence`).
     """
     for k in range(warnings.shape[0]):
         if warnings[k] != 0:
             return 1
-    for arr in (qpos, qvel, qacc):
-        for v in arr:
-            if not math.isfinite(v):
-                return 2
-    b = idx[0]
-    root = idx[1]
+    oq, ov, oa = idx[_OFF_QPOS], idx[_OFF_QVEL], idx[_OFF_QACC]
+    for k in range(idx[_N_Q]):
+        if not math.isfinite(buf[oq + k]):
+            return 2
+    for k in range(idx[_N_V]):
+        if not (math.isfinite(buf[ov + k]) and math.isfinite(buf[oa + k])):
+            return 2
+    b = idx[_BODY]
+    root = idx[_ROOT]
+    px = idx[_OFF_XPOS] + 3 * b
+    pm = idx[_OFF_XMAT] + 9 * b
+    pc = idx[_OFF_CVEL] + 6 * b
+    ps = idx[_OFF_SUBCOM] + 3 * root
     lengths = out[0]
     rates = out[1]
     applied = out[2]
     pose = out[3]
     twist = out[4]
     # cvel is [ω; v at the tree root's subtree COM], world axes: v of the body origin
-    wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
-    rx = xpos[b, 0] - subtree_com[root, 0]
-    ry = xpos[b, 1] - subtree_com[root, 1]
-    rz = xpos[b, 2] - subtree_com[root, 2]
-    v0 = cvel[b, 3] + wy * rz - wz * ry
-    v1 = cvel[b, 4] + wz * rx - wx * rz
-    v2 = cvel[b, 5] + wx * ry - wy * rx
+    wx, wy, wz = buf[pc], buf[pc + 1], buf[pc + 2]
+    rx = buf[px] - buf[ps]
+    ry = buf[px + 1] - buf[ps + 1]
+    rz = buf[px + 2] - buf[ps + 2]
+    v0 = buf[pc + 3] + wy * rz - wz * ry
+    v1 = buf[pc + 4] + wz * rx - wx * rz
+    v2 = buf[pc + 5] + wx * ry - wy * rx
     # in {B}: x = R_Bᵀ (x_w − p_B), R = R_Bᵀ R_w, v = R_Bᵀ v_w, ω = R_Bᵀ ω_w
-    r = np.empty(9)
     for i in range(3):
         acc = 0.0
         for k in range(3):
-            acc += scal[3 + 3 * k + i] * (xpos[b, k] - scal[k])
+            acc += scal[3 + 3 * k + i] * (buf[px + k] - scal[k])
         pose[i] = acc
         twist[i] = scal[3 + i] * v0 + scal[6 + i] * v1 + scal[9 + i] * v2
         twist[3 + i] = scal[3 + i] * wx + scal[6 + i] * wy + scal[9 + i] * wz
-        for j in range(3):
-            acc = 0.0
-            for k in range(3):
-                acc += scal[3 + 3 * k + i] * xmat[b, 3 * k + j]
-            r[3 * i + j] = acc
-    euler_into(r[0], r[3], r[6], r[4], r[5], r[7], r[8], pose)
+    euler_into(_rot(scal, buf, pm, 0, 0), _rot(scal, buf, pm, 1, 0),
+               _rot(scal, buf, pm, 2, 0), _rot(scal, buf, pm, 1, 1),
+               _rot(scal, buf, pm, 1, 2), _rot(scal, buf, pm, 2, 1),
+               _rot(scal, buf, pm, 2, 2), pose)
+    af = idx[_OFF_AFRC]
     for i in range(6):
         sign = scal[18 + i]
-        lengths[i] = scal[12 + i] + sign * (qpos[idx[2 + i]] - scal[24 + i])
-        rates[i] = sign * qvel[idx[8 + i]]
-        applied[i] = scal[30 + i] * actuator_force[idx[14 + i]]
+        lengths[i] = scal[12 + i] + sign * (buf[oq + idx[_SLIDE_Q + i]] - scal[24 + i])
+        rates[i] = sign * buf[ov + idx[_SLIDE_D + i]]
+        applied[i] = scal[30 + i] * buf[af + idx[_ACT + i]]
     return 0
+
+
+@kernel
+def _command_kernel(forces: Array, limit: float, actuators: IntArray, per_ctrl: Array,
+                    clipped: Array, ctrl: Array) -> bool:
+    """If all ``forces`` [N] are finite: clip them to ±``limit`` into
+    ``clipped`` and write ``ctrl = F / per_ctrl`` of the legs' actuators
+    (True); else write nothing (False)."""
+    for i in range(6):
+        if not math.isfinite(forces[i]):
+            return False
+    for i in range(6):
+        f = min(max(forces[i], -limit), limit)
+        clipped[i] = f
+        ctrl[actuators[i]] = f / per_ctrl[i]
+    return True
 
 
 @kernel
@@ -134,7 +170,7 @@ def _apply_kernel(forces: Array, actuators: IntArray, per_ctrl: Array, ctrl: Arr
         ctrl[actuators[i]] = forces[i] / per_ctrl[i]
 
 
-class ExternalPlant(Plant):
+class ExternalPlant(SteppedMujocoPlant):
     """A third-party MJCF model behind the :class:`~stewart.plants.base.Plant` API.
 
     Parameters
@@ -169,19 +205,22 @@ class ExternalPlant(Plant):
         self._actuators = np.array([leg.actuator for leg in legs], dtype=np.int64)
         self._per_ctrl = np.array([leg.force_per_ctrl for leg in legs])
         self._forces = np.zeros(6)
+        m, d = self.model, self.data
+        # everything the kernels read, bound once: one view of the mjData arrays,
+        # the index and scale arrays (no lookups or allocations per step)
+        self._buf, off = data_buffer(d, _BUFFER_ARRAYS)
         pb = self.kin.platform_body
-        idx = np.r_[pb, int(self.model.body_rootid[pb]), self.kin.slide_qadr,
-                    self.kin.slide_dadr, self._actuators].astype(np.int64)
+        idx = np.r_[off["qpos"], m.nq, off["qvel"], m.nv, off["qacc"], off["xpos"],
+                    off["xmat"], off["cvel"], off["subtree_com"], off["actuator_force"],
+                    pb, int(m.body_rootid[pb]), self.kin.slide_qadr, self.kin.slide_dadr,
+                    self._actuators].astype(np.int64)
         scal = np.r_[self.kin.p_base, self.kin.R_base.ravel(), self.kin.home_lengths,
                      self.kin.signs, self.kin.q_home,
                      [leg.force_per_actuator_force for leg in legs]].astype(np.float64)
-        d = self.data
-        self._kernel_args = (d.qpos, d.qvel, d.qacc, self._monitor.warnings, d.xpos, d.xmat,
-                             d.cvel, d.subtree_com, d.actuator_force, idx, scal)
+        self._kernel_args = (self._buf, self._monitor.warnings, idx, scal)
+        self._command_args = (self._actuators, self._per_ctrl, self._forces, d.ctrl)
         self._apply_args = (self._actuators, self._per_ctrl, d.ctrl)
-        self._time = 0.0
-        self._dt_cache: float | None = None
-        self._n_cache = 1
+        self._start_clock()
         self.reset()
 
     # ---------------------------------------------------------------- API
@@ -256,43 +295,6 @@ class ExternalPlant(Plant):
         self._time = float(d.time)
         return self._measure(self._time)
 
-    def step(self, forces: ArrayLike, dt: float) -> Measurement:
-        """Apply leg forces [N] (validated, clipped to ±the design's force limit)
-        for ``dt`` [s] (a multiple of the model's timestep) and measure."""
-        monitor = self._monitor
-        monitor.require_healthy()
-        t0 = self._time
-        if dt == self._dt_cache:
-            n = self._n_cache
-        else:
-            n = self._substeps(dt)
-            self._dt_cache, self._n_cache = dt, n
-        if not (type(forces) is np.ndarray and forces.shape == (6,)
-                and forces.dtype == np.float64 and clip_into(forces, self._limit, self._forces)):
-            self._forces[:] = check_forces(forces, self._limit, t0)
-        _apply_kernel(self._forces, *self._apply_args)
-        m, d = self.model, self.data
-        for k in range(n):
-            if self._split:
-                # step1 of this state ran at the end of the previous step (or in reset)
-                mujoco.mj_step2(m, d)
-                mujoco.mj_step1(m, d)
-            else:
-                mujoco.mj_step(m, d)
-                mujoco.mj_kinematics(m, d)
-                mujoco.mj_comPos(m, d)
-                mujoco.mj_comVel(m, d)
-            if k < n - 1:
-                monitor.check_warnings(t0)
-        t1 = d.time
-        monitor.check_clock(t0, t1)
-        self._time = t1
-        return self._measure(t0)
-
-    def check_step(self, dt: float) -> None:
-        """``dt`` [s] must be a whole number of the model's timesteps (InputError)."""
-        self._substeps(dt)
-
     # ---------------------------------------------------------------- internals
 
     def _substeps(self, dt: float) -> int:
@@ -300,18 +302,38 @@ class ExternalPlant(Plant):
         return whole_steps(dt, ts, "the model's timestep",
                            f" (choose a control rate that divides {1.0 / ts:g} Hz)")
 
+    def _command(self, forces: Array) -> bool:
+        return bool(_command_kernel(forces, self._limit, *self._command_args))
+
+    def _command_checked(self, forces: Array) -> None:
+        self._forces[:] = forces
+        _apply_kernel(self._forces, *self._apply_args)
+
+    def _advance(self, n: int, t0: float) -> None:
+        m, d = self.model, self.data
+        if self._split:
+            step1, step2 = mujoco.mj_step1, mujoco.mj_step2
+            # step1 of this state ran at the end of the previous step (or in reset)
+            step2(m, d)
+            step1(m, d)
+            for _ in range(n - 1):
+                self._monitor.check_warnings(t0)
+                step2(m, d)
+                step1(m, d)
+        else:
+            for k in range(n):
+                if k:
+                    self._monitor.check_warnings(t0)
+                mujoco.mj_step(m, d)
+                mujoco.mj_kinematics(m, d)
+                mujoco.mj_comPos(m, d)
+                mujoco.mj_comVel(m, d)
+
     def _platform_state(self) -> tuple[Array, Array, Array, Array]:
         d = self.data
         x = self.kin.pose(d)[:3]
         quat = np.array(d.xquat[self.kin.platform_body])
         return x, quat, self.kin.encoder_lengths(np.asarray(d.qpos)), self._forces.copy()
 
-    def _measure(self, t0: float) -> Measurement:
-        out = np.empty((5, 6))
-        status = _measure_kernel(*self._kernel_args, out)
-        if status:
-            self._monitor.check_status(status, t0)
-        if self._noise.active:
-            self._noise.add(out[0], out[1])
-        return Measurement(time=self._time, leg_lengths=out[0], leg_rates=out[1],
-                           actuator_forces=out[2], pose=out[3], twist=out[4])
+    def _measure_into(self, out: Array) -> int:
+        return int(_measure_kernel(*self._kernel_args, out))
