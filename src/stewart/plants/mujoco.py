@@ -34,17 +34,10 @@ from .._types import Array
 from ..design import PlatformDesign
 from ..errors import DependencyError
 from ..kernels import euler_into
-from .base import (
-    Measurement,
-    MeasurementNoise,
-    Plant,
-    SeededNoise,
-    check_forces,
-    clip_into,
-    whole_steps,
-)
+from .base import Measurement, MeasurementNoise, SeededNoise, clip_into, whole_steps
 from .divergence import DivergenceMonitor
 from .mjcf import MUJOCO_REQUIREMENT, BaseJoint, ConstraintSettings, build_mjcf
+from .mjstep import SteppedMujocoPlant
 from .mujoco_model import (
     JointState,
     MujocoModel,
@@ -148,7 +141,7 @@ def _cs_torque_kernel(cvel: Array, upper: IntArray, platform: int, cs: float,
             xfrc[platform, 3 + c] += cs * rel
 
 
-class MujocoPlant(Plant):
+class MujocoPlant(SteppedMujocoPlant):
     """The MuJoCo multibody plant behind the :class:`~stewart.plants.base.Plant` API.
 
     Parameters
@@ -190,7 +183,7 @@ class MujocoPlant(Plant):
         self._cs = float(design.friction.platform_joint)
         self._home = np.ascontiguousarray(design.home_lengths, dtype=np.float64)
         self._monitor = DivergenceMonitor(self.data, self._platform_state)
-        self._time = 0.0
+        self._start_clock()
         # Views and buffers used by every step (no allocation per step).
         self._ctrl = self.data.ctrl
         self._cvel = self.data.cvel
@@ -202,8 +195,6 @@ class MujocoPlant(Plant):
         # Everything the measurement kernel reads, bound once (views into mjData).
         self._kernel_args = (self.data.qpos, self.data.qvel, self.data.qacc,
                              self._monitor.warnings, self.data.actuator_force, idx, self._home)
-        self._dt_cache: float | None = None
-        self._n_cache = 1
         self.reset()
 
     # ---------------------------------------------------------------- API
@@ -254,42 +245,6 @@ class MujocoPlant(Plant):
         self._time = float(self.data.time)
         return self._measure(self._time)
 
-    def step(self, forces: ArrayLike, dt: float) -> Measurement:
-        """Apply leg forces [N] (validated, clipped to ±actuator force) for
-        ``dt`` [s] (a multiple of the timestep) and return the measurement.
-
-        ``Measurement.actuator_forces`` are MuJoCo's ``actuator_force`` of the
-        last substep: what was applied, not what was commanded.
-        """
-        monitor = self._monitor
-        monitor.require_healthy()
-        t0 = self._time
-        if dt == self._dt_cache:
-            n = self._n_cache
-        else:
-            n = self._substeps(dt)
-            self._dt_cache, self._n_cache = dt, n
-        # Fast path for the usual float64 (6,) command; anything else (lists,
-        # wrong shapes, non-finite values) goes through check_forces, which
-        # owns the conversion and the error messages.
-        if not (type(forces) is np.ndarray and forces.shape == (6,)
-                and forces.dtype == np.float64 and clip_into(forces, self._limit, self._ctrl)):
-            self._ctrl[:] = check_forces(forces, self._limit, t0)
-        m, d = self.model, self.data
-        for k in range(n):
-            if self._cs > 0.0:
-                mujoco.mj_step1(m, d)
-                _cs_torque_kernel(self._cvel, self._upper, self._pbody, self._cs, self._xfrc)
-                mujoco.mj_step2(m, d)
-            else:
-                mujoco.mj_step(m, d)
-            if k < n - 1:  # the last substep is checked by _measure
-                monitor.check_warnings(t0)
-        t1 = d.time
-        monitor.check_clock(t0, t1)
-        self._time = t1
-        return self._measure(t0)
-
     # ---------------------------------------------------------------- internals
 
     def _platform_state(self) -> tuple[Array, Array, Array, Array]:
@@ -300,19 +255,27 @@ class MujocoPlant(Plant):
         return (q[fq:fq + 3], q[fq + 3:fq + 7], self._home + q[self.mj.slide_qadr],
                 np.asarray(self.data.ctrl))
 
-    def check_step(self, dt: float) -> None:
-        """``dt`` [s] must be a whole number of MuJoCo timesteps (InputError)."""
-        self._substeps(dt)
-
     def _substeps(self, dt: float) -> int:
         return whole_steps(dt, self.mj.timestep, "the MuJoCo timestep")
 
-    def _measure(self, t0: float) -> Measurement:
-        out = np.empty((5, 6))
-        status = _measure_kernel(*self._kernel_args, out)
-        if status:
-            self._monitor.check_status(status, t0)
-        if self._noise.active:  # skip the call on the (usual) noise-free hot path
-            self._noise.add(out[0], out[1])
-        return Measurement(time=self._time, leg_lengths=out[0], leg_rates=out[1],
-                           actuator_forces=out[2], pose=out[3], twist=out[4])
+    def _command(self, forces: Array) -> bool:
+        # the motors have gear 1 and are the legs in order: ctrl is the leg force
+        return bool(clip_into(forces, self._limit, self._ctrl))
+
+    def _command_checked(self, forces: Array) -> None:
+        self._ctrl[:] = forces
+
+    def _advance(self, n: int, t0: float) -> None:
+        m, d = self.model, self.data
+        for k in range(n):
+            if k:  # the last substep is checked by the measurement kernel
+                self._monitor.check_warnings(t0)
+            if self._cs > 0.0:
+                mujoco.mj_step1(m, d)
+                _cs_torque_kernel(self._cvel, self._upper, self._pbody, self._cs, self._xfrc)
+                mujoco.mj_step2(m, d)
+            else:
+                mujoco.mj_step(m, d)
+
+    def _measure_into(self, out: Array) -> int:
+        return int(_measure_kernel(*self._kernel_args, out))
