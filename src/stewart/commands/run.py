@@ -213,15 +213,21 @@ def _controller(args: argparse.Namespace, design: Any) -> Any:
     return replace(defaults, **changes)
 
 
-def external_default_controller(robust: Any, args: argparse.Namespace) -> Any:
+def external_default_controller(robust: Any, args: argparse.Namespace, design: Any,
+                                rate_hz: float) -> Any:
     """The default law on a third-party model: the robust adaptive PID with the
-    design's gravity fed forward, kP(0) = −2 N/mm unless --k0 says otherwise
-    (the paper's bare law saturates at 500 Hz and on heavier platforms: the
-    sampled-data k_D limit, docs/derivations_control.md; measured in
+    design's static leg forces (gravity, slide springs) fed forward, kP(0) =
+    −2 N/mm unless --k0 says otherwise, and |k_D| bounded 23 % below the
+    sampled-data limit at ``rate_hz`` (the paper's bare law crosses that limit
+    at 500 Hz: docs/derivations_control.md §6; measured in
     docs/external-models.md)."""
     from dataclasses import replace
 
-    changes: dict[str, Any] = {"feedforward": "gravity"}
+    from ..experiments import kd_bound
+
+    unit = 1e3 if args.units == "si" else 1.0  # kd_bound is in N s/mm
+    changes: dict[str, Any] = {"feedforward": "gravity",
+                               "kd_max": min(robust.kd_max, kd_bound(design, rate_hz) * unit)}
     if args.k0 is None:
         scale = 1e3 if args.units == "si" else 1.0
         changes["k0"] = (-2.0 * scale, -0.3 * scale, -0.3 * scale)
@@ -262,12 +268,13 @@ def build_config(args: argparse.Namespace) -> Any:
         if not (math.isfinite(value) and value >= 0.0):
             raise InputError(f"{flag} must be finite and >= 0, got {value}")
     controller = _controller(args, design)
+    rate_hz = control_rate(args, imported)
     if external_default:
-        controller = external_default_controller(controller, args)
+        controller = external_default_controller(controller, args, design, rate_hz)
     return LoopConfig(
         design=design, controller=controller, reference=reference,
         plant=plant, plant_options=plant_options, duration=duration,
-        rate_hz=control_rate(args, imported), seed=args.seed,
+        rate_hz=rate_hz, seed=args.seed,
         noise=MeasurementNoise(length_std_m=args.noise_length_mm * 1e-3,
                                rate_std_m_s=args.noise_rate_mm_s * 1e-3),
         disturbance=Disturbance(amplitude_n=args.disturbance_n, frequency_hz=0.5))
