@@ -296,6 +296,12 @@ def test_cli_run_on_a_2ms_model_uses_its_rate_and_records_the_model(tmp_path: Pa
     # the default law, with the springs in its feedforward, runs at 500 Hz
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
+    from stewart.experiments import kd_bound
+
+    # its |k_D| bound is scaled to the model's rate (docs/external-models.md)
+    assert summary["metadata"]["controller_params"]["kd_max"] == pytest.approx(
+        kd_bound(import_mjcf(model_path("e_springs_2ms")).design, 500.0))
+    assert summary["metadata"]["controller_params"]["kd_max"] < 1.2
     assert summary["rate_hz"] == pytest.approx(500.0)
     assert summary["plant_model"]["sha256"] == imported_sha(model_path("e_springs_2ms"))
     assert summary["plant_model"]["timestep_s"] == pytest.approx(0.002)
@@ -375,3 +381,29 @@ def test_cli_compare_on_a_foreign_model(tmp_path: Path) -> None:
     rows = json.loads((tmp_path / "comparison.json").read_text())
     assert {r["plant_kind"] for r in rows} == {"external"} and len(rows) >= 5
     assert not (tmp_path / "sensitivity.md").exists()
+
+
+def test_mjdata_buffer_view_and_fast_measurement(imported: dict[str, object]) -> None:
+    """The shared step's helpers (stewart.plants.mjstep): one view that really
+    is the mjData arrays, and a Measurement equal to the dataclass's own."""
+    from stewart.plants.base import Measurement
+    from stewart.plants.mjstep import data_buffer, measurement_of_rows
+
+    plant = ExternalPlant(imported["c_leg1_tree"])  # type: ignore[arg-type]
+    d = plant.data
+    names = ("qpos", "qvel", "xpos", "cvel", "actuator_force")
+    buf, off = data_buffer(d, names)
+    plant.step(np.full(6, 20.0), 1e-3)
+    for n in names:
+        a = np.asarray(getattr(d, n)).ravel()
+        np.testing.assert_array_equal(buf[off[n]:off[n] + a.size], a)
+    out = np.arange(30.0).reshape(5, 6)
+    fast = measurement_of_rows(0.25, out)
+    ref = Measurement(time=0.25, leg_lengths=out[0], leg_rates=out[1], actuator_forces=out[2],
+                      pose=out[3], twist=out[4])
+    assert type(fast) is Measurement and fast.time == ref.time
+    for field in ("leg_lengths", "leg_rates", "actuator_forces", "pose", "twist"):
+        assert getattr(fast, field) is not None
+        np.testing.assert_array_equal(getattr(fast, field), getattr(ref, field))
+    with pytest.raises(AttributeError):
+        fast.time = 1.0  # type: ignore[misc]  # still frozen
