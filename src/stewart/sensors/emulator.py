@@ -23,8 +23,11 @@ process; tests of the emulator's own behaviour may use the thread.
 
 from __future__ import annotations
 
+import fcntl
 import math
 import os
+import struct
+import termios
 import threading
 import time
 import tty
@@ -146,6 +149,21 @@ class EmulatorConfig:
             raise InputError(f"adc_noise_counts {self.adc_noise_counts} must be >= 0")
 
 
+#: Bytes a pty's input queue holds before the line discipline throttles it.
+_TTY_QUEUE_BYTES = 4095
+#: How long :meth:`SensorEmulator.advance` waits for its bytes to be readable [s].
+_DELIVERY_TIMEOUT_S = 1.0
+
+
+def _readable(fd: int) -> int:
+    """Bytes waiting in a tty's input queue (``FIONREAD``), 0 if it cannot say."""
+    try:
+        raw = fcntl.ioctl(fd, termios.FIONREAD, b"\0\0\0\0")
+    except OSError:
+        return 0
+    return int(struct.unpack("i", raw)[0])
+
+
 #: Where the emulator runs: a thread of this process, or a child process.
 Isolation = Literal["thread", "process"]
 
@@ -184,6 +202,7 @@ class SensorEmulator:
         self._bytes_dropped = 0
         self._rx = bytearray()
         self._next_t = 0.0
+        self._bytes_written = 0
 
     @property
     def port(self) -> str:
@@ -313,6 +332,7 @@ class SensorEmulator:
             n = 0
         except OSError:
             return
+        self._bytes_written += n
         if n < len(data):
             self._bytes_dropped += len(data) - n  # nobody reads: drop like USB CDC
 
@@ -411,4 +431,15 @@ class SensorEmulator:
             self._thread = None
         if self._master < 0:
             raise InputError("the emulator is not started; call start() first")
+        before = self._bytes_written
+        waiting = _readable(self._slave)
         self._step(now)
+        # The kernel moves pty bytes from the master to the slave's input queue
+        # in a worker of its own, later: on a loaded machine tens of ms later,
+        # which an unpaced loop would see as a silent sensor.  Wait until what
+        # was written is readable, so a simulated session sees each frame at
+        # the tick that wrote it (bounded: a full queue drops like USB CDC).
+        expected = min(waiting + self._bytes_written - before, _TTY_QUEUE_BYTES)
+        deadline = time.monotonic() + _DELIVERY_TIMEOUT_S
+        while _readable(self._slave) < expected and time.monotonic() < deadline:
+            time.sleep(50e-6)
