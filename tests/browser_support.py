@@ -30,13 +30,20 @@ FLAGS = ["--use-angle=swiftshader", "--use-gl=angle", "--enable-unsafe-swiftshad
          "--ignore-gpu-blocklist", "--disable-dev-shm-usage", "--mute-audio",
          "--disable-background-networking", "--no-first-run"]
 
-# caps requestAnimationFrame at FPS_CAP and counts the frames it runs
+# caps requestAnimationFrame at FPS_CAP, counts the frames it runs, and stamps
+# the last pointer press
 _INIT_SCRIPT = """
 (() => {
   const raf = window.requestAnimationFrame.bind(window);
   const minGap = 1000 / __FPS__ - 1;
   let last = 0;
   window.__stewartFrames = 0;
+  // the moment of the last press on the page [ms since the epoch]: a click's
+  // latency counts from here, not from when playwright starts its checks
+  window.__stewartPressEpochMs = null;
+  document.addEventListener("pointerdown", (e) => {
+    window.__stewartPressEpochMs = performance.timeOrigin + e.timeStamp;
+  }, true);
   window.requestAnimationFrame = (cb) => raf(function tick(ts) {
     if (ts - last >= minGap) { last = ts; window.__stewartFrames++; cb(ts); }
     else raf(tick);

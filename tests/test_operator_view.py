@@ -138,36 +138,26 @@ def _captured(store: dict[str, Any]) -> Iterator[Any]:
     yield running
 
 
-# A ≈ 60 s real-time session with a browser; in this round it fails at its
-# page-log step on the shared machine (the page's event log stays stale while
-# the supervisor and the banner are right; docs/performance.md).
-@pytest.mark.slow
 def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
-    from stewart.safety import SafetyLimits, SafetyState
+    from stewart.safety import SafetyState
     from stewart.teleop import TeleopConfig, TeleopHooks, run_teleop
     from stewart.view.live import LiveView, teleop_hooks
 
     art = artifacts_dir(tmp_path)
     lines: list[tuple[float, str]] = []
     store: dict[str, Any] = {}
-    # the niced page on this loaded machine sometimes answers the heartbeat
-    # only after seconds; the path under test (a closed page) is immediate
-    view = LiveView(paper_design(), port=0, heartbeat_timeout_s=15.0)
+    view = LiveView(paper_design(), port=0)
     with _captured(store) as capture:
         hooks = teleop_hooks(view, TeleopHooks(
             on_event=lambda text: lines.append((time.perf_counter(), text)),
             running=capture))
-    # The view's paths are under test here, not real time: this machine kind is
-    # shared and slow (docs/performance.md), so only the timing monitors are
-    # loosened (deadline, lateness, stream staleness); every other limit is
-    # the default.  The sensor is level ("still"): a late sample of a moving
-    # stream makes the reference jump on this machine and the supervisor stops
-    # the platform, which is its job but not this test's subject; the platform
-    # is RUNNING (under control, the supervisor's "motion") all the same.  The
-    # figures with a moving reference are benchmarks/bench_view.py's.
-    cfg = TeleopConfig(seconds=25.0, motion="still", max_lateness_s=0.13,
-                       limits=SafetyLimits(wall_deadline=0.1, deadline_periods=100.0,
-                                           max_overruns=50, stale_periods=3.0))
+    # The view's paths are under test, not real time: the session runs on the
+    # simulated clock (docs/teleop.md, "Simulated clock": the loop's ticks
+    # drive the session, unpaced, so no tick is ever late on this shared
+    # machine) with every supervisor limit at its default and a moving
+    # reference (the paper's motion).  It is long enough for the page's steps
+    # and is ended by the test; click → event latencies are wall time.
+    cfg = TeleopConfig(seconds=600.0, motion="paper", clock="simulated", log_every=10)
     result: dict[str, Any] = {}
 
     def session_thread() -> None:
@@ -203,30 +193,14 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
             token_input(page).fill(view.token)
             page.get_by_role("button", name="take control").click()
             wait_for(lambda: view.holder is not None, 10, "control taken")
+
             def ensure_running() -> None:
-                """RUNNING for 0.3 s; a timing fault of this shared machine may
-                have stopped the platform: the page re-arms it (the operator's own
-                action, token-gated), at most 3 times; the stops are reported."""
-                stopped = (SafetyState.SAFE_STOP, SafetyState.FAULT)
-                for _ in range(4):
-                    wait_for(lambda: sup.state is SafetyState.RUNNING or
-                             (sup.state in stopped and not sup.moving), 20,
-                             "RUNNING or stopped at rest")
-                    if sup.state is SafetyState.RUNNING:
-                        k = view.tap.ticks
-                        wait_for(lambda k=k: view.tap.ticks > k + 300 or
-                                 sup.state is not SafetyState.RUNNING, 20, "0.3 s")
-                        if sup.state is SafetyState.RUNNING:
-                            return
-                        continue
-                    FIGURES.setdefault("timing_stops_rearmed", []).append(
-                        str(sup.events[-2]) if len(sup.events) > 1 else "")
-                    n = len(sup.events)
-                    page.get_by_role("button", name="re-arm").click()
-                    wait_for(lambda n=n: any(e.reason.value == "armed"
-                                             for e in sup.events[n:]), 10, "re-armed")
-                raise AssertionError("never RUNNING: " +
-                                     " | ".join(str(e) for e in sup.events[-6:]))
+                """RUNNING, and for 0.3 s of loop time (the session's clock)."""
+                wait_for(lambda: sup.state is SafetyState.RUNNING, 20, "RUNNING")
+                k = view.tap.ticks
+                wait_for(lambda: view.tap.ticks > k + 300, 20, "0.3 s of the loop")
+                assert sup.state is SafetyState.RUNNING, \
+                    " | ".join(str(e) for e in sup.events[-6:])
 
             ensure_running()
             # the frame rate the view publishes and the page renders
@@ -250,9 +224,17 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
             t_event = next(t for t, text in lines[n_lines:]
                            if "operator e-stop (browser page" in text)
             t_rest = wait_for(lambda: not sup.moving, 5, "rest after the e-stop", 0.001)
+            # the press on the page (its pointerdown, epoch ms) on the perf clock
+            press_ms = page.evaluate("window.__stewartPressEpochMs")
+            t_press = t_click if press_ms is None else \
+                press_ms / 1e3 - (time.time() - time.perf_counter())
+            t_handler = next(a.perf_s for a in view.actions if a.action == "estop")
             FIGURES["estop_state_at_click"] = state_at_click.value
-            FIGURES["estop_click_to_event_ms"] = (t_event - t_click) * 1e3
-            FIGURES["estop_click_to_rest_ms"] = (t_rest - t_click) * 1e3
+            FIGURES["estop_press_to_event_ms"] = (t_event - t_press) * 1e3
+            FIGURES["estop_press_to_rest_ms"] = (t_rest - t_press) * 1e3
+            FIGURES["estop_press_to_handler_done_ms"] = (t_handler - t_press) * 1e3
+            FIGURES["estop_playwright_click_call_to_press_ms"] = (t_press - t_click) * 1e3
+            FIGURES["estop_playwright_click_call_to_event_ms"] = (t_event - t_click) * 1e3
             assert sup.state in (SafetyState.SAFE_STOP, SafetyState.FAULT)
             estops = [e for e in sup.events if e.reason.value == "e-stop"]
             assert estops and "browser page, client" in estops[-1].message
@@ -262,13 +244,17 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
             def page_log() -> str:
                 text = " ".join(page.locator("#stewart-events").inner_text().split())
                 FIGURES["page_event_log_last_seen"] = text[:300]
+                FIGURES["server_event_log_last_set"] = " ".join(
+                    view.view.events.content.split())[:300]
                 return text
 
-            wait_for(lambda: "operator e-stop (browser page" in page_log(), 30,
-                     "the event in the page's log")
-            time.sleep(0.1)
-            held = np.array(view.tap.latest.pose)
+            t_log = wait_for(lambda: "operator e-stop (browser page" in page_log(), 30,
+                             "the event in the page's log")
+            FIGURES["estop_click_to_page_log_ms"] = (t_log - t_click) * 1e3
+            # nothing moves: over 0.5 s of the loop's clock (and of the wall)
+            held, k = np.array(view.tap.latest.pose), view.tap.ticks
             time.sleep(0.5)
+            wait_for(lambda: view.tap.ticks > k + 500, 20, "0.5 s of the loop")
             drift = np.abs(np.array(view.tap.latest.pose) - held)
             assert drift[:3].max() < 1e-4 and drift[3:].max() < 1e-3  # nothing moves
             page.screenshot(path=str(art / "operator-view-estop.png"))

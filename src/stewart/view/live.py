@@ -155,8 +155,14 @@ class LiveView:
             self.estop_button = server.gui.add_button(
                 "E-STOP", color="red", hint="software e-stop: SAFE_STOP, latched (every page)")
 
+        # A coroutine handler: viser awaits it on its own event loop as soon as
+        # the click's message is decoded, where a plain function would wait for
+        # a worker of its thread pool (one more thread hand-off, each one a GIL
+        # acquisition behind the control loop).  Supervisor.estop only takes
+        # the supervisor's short lock, so calling it here never stalls the
+        # server (docs/operator-view.md, "E-STOP latency").
         @self.estop_button.on_click
-        def _(event: Any) -> None:
+        async def _(event: Any) -> None:
             self.estop(getattr(event, "client_id", None))
 
         server.on_client_connect(self._connected)
@@ -195,10 +201,10 @@ class LiveView:
     def estop(self, client: int | None) -> None:
         """The E-STOP button (any page, no token)."""
         source = f"browser page, client {client}" if client is not None else "browser page"
-        self._record(client, "estop")
         session = self._session
         if session is not None:
-            session.estop(source)
+            session.estop(source)  # first: the stop, then the bookkeeping
+        self._record(client, "estop")
 
     # ------------------------------------------------------------ clients
 
