@@ -238,6 +238,12 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
             assert sup.state in (SafetyState.SAFE_STOP, SafetyState.FAULT)
             estops = [e for e in sup.events if e.reason.value == "e-stop"]
             assert estops and "browser page, client" in estops[-1].message
+            # the stop itself on the session's (loop) clock: e-stop → at rest
+            k_stop = sup.events.index(estops[-1])
+            rest_ev = next((e for e in sup.events[k_stop:] if e.reason.value == "stopped"),
+                           None)
+            FIGURES["estop_event_to_rest_loop_ms"] = None if rest_ev is None else \
+                (rest_ev.time - estops[-1].time) * 1e3
             banner = page.locator("#stewart-banner").inner_text()
             FIGURES["page_banner_at_estop_event"] = banner
             FIGURES["loop_t_at_estop_event_s"] = float(view.tap.latest.t_s)
