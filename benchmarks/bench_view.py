@@ -22,8 +22,6 @@ machine: they vary with its load (printed).
 from __future__ import annotations
 
 import os
-import shutil
-import stat
 import sys
 import tempfile
 import time
@@ -36,11 +34,10 @@ from stewart import paper_design
 from stewart.teleop import TeleopConfig, TeleopHooks, run_teleop
 
 P99_TARGET_MS = 2.0
-CHROMIUM = "/usr/bin/chromium"
-_CAP = """(() => { const raf = window.requestAnimationFrame.bind(window); let last = 0;
-window.__frames = 0; window.requestAnimationFrame = (cb) => raf(function tick(ts) {
-if (ts - last >= 1000 / 30 - 1) { last = ts; window.__frames++; cb(ts); } else raf(tick); });
-})();"""
+# the tests' browser (Debian Chromium, niced, software WebGL, 880×520, frames
+# capped at 30/s by one fair pump for every requestAnimationFrame caller):
+# tests/browser_support.py, one definition for both
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 
 def _figures(res: Any) -> dict[str, Any]:
@@ -58,30 +55,20 @@ def _closed(seconds: float) -> dict[str, Any]:
 
 
 def _open(seconds: float) -> dict[str, Any]:
-    from playwright.sync_api import sync_playwright
-
+    from browser_support import browser, open_page
     from stewart.view.live import LiveView, teleop_hooks
 
     view = LiveView(paper_design(), port=0)
-    with tempfile.TemporaryDirectory() as tmp, sync_playwright() as p:
-        wrapper = Path(tmp) / "chromium"
-        wrapper.write_text(f'#!/bin/sh\nexec {shutil.which("nice")} -n 10 {CHROMIUM} "$@"\n')
-        wrapper.chmod(wrapper.stat().st_mode | stat.S_IXUSR)
-        b = p.chromium.launch(executable_path=str(wrapper), headless=True,
-                              args=["--use-angle=swiftshader", "--use-gl=angle",
-                                    "--enable-unsafe-swiftshader", "--mute-audio"])
-        page = b.new_page(viewport={"width": 880, "height": 520})
-        page.add_init_script(_CAP)
-        page.goto(view.url)
-        page.wait_for_selector("canvas", timeout=60_000)
+    with tempfile.TemporaryDirectory() as tmp, browser(Path(tmp)) as b:
+        page = open_page(b, view.url)
         time.sleep(3.0)
-        f0, p0, t0 = page.evaluate("window.__frames"), view.published, time.perf_counter()
+        f0, p0, t0 = page.evaluate("window.__stewartFrames"), view.published, \
+            time.perf_counter()
         res = run_teleop(TeleopConfig(seconds=seconds), hooks=teleop_hooks(view, TeleopHooks()))
         dt = time.perf_counter() - t0
         out = _figures(res)
-        out["page_fps"] = (page.evaluate("window.__frames") - f0) / dt
+        out["page_fps"] = (page.evaluate("window.__stewartFrames") - f0) / dt
         out["published_fps"] = (view.published - p0) / dt
-        b.close()
     view.close()
     return out
 
@@ -102,6 +89,8 @@ def _print(label: str, f: dict[str, Any]) -> None:
 
 def main() -> int:
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
+    from browser_support import CHROMIUM
+
     if not os.access(CHROMIUM, os.X_OK):
         print(f"bench_view: {CHROMIUM} is missing (scripts/install-system-deps.sh)")
         return 1

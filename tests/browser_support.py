@@ -30,24 +30,42 @@ FLAGS = ["--use-angle=swiftshader", "--use-gl=angle", "--enable-unsafe-swiftshad
          "--ignore-gpu-blocklist", "--disable-dev-shm-usage", "--mute-audio",
          "--disable-background-networking", "--no-first-run"]
 
-# caps requestAnimationFrame at FPS_CAP, counts the frames it runs, and stamps
-# the last pointer press
+# caps the page's animation frames at FPS_CAP, counts them, and stamps the
+# last pointer press.  The cap is one pump for every requestAnimationFrame
+# caller: the callbacks pending at a capped frame all run in it, like a slower
+# display.  (A per-callback throttle with a shared "last frame" time starves
+# every caller but the first: viser's render loop lost to another rAF user,
+# its message queue -- drained in that loop -- stopped, and the page's event
+# log and banner fell seconds to minutes behind while frames were counted;
+# docs/operator-view.md, "the stale event log".)
 _INIT_SCRIPT = """
 (() => {
   const raf = window.requestAnimationFrame.bind(window);
   const minGap = 1000 / __FPS__ - 1;
-  let last = 0;
+  let last = -Infinity, pending = new Map(), nextId = 1, scheduled = false;
   window.__stewartFrames = 0;
+  const pump = (ts) => {
+    if (ts - last < minGap) { raf(pump); return; }
+    last = ts; scheduled = false;
+    const run = pending; pending = new Map();
+    window.__stewartFrames++;
+    for (const cb of run.values()) {
+      try { cb(ts); } catch (e) { setTimeout(() => { throw e; }); }
+    }
+  };
+  window.requestAnimationFrame = (cb) => {
+    const id = nextId++;
+    pending.set(id, cb);
+    if (!scheduled) { scheduled = true; raf(pump); }
+    return id;
+  };
+  window.cancelAnimationFrame = (id) => { pending.delete(id); };
   // the moment of the last press on the page [ms since the epoch]: a click's
   // latency counts from here, not from when playwright starts its checks
   window.__stewartPressEpochMs = null;
   document.addEventListener("pointerdown", (e) => {
     window.__stewartPressEpochMs = performance.timeOrigin + e.timeStamp;
   }, true);
-  window.requestAnimationFrame = (cb) => raf(function tick(ts) {
-    if (ts - last >= minGap) { last = ts; window.__stewartFrames++; cb(ts); }
-    else raf(tick);
-  });
 })();
 """.replace("__FPS__", str(FPS_CAP))
 
