@@ -283,11 +283,17 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
             t_log = wait_for(lambda: "operator e-stop (browser page" in page_log(), 30,
                              "the event in the page's log")
             FIGURES["estop_click_to_page_log_ms"] = (t_log - t_click) * 1e3
-            # nothing moves: over 0.5 s of the loop's clock (and of the wall)
+            # nothing moves: after 0.5 s of the loop's clock for the plant to
+            # settle from the stop (the e-stop lands mid-motion at up to
+            # ≈ 0.5 rad of roll), over the next 0.5 s of the loop and of the wall
+            k = view.tap.ticks
+            wait_for(lambda: view.tap.ticks > k + 500, 20, "0.5 s of the loop")
             held, k = np.array(view.tap.latest.pose), view.tap.ticks
             time.sleep(0.5)
             wait_for(lambda: view.tap.ticks > k + 500, 20, "0.5 s of the loop")
             drift = np.abs(np.array(view.tap.latest.pose) - held)
+            FIGURES["after_estop_drift_mm_mrad"] = [float(drift[:3].max() * 1e3),
+                                                    float(drift[3:].max() * 1e3)]
             assert drift[:3].max() < 1e-4 and drift[3:].max() < 1e-3  # nothing moves
             page.screenshot(path=str(art / "operator-view-estop.png"))
             # ---- re-arm from the page that holds control, then lose that page
