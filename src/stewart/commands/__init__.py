@@ -7,9 +7,10 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
 __all__ = ["positive_float", "sensor_rate_hz", "non_negative_int", "positive_int",
-           "control_rate_hz", "MAX_CONTROL_RATE_HZ"]
+           "control_rate_hz", "MAX_CONTROL_RATE_HZ", "add_run_folder_arguments"]
 
 #: Highest control rate the CLI accepts [Hz]: the MuJoCo plant steps at most
 #: every 0.1 ms (its timestep is 1 ms by default, and a tick must hold a whole
@@ -64,3 +65,13 @@ def control_rate_hz(value: str) -> float:
             f"rate {v:g} Hz is above the {MAX_CONTROL_RATE_HZ:g} Hz maximum (the plant "
             "steps at most every 0.1 ms); choose a lower --rate")
     return v
+
+
+def add_run_folder_arguments(p: argparse.ArgumentParser, default: str) -> None:
+    """``--out`` (a run folder written through stewart.runs.RunFolder) and ``--force``."""
+    p.add_argument("--out", type=Path, default=Path(default),
+                   help="the run folder (written aside and moved into place whole, with a "
+                        "manifest.json; an earlier run folder there is replaced)")
+    p.add_argument("--force", action="store_true",
+                   help="replace --out even if it is a non-empty folder that is not a run "
+                        "folder")

@@ -35,7 +35,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import InputError
-from . import MAX_CONTROL_RATE_HZ, control_rate_hz, non_negative_int, positive_float
+from . import (
+    MAX_CONTROL_RATE_HZ,
+    add_run_folder_arguments,
+    control_rate_hz,
+    non_negative_int,
+    positive_float,
+)
 
 if TYPE_CHECKING:
     pass
@@ -107,12 +113,7 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     p = subparsers.add_parser(
         "run", help="run the paper's experiment (or a variant) and write figure7.png",
         description=__doc__, epilog=EPILOG, formatter_class=formatter_class)
-    p.add_argument("--out", type=Path, default=Path("out/run"),
-                   help="the run folder (written aside and moved into place whole, with a "
-                        "manifest.json; an earlier run folder there is replaced)")
-    p.add_argument("--force", action="store_true",
-                   help="replace --out even if it is a non-empty folder that is not a run "
-                        "folder")
+    add_run_folder_arguments(p, "out/run")
     add_plant_arguments(p)
     add_controller_arguments(p, default=None)
     p.add_argument("--duration", type=positive_float, default=None,

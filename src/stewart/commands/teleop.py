@@ -32,7 +32,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any, TextIO
 
-from . import positive_float, sensor_rate_hz
+from . import add_run_folder_arguments, positive_float, sensor_rate_hz
 from .view import add_live_view_arguments, open_live_view
 
 if TYPE_CHECKING:
@@ -86,12 +86,7 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                         "-2 N/mm, see docs/derivations_control.md)")
     add_plant_arguments(p)
     p.add_argument("--design", type=Path, default=None, help="platform design TOML")
-    p.add_argument("--out", type=Path, default=Path("out/teleop"),
-                   help="the run folder (written aside and moved into place whole, with a "
-                        "manifest.json; an earlier run folder there is replaced)")
-    p.add_argument("--force", action="store_true",
-                   help="replace --out even if it is a non-empty folder that is not a run "
-                        "folder")
+    add_run_folder_arguments(p, "out/teleop")
     p.add_argument("--rate", type=sensor_rate_hz, default=None, metavar="HZ",
                    help="set the firmware's sample rate, 1-500 Hz (none: leave it; it boots "
                         "at 100 Hz)")
