@@ -163,8 +163,7 @@ def _real_time_held(rep: dict, events: list[dict], sensor: dict) -> bool:
     rt = rep["realtime"]
     values = first.get("values", {})
     if first["reason"] == "deadline-overrun":
-        assert values["lateness_s"] > values["limit_s"], first
-        assert rt["tick_lateness_ms"]["max"] > 1e3 * values["limit_s"] * 0.9, rt
+        assert _faulted_on_the_deadline(rep, events), first  # with its evidence
         return False
     late = max(rt["tick_lateness_ms"]["max"], rt["knot_delivery_delay_ms"]["max"])
     if first["reason"] == "reference-refused":
