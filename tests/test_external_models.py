@@ -36,10 +36,23 @@ def imported() -> dict[str, object]:
     return {name: import_mjcf(model_path(name)) for name in NAMES}
 
 
+_NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+
+
 def test_committed_models_are_what_the_catalogue_builds() -> None:
-    # the ground truth below is the truth of the committed files
+    # The ground truth below is the truth of the committed files.  The text
+    # between the numbers must match exactly; the numbers to 1e-12 relative,
+    # because numpy's trigonometry and products round the last bit
+    # differently on different CPUs (files written on an Intel Xeon differ in
+    # the 16th digit when rebuilt on an AMD EPYC).
     for name, (design, options) in CATALOGUE.items():
-        assert model_path(name).read_text(encoding="utf-8") == vendor_model(design, options)[0]
+        committed = model_path(name).read_text(encoding="utf-8")
+        built = vendor_model(design, options)[0]
+        assert _NUMBER.split(committed) == _NUMBER.split(built), name
+        a = np.array([float(x) for x in _NUMBER.findall(committed)])
+        b = np.array([float(x) for x in _NUMBER.findall(built)])
+        assert a.shape == b.shape, name
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15, err_msg=name)
 
 
 @pytest.mark.parametrize("name", NAMES)
