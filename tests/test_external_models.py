@@ -420,3 +420,23 @@ def test_mjdata_buffer_view_and_fast_measurement(imported: dict[str, object]) ->
         np.testing.assert_array_equal(getattr(fast, field), getattr(ref, field))
     with pytest.raises(AttributeError):
         fast.time = 1.0  # type: ignore[misc]  # still frozen
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_external_compiled_step_is_bitwise_the_bindings_step(name: str) -> None:
+    # docs/plants.md "Compiled stepping": one compiled call per step, the same
+    # operations in the same order as through the bindings
+    fast = ExternalPlant(model_path(name))
+    slow = ExternalPlant(model_path(name), compiled=False)
+    assert (fast.stepping, slow.stepping) == ("compiled", "bindings")
+    dt = 2 * fast.timestep
+    forces = np.random.default_rng(3).normal(0.0, 60.0, (150, 6))
+    for f in forces:
+        a, b = fast.step(f, dt), slow.step(f, dt)
+        for field in ("leg_lengths", "leg_rates", "actuator_forces", "pose", "twist"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+    np.testing.assert_array_equal(fast.data.qpos, slow.data.qpos)
+    np.testing.assert_array_equal(fast.data.qvel, slow.data.qvel)
+    with pytest.raises(InputError, match="non-finite forces never reach the plant"):
+        fast.step(np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]), dt)
+    np.testing.assert_array_equal(fast.data.qpos, slow.data.qpos)  # nothing stepped

@@ -9,6 +9,7 @@ test_dynamics_vs_mujoco.py and test_validate.py.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -389,8 +390,10 @@ def test_forces_are_clipped_and_the_applied_ones_logged(paper: PlatformDesign) -
     np.testing.assert_allclose(m.actuator_forces, [20.0] * 5 + [300.0])
 
 
-def test_bad_commands_never_reach_mujoco(paper: PlatformDesign) -> None:
-    plant = smj.MujocoPlant(paper)
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "bindings"])
+def test_bad_commands_never_reach_mujoco(paper: PlatformDesign, compiled: bool) -> None:
+    plant = smj.MujocoPlant(paper, compiled=compiled)
+    assert plant.stepping == ("compiled" if compiled else "bindings")
     plant.step(np.full(6, 12.7), 1e-3)
     before = np.array(plant.data.ctrl)
     t = plant.time
@@ -407,8 +410,9 @@ def test_bad_commands_never_reach_mujoco(paper: PlatformDesign) -> None:
     assert plant.time == t and plant.data.warning.number.sum() == 0
 
 
-def test_step_takes_substeps(paper: PlatformDesign) -> None:
-    plant = smj.MujocoPlant(paper)
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "bindings"])
+def test_step_takes_substeps(paper: PlatformDesign, compiled: bool) -> None:
+    plant = smj.MujocoPlant(paper, compiled=compiled)
     m = plant.step(np.full(6, 12.7), 5e-3)
     assert m.time == pytest.approx(5e-3, abs=1e-15)
     fine = smj.MujocoPlant(paper)
@@ -427,14 +431,15 @@ class _NaNInjectingPlant(smj.MujocoPlant):
 class _AutoResetPlant(smj.MujocoPlant):
     """Re-enables MuJoCo's silent auto-reset to show the clock check catches it."""
 
-    def __init__(self, design: PlatformDesign) -> None:
-        super().__init__(design)
+    def __init__(self, design: PlatformDesign, compiled: bool = True) -> None:
+        super().__init__(design, compiled=compiled)
         self.model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
 
 
-def test_divergence_on_absurd_forces_is_loud(paper: PlatformDesign) -> None:
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "bindings"])
+def test_divergence_on_absurd_forces_is_loud(paper: PlatformDesign, compiled: bool) -> None:
     absurd = paper.replace(actuator=ActuatorLimits(force=1e9), stroke=(0.36, 0.3625))
-    plant = smj.MujocoPlant(absurd)
+    plant = smj.MujocoPlant(absurd, compiled=compiled)
     forces = np.array([1e9, -1e9, 1e9, -1e9, 1e9, -1e9])
     times = [plant.time]
     with pytest.raises(PlantDivergenceError, match=r"mjWARN_BADQACC.*leg lengths"):
@@ -447,8 +452,10 @@ def test_divergence_on_absurd_forces_is_loud(paper: PlatformDesign) -> None:
     assert m.time == 0.0 and plant.step(np.zeros(6), 1e-3).time > 0
 
 
-def test_divergence_on_non_finite_state_names_time_and_state(paper: PlatformDesign) -> None:
-    plant = _NaNInjectingPlant(paper)
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "bindings"])
+def test_divergence_on_non_finite_state_names_time_and_state(paper: PlatformDesign,
+                                                             compiled: bool) -> None:
+    plant = _NaNInjectingPlant(paper, compiled=compiled)
     for _ in range(3):
         plant.step(np.full(6, 12.7), 1e-3)
     plant.inject()
@@ -458,8 +465,10 @@ def test_divergence_on_non_finite_state_names_time_and_state(paper: PlatformDesi
     assert plant.time >= 0.003
 
 
-def test_a_silent_mujoco_reset_is_caught_by_the_clock(paper: PlatformDesign) -> None:
-    plant = _AutoResetPlant(paper)
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "bindings"])
+def test_a_silent_mujoco_reset_is_caught_by_the_clock(paper: PlatformDesign,
+                                                      compiled: bool) -> None:
+    plant = _AutoResetPlant(paper, compiled=compiled)
     for _ in range(5):
         plant.step(np.full(6, 12.7), 1e-3)
     plant.data.qvel[0] = np.nan  # MuJoCo would reset to t = 0 and clear its warnings
@@ -565,3 +574,45 @@ def test_module_helpers_cache_one_model_per_design() -> None:
     js2 = smj.joint_state(d, d.home_pose)
     np.testing.assert_array_equal(js1.qpos, js2.qpos)
     assert smm.cached_model(d, "universal") is smm.cached_model(d, "universal")
+
+
+@pytest.mark.parametrize("cs", [0.0, 0.05])
+def test_compiled_step_is_bitwise_the_bindings_step(paper: PlatformDesign, cs: float) -> None:
+    # docs/plants.md "Compiled stepping": the same operations in the same order,
+    # so every measured value and the whole MuJoCo state are bitwise equal,
+    # with and without the platform-joint friction and with substeps
+    design = paper.replace(friction=dataclasses.replace(paper.friction, platform_joint=cs))
+    fast = smj.MujocoPlant(design)
+    slow = smj.MujocoPlant(design, compiled=False)
+    assert (fast.stepping, slow.stepping) == ("compiled", "bindings")
+    forces = np.random.default_rng(7).normal(0.0, 150.0, (400, 6)) + 12.7
+    for k, f in enumerate(forces):
+        dt = 2e-3 if k % 3 == 0 else 1e-3
+        a, b = fast.step(f, dt), slow.step(f, dt)
+        for name in ("leg_lengths", "leg_rates", "actuator_forces", "pose", "twist"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        assert a.time == b.time
+    for name in ("qpos", "qvel", "qacc", "ctrl", "xfrc_applied", "actuator_force"):
+        np.testing.assert_array_equal(getattr(fast.data, name), getattr(slow.data, name))
+
+
+def test_compiled_stepping_is_used_only_where_mujoco_cannot_error(paper: PlatformDesign) -> None:
+    from stewart.plants import mjcall
+
+    # this project's machines are Linux: the compiled step must be in use there
+    assert mjcall.AVAILABLE, mjcall.UNAVAILABLE_REASON
+    plant = smj.MujocoPlant(paper)
+    assert mjcall.arena_is_ample(plant.model, plant.data) is None
+    # a model that can make contacts could run MuJoCo's arena out (an error
+    # that would end the process inside a compiled call): refused
+    m = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><geom type='plane' size='1 1 .1'/><body pos='0 0 .2'>"
+        "<freejoint/><geom type='sphere' size='.05'/></body></worldbody></mujoco>")
+    assert "contacts" in (mjcall.arena_is_ample(m, mujoco.MjData(m)) or "")
+    # an arena too small for the model's largest constraint set: refused
+    chain = "".join("<body><joint type='hinge' range='-1 1'/>"
+                    "<geom type='sphere' size='.05' mass='1'/>" for _ in range(20))
+    small = mujoco.MjModel.from_xml_string(
+        "<mujoco><size memory='64K'/><option><flag contact='disable'/></option><worldbody>"
+        + chain + "</body>" * 20 + "</worldbody></mujoco>")
+    assert "arena" in (mjcall.arena_is_ample(small, mujoco.MjData(small)) or "")

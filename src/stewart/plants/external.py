@@ -40,11 +40,12 @@ from .._jit import kernel
 from .._types import Array
 from ..errors import DependencyError, InputError
 from ..kernels import euler_into
+from . import mjcall
 from .base import Measurement, MeasurementNoise, SeededNoise, whole_steps
 from .divergence import DivergenceMonitor
 from .importer import ExternalModel, ImportedModel, import_mjcf
 from .mjcf import MUJOCO_REQUIREMENT
-from .mjstep import SteppedMujocoPlant, data_buffer
+from .mjstep import STATUS_FORCES_NOT_FINITE, SteppedMujocoPlant, data_buffer
 
 try:
     import mujoco
@@ -170,6 +171,34 @@ def _apply_kernel(forces: Array, actuators: IntArray, per_ctrl: Array, ctrl: Arr
         ctrl[actuators[i]] = forces[i] / per_ctrl[i]
 
 
+@kernel
+def _step_kernel(model: int, data: int, split: bool, limit: float, actuators: IntArray,
+                 per_ctrl: Array, clipped: Array, ctrl: Array, buf: Array, warnings: Array,
+                 idx: IntArray, scal: Array, forces: Array, n: int, out: Array) -> int:
+    """One whole step in one compiled call (``SteppedMujocoPlant._compiled_step``):
+    :func:`_command_kernel`, then ``n`` model steps exactly as
+    ``ExternalPlant._advance`` runs them (``mj_step2`` → ``mj_step1``, or
+    ``mj_step`` and the kinematics), the warning check between them, and
+    :func:`_measure_kernel`: the same operations in the same order, so the
+    results are bitwise those of the path through the bindings."""
+    if not _command_kernel(forces, limit, actuators, per_ctrl, clipped, ctrl):
+        return STATUS_FORCES_NOT_FINITE
+    for k in range(n):
+        if k:
+            for w in range(warnings.shape[0]):
+                if warnings[w] != 0:
+                    return 1
+        if split:
+            mjcall.mj_step2(model, data)
+            mjcall.mj_step1(model, data)
+        else:
+            mjcall.mj_step(model, data)
+            mjcall.mj_kinematics(model, data)
+            mjcall.mj_comPos(model, data)
+            mjcall.mj_comVel(model, data)
+    return _measure_kernel(buf, warnings, idx, scal, out)
+
+
 class ExternalPlant(SteppedMujocoPlant):
     """A third-party MJCF model behind the :class:`~stewart.plants.base.Plant` API.
 
@@ -190,7 +219,8 @@ class ExternalPlant(SteppedMujocoPlant):
     name = "external"
 
     def __init__(self, model: ExternalModel | ImportedModel | str | Path, *,
-                 noise: MeasurementNoise | None = None, noise_seed: int = 0) -> None:
+                 noise: MeasurementNoise | None = None, noise_seed: int = 0,
+                 compiled: bool = True) -> None:
         imported = model if isinstance(model, ImportedModel) else import_mjcf(model)
         self.imported = imported
         self.design = imported.design
@@ -220,7 +250,10 @@ class ExternalPlant(SteppedMujocoPlant):
         self._kernel_args = (self._buf, self._monitor.warnings, idx, scal)
         self._command_args = (self._actuators, self._per_ctrl, self._forces, d.ctrl)
         self._apply_args = (self._actuators, self._per_ctrl, d.ctrl)
-        self._start_clock()
+        self._start_clock(compiled)
+        if self._compiled:
+            self._step_args = (*self._addresses, self._split, self._limit,
+                               *self._command_args, *self._kernel_args)
         self.reset()
 
     # ---------------------------------------------------------------- API
@@ -337,3 +370,6 @@ class ExternalPlant(SteppedMujocoPlant):
 
     def _measure_into(self, out: Array) -> int:
         return int(_measure_kernel(*self._kernel_args, out))
+
+    def _compiled_step(self, forces: Array, n: int, out: Array) -> int:
+        return int(_step_kernel(*self._step_args, forces, n, out))

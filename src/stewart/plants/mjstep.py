@@ -30,7 +30,12 @@ from .._types import Array
 from .base import Measurement, Plant, SeededNoise, check_forces
 from .divergence import DivergenceMonitor
 
-__all__ = ["SteppedMujocoPlant", "data_buffer", "measurement_of_rows"]
+__all__ = ["STATUS_FORCES_NOT_FINITE", "SteppedMujocoPlant", "data_buffer",
+           "measurement_of_rows"]
+
+#: Status of a compiled step (beside :mod:`~stewart.plants.divergence`'s):
+#: a commanded force was non-finite, nothing was applied or stepped.
+STATUS_FORCES_NOT_FINITE = 3
 
 _SIX = (6,)
 _F64 = np.dtype(np.float64)
@@ -89,7 +94,14 @@ class SteppedMujocoPlant(Plant):
     """The step of a MuJoCo plant; subclasses set, in ``__init__``, ``model``,
     ``data``, ``_monitor`` (a :class:`DivergenceMonitor` of ``data``), ``_noise``
     (:class:`~stewart.plants.base.SeededNoise`) and ``_limit`` (the force limit
-    [N]), then call :meth:`_start_clock`, and implement the hooks below."""
+    [N]), then call :meth:`_start_clock`, and implement the hooks below.
+
+    Two ways to step, with bitwise equal results (docs/plants.md, "Compiled
+    stepping"): through the bindings (force clip, ``mj_step`` calls and the
+    measurement as separate calls) or, where :mod:`~stewart.plants.mjcall`
+    admits the model, all of it in one compiled call (:meth:`_compiled_step`).
+    :attr:`stepping` says which; ``compiled=False`` at construction forces the
+    first."""
 
     model: Any
     data: Any
@@ -97,10 +109,25 @@ class SteppedMujocoPlant(Plant):
     _noise: SeededNoise
     _limit: float
 
-    def _start_clock(self) -> None:
+    def _start_clock(self, compiled: bool = True) -> None:
         self._time = 0.0
         self._dt_cache: float | None = None
         self._n_cache = 1
+        self._compiled = False
+        self.stepping_reason = "compiled=False was asked for"
+        if compiled:
+            from . import mjcall  # numba's linker learns libmujoco here, once
+
+            why = mjcall.UNAVAILABLE_REASON or mjcall.arena_is_ample(self.model, self.data)
+            self._compiled = why is None
+            self.stepping_reason = why or "one compiled call per step"
+            self._addresses = (mjcall.address(self.model), mjcall.address(self.data))
+
+    @property
+    def stepping(self) -> str:
+        """``"compiled"`` (one compiled call per step) or ``"bindings"``;
+        :attr:`stepping_reason` says why."""
+        return "compiled" if self._compiled else "bindings"
 
     # ------------------------------------------------------------ hooks
 
@@ -127,6 +154,15 @@ class SteppedMujocoPlant(Plant):
     def _substeps(self, dt: float) -> int:
         """Model steps per ``dt`` [s]; InputError unless whole."""
 
+    @abc.abstractmethod
+    def _compiled_step(self, forces: Array, n: int, out: Array) -> int:
+        """All of a step in one compiled call: unless a force in ``forces``
+        (float64 (6,)) is non-finite (then :data:`STATUS_FORCES_NOT_FINITE`,
+        nothing done), clip and apply them as :meth:`_command`, run ``n`` model
+        steps as :meth:`_advance` (a warning after one of them but the last
+        returns ``STATUS_WARNED`` at once), then :meth:`_measure_into` ``out``
+        and return its status.  Only called when :attr:`stepping` is compiled."""
+
     # ------------------------------------------------------------ shared
 
     def step(self, forces: ArrayLike, dt: float) -> Measurement:
@@ -145,6 +181,8 @@ class SteppedMujocoPlant(Plant):
         else:
             n = self._substeps(dt)
             self._dt_cache, self._n_cache = dt, n
+        if self._compiled:
+            return self._step_compiled(forces, n, t0)
         if not (type(forces) is np.ndarray and forces.shape == _SIX
                 and forces.dtype is _F64 and self._command(forces)):
             self._command_checked(check_forces(forces, self._limit, t0))
@@ -154,6 +192,26 @@ class SteppedMujocoPlant(Plant):
             monitor.check_clock(t0, t1)
         self._time = t1
         return self._measure(t0)
+
+    def _step_compiled(self, forces: ArrayLike, n: int, t0: float) -> Measurement:
+        if not (type(forces) is np.ndarray and forces.shape == _SIX
+                and forces.dtype is _F64):
+            forces = check_forces(forces, self._limit, t0)
+        out = np.empty((5, 6))
+        status = self._compiled_step(forces, n, out)
+        monitor = self._monitor
+        if status == STATUS_FORCES_NOT_FINITE:
+            check_forces(forces, self._limit, t0)  # raises, naming the leg
+            raise AssertionError("check_forces accepted a non-finite force")  # pragma: no cover
+        t1 = self.data.time
+        if not t1 > t0:
+            monitor.check_clock(t0, t1)
+        self._time = t1
+        if status:
+            monitor.check_status(status, t0)
+        if self._noise.active:
+            self._noise.add(out[0], out[1])
+        return measurement_of_rows(t1, out)
 
     def check_step(self, dt: float) -> None:
         """``dt`` [s] must be a whole number of the model's timesteps (InputError)."""

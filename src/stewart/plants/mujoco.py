@@ -34,10 +34,11 @@ from .._types import Array
 from ..design import PlatformDesign
 from ..errors import DependencyError
 from ..kernels import euler_into
+from . import mjcall
 from .base import Measurement, MeasurementNoise, SeededNoise, clip_into, whole_steps
 from .divergence import DivergenceMonitor
 from .mjcf import MUJOCO_REQUIREMENT, BaseJoint, ConstraintSettings, build_mjcf
-from .mjstep import SteppedMujocoPlant
+from .mjstep import STATUS_FORCES_NOT_FINITE, SteppedMujocoPlant
 from .mujoco_model import (
     JointState,
     MujocoModel,
@@ -141,6 +142,35 @@ def _cs_torque_kernel(cvel: Array, upper: IntArray, platform: int, cs: float,
             xfrc[platform, 3 + c] += cs * rel
 
 
+@kernel
+def _step_kernel(model: int, data: int, cs: float, cvel: Array, upper: IntArray,
+                 platform: int, xfrc: Array, limit: float, ctrl: Array, qpos: Array,
+                 qvel: Array, qacc: Array, warnings: Array, actuator_force: Array,
+                 idx: IntArray, home: Array, forces: Array, n: int, out: Array) -> int:
+    """One whole plant step in one compiled call (``SteppedMujocoPlant._compiled_step``):
+    the same operations, in the same order, as the path through the bindings
+    (:func:`~stewart.plants.base.clip_into`, ``n`` × [``mj_step1`` →
+    :func:`_cs_torque_kernel` → ``mj_step2``] or ``mj_step``, the warning check
+    between substeps, :func:`_measure_kernel`), so the results are bitwise equal."""
+    for i in range(6):
+        if not math.isfinite(forces[i]):
+            return STATUS_FORCES_NOT_FINITE
+    for i in range(6):
+        ctrl[i] = min(max(forces[i], -limit), limit)
+    for k in range(n):
+        if k:
+            for w in range(warnings.shape[0]):
+                if warnings[w] != 0:
+                    return 1
+        if cs > 0.0:
+            mjcall.mj_step1(model, data)
+            _cs_torque_kernel(cvel, upper, platform, cs, xfrc)
+            mjcall.mj_step2(model, data)
+        else:
+            mjcall.mj_step(model, data)
+    return _measure_kernel(qpos, qvel, qacc, warnings, actuator_force, idx, home, out)
+
+
 class MujocoPlant(SteppedMujocoPlant):
     """The MuJoCo multibody plant behind the :class:`~stewart.plants.base.Plant` API.
 
@@ -171,7 +201,8 @@ class MujocoPlant(SteppedMujocoPlant):
 
     def __init__(self, design: PlatformDesign, *, base_joint: BaseJoint = "universal",
                  timestep: float = 1e-3, constraints: ConstraintSettings | None = None,
-                 noise: MeasurementNoise | None = None, noise_seed: int = 0) -> None:
+                 noise: MeasurementNoise | None = None, noise_seed: int = 0,
+                 compiled: bool = True) -> None:
         self.design = design
         self.mj = compile_model(design, base_joint=base_joint, timestep=timestep,
                                 constraints=constraints)
@@ -183,7 +214,7 @@ class MujocoPlant(SteppedMujocoPlant):
         self._cs = float(design.friction.platform_joint)
         self._home = np.ascontiguousarray(design.home_lengths, dtype=np.float64)
         self._monitor = DivergenceMonitor(self.data, self._platform_state)
-        self._start_clock()
+        self._start_clock(compiled)
         # Views and buffers used by every step (no allocation per step).
         self._ctrl = self.data.ctrl
         self._cvel = self.data.cvel
@@ -195,6 +226,10 @@ class MujocoPlant(SteppedMujocoPlant):
         # Everything the measurement kernel reads, bound once (views into mjData).
         self._kernel_args = (self.data.qpos, self.data.qvel, self.data.qacc,
                              self._monitor.warnings, self.data.actuator_force, idx, self._home)
+        if self._compiled:
+            self._step_args = (*self._addresses, self._cs, self._cvel, self._upper,
+                               self._pbody, self._xfrc, self._limit, self._ctrl,
+                               *self._kernel_args)
         self.reset()
 
     # ---------------------------------------------------------------- API
@@ -279,3 +314,6 @@ class MujocoPlant(SteppedMujocoPlant):
 
     def _measure_into(self, out: Array) -> int:
         return int(_measure_kernel(*self._kernel_args, out))
+
+    def _compiled_step(self, forces: Array, n: int, out: Array) -> int:
+        return int(_step_kernel(*self._step_args, forces, n, out))
