@@ -76,12 +76,14 @@ def main() -> int:
         plant = ExternalPlant(imported)
         step = dt if dt is not None else max(1e-3, float(plant.model.opt.timestep))
         tp, tb, ratio = _pair(plant, step)
+        # the same step through the Python bindings (docs/plants.md, "Compiled stepping")
+        _, _, ratio_bindings = _pair(ExternalPlant(imported, compiled=False), step)
         subs = round(step / float(plant.model.opt.timestep))
         met = ratio <= 1.5
         ok &= met
         print(f"  {name:<28} step {fmt(tp):>10}  bare mj_step x{subs} {fmt(tb):>10}  ratio "
-              f"{ratio:.3f}  target <= 1.5  {'ok' if met else 'MISSED'}  "
-              f"(import {fmt(t_import)}, warm)")
+              f"{ratio:.3f} ({plant.stepping}; bindings {ratio_bindings:.3f})  target <= 1.5  "
+              f"{'ok' if met else 'MISSED'}  (import {fmt(t_import)}, warm)")
     return 0 if ok else 1
 
 
