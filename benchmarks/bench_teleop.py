@@ -73,7 +73,7 @@ def _session(label: str, seconds: float, strict_busy: bool = True, **kw: Any) ->
     readings = np.array([EMULATED_PART.expected_counts(gravity_from_tilt(*orientation_tilt(k)))
                          for k in range(26)])
     cal = fit_ellipsoid(readings)
-    res = run_teleop(TeleopConfig(seconds=seconds, calibration=cal, **kw), quiet=True)
+    res = run_teleop(TeleopConfig(seconds=seconds, calibration=cal, **kw))
     rep = res.report
     rt = rep["realtime"]
     late = rt["tick_lateness_after_100_ticks_ms"]

@@ -376,7 +376,7 @@ def test_after_a_safe_stop_nothing_moves_until_the_operator_re_arms(
 
     cfg = TeleopConfig(seconds=3.3, calibration=Calibration.load(calibration_file),
                        injections=("sensor-dropout@1.0+0.8",), clock="simulated")
-    session = run_teleop(cfg, quiet=True, operator_script=[(2.3, "a")])
+    session = run_teleop(cfg, operator_script=[(2.3, "a")])
     r = session.result
     assert r is not None and session.final_state.value == "RUNNING"
     ev = session.events

@@ -79,14 +79,13 @@ import gc
 import json
 import math
 import queue
-import sys
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, TextIO
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -856,8 +855,6 @@ def _open_session(plan: SessionPlan, clock: SessionClock, hooks: TeleopHooks,
 
 
 def run_teleop(config: TeleopConfig, *, out_dir: str | Path | None = None,
-               stream: TextIO | None = None, quiet: bool = False,
-               console: bool | None = None,
                operator_script: Sequence[tuple[float, str]] = (),
                hooks: TeleopHooks | None = None) -> TeleopResult:
     """Run one live session (see the module doc) and save it to ``out_dir``.
@@ -867,15 +864,13 @@ def run_teleop(config: TeleopConfig, *, out_dir: str | Path | None = None,
     config: the session.
     out_dir: where to write figure7.png, timeseries.csv, summary.json,
         events.json and sensor.csv (None: nothing is written).
-    stream: where the status line and the events go (default stderr).
-    quiet: no status line and no event lines.
-    console: read operator commands from stdin (``e`` e-stop, ``a`` arm, ``q``
-        quit, see :data:`OPERATOR_HELP`); None = when stdin is a terminal.
     operator_script: operator commands at loop times, ``[(t [s], "e"), ...]``
         (demos and tests; run within ≈ 50 ms of ``t``).
-    hooks: how a front end follows and steers the session; None = the
-        console of ``stewart teleop`` (:class:`stewart.commands.teleop.TeleopConsole`)
-        on ``stream`` as ``quiet`` and ``console`` say (which apply only then).
+    hooks: how a front end follows and steers the session
+        (:class:`TeleopHooks`); None = none: the library writes to no
+        terminal, the events are in the result.  ``stewart teleop``'s console
+        (status line, event lines, operator commands from stdin, Ctrl-C) is
+        :class:`stewart.commands.teleop.TeleopConsole`, whose ``hooks()`` go here.
 
     Returns
     -------
@@ -892,15 +887,7 @@ def run_teleop(config: TeleopConfig, *, out_dir: str | Path | None = None,
     InputError: a fault that does not apply, or a bad setting.
     """
     if hooks is None:
-        from .commands.teleop import TeleopConsole  # the console is the command's
-
-        use_console = console if console is not None else \
-            (not quiet and bool(getattr(sys.stdin, "isatty", lambda: False)()))
-        with TeleopConsole(stream if stream is not None else sys.stderr,
-                           interval_s=config.status_interval_s, enabled=not quiet,
-                           stdin=use_console) as front:
-            return run_teleop(config, out_dir=out_dir, operator_script=operator_script,
-                              hooks=front.hooks())
+        hooks = TeleopHooks()
     clock = SimulatedSessionClock() if config.clock == "simulated" else SessionClock()
     plan = _plan(config, clock, hooks.on_event)
     # collections then skip the (large) set-up heap: no millisecond pauses in the loop
