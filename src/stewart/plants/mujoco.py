@@ -38,7 +38,7 @@ from . import mjcall
 from .base import Measurement, MeasurementNoise, SeededNoise, clip_into, whole_steps
 from .divergence import DivergenceMonitor
 from .mjcf import MUJOCO_REQUIREMENT, BaseJoint, ConstraintSettings, build_mjcf
-from .mjstep import STATUS_FORCES_NOT_FINITE, SteppedMujocoPlant
+from .mjstep import STATUS_FORCES_NOT_FINITE, SteppedMujocoPlant, data_buffer
 from .mujoco_model import (
     JointState,
     MujocoModel,
@@ -142,16 +142,41 @@ def _cs_torque_kernel(cvel: Array, upper: IntArray, platform: int, cs: float,
             xfrc[platform, 3 + c] += cs * rel
 
 
+#: The mjData arrays one compiled step reads and writes, seen through one
+#: buffer view (:func:`~stewart.plants.mjstep.data_buffer`).
+_STEP_ARRAYS = ("qpos", "qvel", "qacc", "ctrl", "cvel", "xfrc_applied", "actuator_force")
+#: Slots of the compiled step's ``ints``: the model and data pointers, the
+#: platform body, sizes, the buffer offsets of ``_STEP_ARRAYS``, then the six
+#: upper-leg bodies and the measurement kernel's ``idx`` (14).
+_I_MODEL, _I_DATA, _I_PLATFORM, _I_NBODY, _I_NQ, _I_NV, _I_NU = range(7)
+_I_OFFSETS = 7
+_I_UPPER = _I_OFFSETS + len(_STEP_ARRAYS)
+_I_IDX = _I_UPPER + 6
+
+
 @kernel
-def _step_kernel(model: int, data: int, cs: float, cvel: Array, upper: IntArray,
-                 platform: int, xfrc: Array, limit: float, ctrl: Array, qpos: Array,
-                 qvel: Array, qacc: Array, warnings: Array, actuator_force: Array,
-                 idx: IntArray, home: Array, forces: Array, n: int, out: Array) -> int:
+def _step_kernel(ints: IntArray, floats: Array, buf: Array, warnings: Array,
+                 forces: Array, n: int, out: Array) -> int:
     """One whole plant step in one compiled call (``SteppedMujocoPlant._compiled_step``):
     the same operations, in the same order, as the path through the bindings
     (:func:`~stewart.plants.base.clip_into`, ``n`` × [``mj_step1`` →
     :func:`_cs_torque_kernel` → ``mj_step2``] or ``mj_step``, the warning check
-    between substeps, :func:`_measure_kernel`), so the results are bitwise equal."""
+    between substeps, :func:`_measure_kernel`), so the results are bitwise equal.
+
+    Few arguments because each costs the call ≈ 0.1 µs to type: ``ints`` (the
+    ``_I_*`` slots), ``floats`` = [Cs, force limit, home lengths (6)], ``buf``
+    the view of ``_STEP_ARRAYS``, ``warnings`` MuJoCo's warning counters."""
+    model, data = ints[_I_MODEL], ints[_I_DATA]
+    nbody, nq, nv, nu = ints[_I_NBODY], ints[_I_NQ], ints[_I_NV], ints[_I_NU]
+    o = ints[_I_OFFSETS:_I_UPPER]
+    qpos = buf[o[0]:o[0] + nq]
+    qvel = buf[o[1]:o[1] + nv]
+    qacc = buf[o[2]:o[2] + nv]
+    ctrl = buf[o[3]:o[3] + nu]
+    cvel = buf[o[4]:o[4] + 6 * nbody].reshape((nbody, 6))
+    xfrc = buf[o[5]:o[5] + 6 * nbody].reshape((nbody, 6))
+    actuator_force = buf[o[6]:o[6] + nu]
+    cs, limit = floats[0], floats[1]
     for i in range(6):
         if not math.isfinite(forces[i]):
             return STATUS_FORCES_NOT_FINITE
@@ -164,11 +189,12 @@ def _step_kernel(model: int, data: int, cs: float, cvel: Array, upper: IntArray,
                     return 1
         if cs > 0.0:
             mjcall.mj_step1(model, data)
-            _cs_torque_kernel(cvel, upper, platform, cs, xfrc)
+            _cs_torque_kernel(cvel, ints[_I_UPPER:_I_IDX], ints[_I_PLATFORM], cs, xfrc)
             mjcall.mj_step2(model, data)
         else:
             mjcall.mj_step(model, data)
-    return _measure_kernel(qpos, qvel, qacc, warnings, actuator_force, idx, home, out)
+    return _measure_kernel(qpos, qvel, qacc, warnings, actuator_force, ints[_I_IDX:],
+                           floats[2:8], out)
 
 
 class MujocoPlant(SteppedMujocoPlant):
@@ -227,9 +253,12 @@ class MujocoPlant(SteppedMujocoPlant):
         self._kernel_args = (self.data.qpos, self.data.qvel, self.data.qacc,
                              self._monitor.warnings, self.data.actuator_force, idx, self._home)
         if self._compiled:
-            self._step_args = (*self._addresses, self._cs, self._cvel, self._upper,
-                               self._pbody, self._xfrc, self._limit, self._ctrl,
-                               *self._kernel_args)
+            m = self.model
+            buf, off = data_buffer(self.data, _STEP_ARRAYS)
+            ints = np.r_[self._addresses, self._pbody, m.nbody, m.nq, m.nv, m.nu,
+                         [off[a] for a in _STEP_ARRAYS], self._upper, idx].astype(np.int64)
+            floats = np.r_[self._cs, self._limit, self._home].astype(np.float64)
+            self._step_args = (ints, floats, buf, self._monitor.warnings)
         self.reset()
 
     # ---------------------------------------------------------------- API
