@@ -437,7 +437,11 @@ class _AutoResetPlant(smj.MujocoPlant):
 
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "bindings"])
-def test_divergence_on_absurd_forces_is_loud(paper: PlatformDesign, compiled: bool) -> None:
+def test_divergence_on_absurd_forces_is_loud(paper: PlatformDesign, compiled: bool,
+                                            tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                            capfd: pytest.CaptureFixture[str],
+                                            caplog: pytest.LogCaptureFixture) -> None:
+    monkeypatch.chdir(tmp_path)
     absurd = paper.replace(actuator=ActuatorLimits(force=1e9), stroke=(0.36, 0.3625))
     plant = smj.MujocoPlant(absurd, compiled=compiled)
     forces = np.array([1e9, -1e9, 1e9, -1e9, 1e9, -1e9])
@@ -445,6 +449,10 @@ def test_divergence_on_absurd_forces_is_loud(paper: PlatformDesign, compiled: bo
     with pytest.raises(PlantDivergenceError, match=r"mjWARN_BADQACC.*leg lengths"):
         for _ in range(50):
             times.append(plant.step(forces, 1e-3).time)
+    # MuJoCo's text went to the log: nothing on stdout, no MUJOCO_LOG.TXT in the cwd
+    assert "QACC" in caplog.text
+    assert "QACC" not in capfd.readouterr().out
+    assert list(tmp_path.iterdir()) == []
     assert np.all(np.diff(times) > 0) and plant.time >= times[-1]
     with pytest.raises(PlantDivergenceError, match="call reset"):
         plant.step(np.zeros(6), 1e-3)

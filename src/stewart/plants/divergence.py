@@ -12,17 +12,38 @@ and the plant then refuses to step until it is reset (the idea of dm_control's
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from typing import Any, NoReturn
 
+import mujoco
 import numpy as np
 
 from .._types import Array
 from ..errors import PlantDivergenceError
 from .mujoco_model import WARNING_NAMES
 
-__all__ = ["DivergenceMonitor", "STATUS_OK", "STATUS_WARNED", "STATUS_NON_FINITE"]
+__all__ = ["DivergenceMonitor", "STATUS_OK", "STATUS_WARNED", "STATUS_NON_FINITE",
+           "route_mujoco_warnings"]
+
+_log = logging.getLogger("stewart.plants.mujoco")
+
+
+def _log_mujoco_warning(message: str) -> None:
+    _log.warning("MuJoCo: %s", message)
+
+
+def route_mujoco_warnings() -> None:
+    """Send MuJoCo's warning texts to the ``stewart.plants.mujoco`` logger
+    instead of stdout and ``MUJOCO_LOG.TXT`` in the working directory.
+
+    Process-wide (MuJoCo has one warning handler), so it leaves a handler
+    that someone else installed alone.  The warning counters the plants
+    check are kept by MuJoCo whatever the handler; MuJoCo calls the handler
+    with the interpreter lock taken, also from inside a compiled step."""
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(_log_mujoco_warning)
 
 #: Status codes of a compiled check (the plant's measurement kernel): all well,
 #: a MuJoCo warning counter is nonzero, the state is non-finite.
@@ -46,6 +67,7 @@ class DivergenceMonitor:
 
     def __init__(self, data: Any,
                  platform_state: Callable[[], tuple[Array, Array, Array, Array]]) -> None:
+        route_mujoco_warnings()
         self.data = data
         self.warnings = data.warning.number  # live view of the counters
         self._platform_state = platform_state
