@@ -527,7 +527,13 @@ class SimulationResult:
         final = gains[-1]
         tol = PARAMETER_TOLERANCE * np.max(np.abs(gains), axis=0)
         param_settle = _settling_time(t, np.any(np.abs(gains - final) > tol, axis=1))
-        norms = np.linalg.norm(gains, axis=1)
+        with np.errstate(over="ignore"):
+            norms = np.linalg.norm(gains, axis=1)
+        if not np.all(np.isfinite(norms)) and np.all(np.isfinite(gains)):
+            # gains beyond ≈ 1e154 overflow the sum of squares: scale each row first
+            scale = np.max(np.abs(gains), axis=1)
+            scale[scale == 0.0] = 1.0
+            norms = scale * np.linalg.norm(gains / scale[:, None], axis=1)
         info: dict[str, Any] = {"gain_norm_initial": float(norms[0]),
                                 "gain_norm_final": float(norms[-1]),
                                 "gain_norm_max": float(np.max(norms)),
@@ -968,6 +974,18 @@ class _Run:
             self.observers.publish(t, meas, ref, forces, st, sup)
         return meas
 
+    def _compiled_ticks(self, meas: Measurement) -> Any:
+        """The run's ticks in compiled chunks when nothing in them needs Python
+        (stewart.loop_ticks: a precomputed reference, no supervisor, no
+        observers, no pacing, and a plant and controller that allow it)."""
+        if (self.batch is None or self.supervisor is not None or self.realtime
+                or self.observers.active):
+            return None
+        from .loop_ticks import CompiledTicks
+
+        return CompiledTicks.for_run(self.config, self.plant, self.ctrl, self.logs, self.batch,
+                                     self.noise_len, self.noise_rate, self.dist, self.t0, meas)
+
     def go(self, meas: Measurement, progress: bool) -> float:
         """Run every tick (or until a divergence / Ctrl-C); returns the wall time [s]."""
         config = self.config
@@ -981,10 +999,15 @@ class _Run:
                        desc=f"{self.ctrl.name} on {getattr(self.plant, 'name', config.plant)}",
                        disable=None, mininterval=0.5)
         chunk = max(1000, n_ticks // 200)
+        fast = self._compiled_ticks(meas)
         wall0 = mark = _time.perf_counter()
         try:
             while self.k < n_ticks:
                 stop = min(n_ticks, self.k + chunk)
+                if fast is not None:  # the same ticks, compiled (stewart.loop_ticks)
+                    self.k, failure = fast.advance(self.k, stop)
+                    if failure is not None:
+                        raise failure
                 while self.k < stop:
                     meas = self._tick(meas, h)
                     self.k += 1

@@ -143,7 +143,7 @@ def _gradient_kernel(k: Array, s: Array, xi: Array, k_ref: Array, gamma: float, 
 
 
 @kernel
-def _adaptive_pid_kernel(lengths: Array, rates: Array, lengths_d: Array, rates_d: Array,
+def adaptive_pid_kernel(lengths: Array, rates: Array, lengths_d: Array, rates_d: Array,
                          ff: Array, k: Array, integ: Array, k_ref: Array, xi: Array,
                          k_box: Array, par: Array, u: Array) -> bool:
     """One tick of the adaptive PID for all legs; returns False if non-finite.
@@ -275,7 +275,7 @@ def adaptive_pid_law(k: Array, integrator: Array, lengths: Array, rates: Array,
     ff = np.zeros(n) if feedforward is None else np.asarray(feedforward, dtype=np.float64)
     par = np.array([UNIT_SCALE[units], dt, gamma, lam, integrator_limit, 0.0, 0.0, 0.0,
                     math.inf])
-    _adaptive_pid_kernel(np.asarray(lengths, float), np.asarray(rates, float),
+    adaptive_pid_kernel(np.asarray(lengths, float), np.asarray(rates, float),
                          np.asarray(lengths_d, float), np.asarray(rates_d, float), ff, K,
                          integ, np.zeros_like(K), np.empty_like(K), np.full(3, np.inf), par, u)
     return u, K, integ
@@ -496,15 +496,31 @@ class PaperAdaptivePID(Controller):
 
     def update(self, t: float, measurement: Measurement, reference: LegReference) -> Array:
         ff = self._feedforward(measurement, reference)
-        finite = _adaptive_pid_kernel(measurement.leg_lengths, measurement.leg_rates,
-                                      reference.lengths, reference.rates, ff, self._k,
-                                      self._integ, self._k_ref, self._xi, self._k_box,
-                                      self._par, self._u)
+        finite = adaptive_pid_kernel(measurement.leg_lengths, measurement.leg_rates,
+                                     reference.lengths, reference.rates, ff, self._k,
+                                     self._integ, self._k_ref, self._xi, self._k_box,
+                                     self._par, self._u)
         if not finite:
-            # The plant refuses non-finite forces anyway; say where they came from.
-            raise InputError(f"{self.name}: non-finite force at t = {t:.4f} s "
-                             f"(gains {self._k.tolist()})")
+            raise self.non_finite_error(t)
         return self._u
+
+    def non_finite_error(self, t: float) -> InputError:
+        """The error of a tick at ``t`` [s] whose force came out non-finite."""
+        # The plant refuses non-finite forces anyway; say where they came from.
+        return InputError(f"{self.name}: non-finite force at t = {t:.4f} s "
+                          f"(gains {self._k.tolist()})")
+
+    def kernel_state(self) -> tuple[Array, ...] | None:
+        """For a compiled loop (:mod:`stewart.loop_ticks`): the arguments after
+        the measured and desired lengths and rates with which :meth:`update`
+        calls :func:`adaptive_pid_kernel` — ``(ff, k, integ, k_ref, xi, k_box,
+        par, u)``, arrays it updates in place — or None when the feedforward
+        depends on the tick (then only :meth:`update` is right)."""
+        if type(self)._feedforward is not PaperAdaptivePID._feedforward and \
+                getattr(self.params, "feedforward", "none") != "none":
+            return None
+        return (self._ff, self._k, self._integ, self._k_ref, self._xi, self._k_box,
+                self._par, self._u)
 
     def state(self) -> dict[str, Array]:
         return {"gains": self._k.copy(), "integrators": self._integ.copy()}

@@ -175,7 +175,7 @@ def _apply_kernel(forces: Array, actuators: IntArray, per_ctrl: Array, ctrl: Arr
 def _step_kernel(model: int, data: int, split: bool, limit: float, actuators: IntArray,
                  per_ctrl: Array, clipped: Array, ctrl: Array, buf: Array, warnings: Array,
                  idx: IntArray, scal: Array, forces: Array, n: int, out: Array) -> int:
-    """One whole step in one compiled call (``SteppedMujocoPlant._compiled_step``):
+    """One whole step in one compiled call (``SteppedMujocoPlant._compiled_kernel``):
     :func:`_command_kernel`, then ``n`` model steps exactly as
     ``ExternalPlant._advance`` runs them (``mj_step2`` → ``mj_step1``, or
     ``mj_step`` and the kinematics), the warning check between them, and
@@ -252,6 +252,7 @@ class ExternalPlant(SteppedMujocoPlant):
         self._apply_args = (self._actuators, self._per_ctrl, d.ctrl)
         self._start_clock(compiled)
         if self._compiled:
+            self._compiled_kernel = _step_kernel
             self._step_args = (*self._addresses, self._split, self._limit,
                                *self._command_args, *self._kernel_args)
         self.reset()
@@ -371,5 +372,4 @@ class ExternalPlant(SteppedMujocoPlant):
     def _measure_into(self, out: Array) -> int:
         return int(_measure_kernel(*self._kernel_args, out))
 
-    def _compiled_step(self, forces: Array, n: int, out: Array) -> int:
-        return int(_step_kernel(*self._step_args, forces, n, out))
+

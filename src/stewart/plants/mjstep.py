@@ -99,15 +99,23 @@ class SteppedMujocoPlant(Plant):
     Two ways to step, with bitwise equal results (docs/plants.md, "Compiled
     stepping"): through the bindings (force clip, ``mj_step`` calls and the
     measurement as separate calls) or, where :mod:`~stewart.plants.mjcall`
-    admits the model, all of it in one compiled call (:meth:`_compiled_step`).
-    :attr:`stepping` says which; ``compiled=False`` at construction forces the
-    first."""
+    admits the model, all of it in one compiled call.  :attr:`stepping` says
+    which; ``compiled=False`` at construction forces the first.  Where it is
+    compiled, the subclass sets ``_compiled_kernel`` and ``_step_args`` such
+    that ``_compiled_kernel(*_step_args, forces, n, out)``, for float64 (6,)
+    ``forces``, does all of a step: unless a force is non-finite (then
+    :data:`STATUS_FORCES_NOT_FINITE`, nothing done), clip and apply them as
+    :meth:`_command`, run ``n`` model steps as :meth:`_advance` (a warning
+    after one of them but the last returns ``STATUS_WARNED`` at once), then
+    :meth:`_measure_into` ``out`` and return its status."""
 
     model: Any
     data: Any
     _monitor: DivergenceMonitor
     _noise: SeededNoise
     _limit: float
+    _compiled_kernel: Any
+    _step_args: tuple[Any, ...]
 
     def _start_clock(self, compiled: bool = True) -> None:
         self._time = 0.0
@@ -154,15 +162,6 @@ class SteppedMujocoPlant(Plant):
     def _substeps(self, dt: float) -> int:
         """Model steps per ``dt`` [s]; InputError unless whole."""
 
-    @abc.abstractmethod
-    def _compiled_step(self, forces: Array, n: int, out: Array) -> int:
-        """All of a step in one compiled call: unless a force in ``forces``
-        (float64 (6,)) is non-finite (then :data:`STATUS_FORCES_NOT_FINITE`,
-        nothing done), clip and apply them as :meth:`_command`, run ``n`` model
-        steps as :meth:`_advance` (a warning after one of them but the last
-        returns ``STATUS_WARNED`` at once), then :meth:`_measure_into` ``out``
-        and return its status.  Only called when :attr:`stepping` is compiled."""
-
     # ------------------------------------------------------------ shared
 
     def step(self, forces: ArrayLike, dt: float) -> Measurement:
@@ -198,20 +197,36 @@ class SteppedMujocoPlant(Plant):
                 and forces.dtype is _F64):
             forces = check_forces(forces, self._limit, t0)
         out = np.empty((5, 6))
-        status = self._compiled_step(forces, n, out)
+        status = self._compiled_kernel(*self._step_args, forces, n, out)
+        self.settle(t0, status, forces)
+        if self._noise.active:
+            self._noise.add(out[0], out[1])
+        return measurement_of_rows(self._time, out)
+
+    def compiled_step(self) -> tuple[Any, tuple[Any, ...]] | None:
+        """For a compiled loop (:mod:`stewart.loop_ticks`): ``(kernel, args)``
+        such that ``kernel(*args, forces, n, out)`` is one :meth:`step` of
+        ``n`` model steps without its Python part (the divergence flag, the
+        clock, measurement noise, the :class:`Measurement`), returning its
+        status; None when this plant does not step compiled or adds noise.
+        After such steps, call :meth:`settle`."""
+        if not self._compiled or self._noise.active:
+            return None
+        return self._compiled_kernel, self._step_args
+
+    def settle(self, t0: float, status: int, forces: Array) -> None:
+        """After steps through :meth:`compiled_step`: take MuJoCo's clock as
+        the plant's, and raise as :meth:`step` would have for ``status`` of
+        the step that started at ``t0`` [s] with ``forces`` [N]."""
         monitor = self._monitor
         if status == STATUS_FORCES_NOT_FINITE:
-            check_forces(forces, self._limit, t0)  # raises, naming the leg
-            raise AssertionError("check_forces accepted a non-finite force")  # pragma: no cover
+            check_forces(forces, self._limit, t0)
         t1 = self.data.time
         if not t1 > t0:
             monitor.check_clock(t0, t1)
         self._time = t1
         if status:
             monitor.check_status(status, t0)
-        if self._noise.active:
-            self._noise.add(out[0], out[1])
-        return measurement_of_rows(t1, out)
 
     def check_step(self, dt: float) -> None:
         """``dt`` [s] must be a whole number of the model's timesteps (InputError)."""

@@ -155,9 +155,9 @@ _I_IDX = _I_UPPER + 6
 
 
 @kernel
-def _step_kernel(ints: IntArray, floats: Array, buf: Array, warnings: Array,
+def plant_step_kernel(ints: IntArray, floats: Array, buf: Array, warnings: Array,
                  forces: Array, n: int, out: Array) -> int:
-    """One whole plant step in one compiled call (``SteppedMujocoPlant._compiled_step``):
+    """One whole plant step in one compiled call (``SteppedMujocoPlant._compiled_kernel``):
     the same operations, in the same order, as the path through the bindings
     (:func:`~stewart.plants.base.clip_into`, ``n`` × [``mj_step1`` →
     :func:`_cs_torque_kernel` → ``mj_step2``] or ``mj_step``, the warning check
@@ -258,6 +258,7 @@ class MujocoPlant(SteppedMujocoPlant):
             ints = np.r_[self._addresses, self._pbody, m.nbody, m.nq, m.nv, m.nu,
                          [off[a] for a in _STEP_ARRAYS], self._upper, idx].astype(np.int64)
             floats = np.r_[self._cs, self._limit, self._home].astype(np.float64)
+            self._compiled_kernel = plant_step_kernel
             self._step_args = (ints, floats, buf, self._monitor.warnings)
         self.reset()
 
@@ -344,5 +345,4 @@ class MujocoPlant(SteppedMujocoPlant):
     def _measure_into(self, out: Array) -> int:
         return int(_measure_kernel(*self._kernel_args, out))
 
-    def _compiled_step(self, forces: Array, n: int, out: Array) -> int:
-        return int(_step_kernel(*self._step_args, forces, n, out))
+
