@@ -376,3 +376,17 @@ def test_bare_law_gains_have_the_closed_form_of_a_high_gain_scheme():
     np.testing.assert_allclose(g[:, 1], k_d, rtol=1e-3)
     # ... and the bounded term is what makes kD non-monotonic (it is not negligible)
     assert np.max(np.abs(gamma / 2 * bounded)) > 0.3
+
+
+def test_leg_reference_of_is_the_constructor() -> None:
+    from stewart.control import LegReference
+
+    rows = [np.arange(6.0) + 10 * i for i in range(6)]
+    a = LegReference.of(*rows)
+    b = LegReference(lengths=rows[0], rates=rows[1], accelerations=rows[2], pose=rows[3],
+                     twist=rows[4], twist_dot=rows[5])
+    assert type(a) is LegReference and a == b
+    assert all(getattr(a, f) is r for f, r in zip(
+        ("lengths", "rates", "accelerations", "pose", "twist", "twist_dot"), rows, strict=True))
+    with pytest.raises(AttributeError):
+        a.lengths = rows[1]  # type: ignore[misc]  # still frozen

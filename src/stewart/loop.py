@@ -925,9 +925,8 @@ class _Run:
         batch, k = self.batch, self.k
         if batch is not None:
             s = batch.sample
-            return LegReference(lengths=batch.lengths[k], rates=batch.rates[k],
-                                accelerations=batch.accelerations[k], pose=s.pose[k],
-                                twist=s.twist[k], twist_dot=s.twist_dot[k])
+            return LegReference.of(batch.lengths[k], batch.rates[k], batch.accelerations[k],
+                                   s.pose[k], s.twist[k], s.twist_dot[k])
         assert self.live is not None
         sample = self.live.sample(t)
         if self.supervisor is not None:
