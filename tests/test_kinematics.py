@@ -116,6 +116,8 @@ def test_batch_shapes_and_broadcasting(paper: PlatformDesign) -> None:
         (lambda d: forward_kinematics(d, [0.36] * 6, guess=[0, 0, np.nan, 0, 0, 0]),
          r"guess must be finite"),
         (lambda d: forward_kinematics(d, [0.36] * 6, tol=0.0), r"must be positive"),
+        (lambda d: forward_kinematics(d, [0.36] * 6, method="lm"),
+         r"method 'lm' is not one of \['auto', 'newton', 'track'\]"),
         (lambda d: as_pose_array([1, 2, 3, 4, 5, math.nan], "reference"),
          r"reference must be finite"),
     ],
@@ -326,7 +328,13 @@ def test_fk_is_never_silently_wrong(paper: PlatformDesign, lengths: np.ndarray) 
         assert true_residual > 1e-12
 
 
-def test_fk_iteration_limit_is_reported(paper: PlatformDesign) -> None:
+def test_fk_iteration_limit_is_reported(paper: PlatformDesign,
+                                        assert_poses_close: Callable) -> None:
     target = paper.home_pose + [0.04, 0.0, 0.05, 0.3, 0.0, 0.0]
-    fk = forward_kinematics(paper, inverse_kinematics(paper, target), max_iter=1)
+    lengths = inverse_kinematics(paper, target)
+    fk = forward_kinematics(paper, lengths, max_iter=1, method="newton")
     assert not fk.converged and fk.status == 1 and fk.iterations == 1
+    # by default the tracker takes over where Newton stops (docs/kinematics.md)
+    fk = forward_kinematics(paper, lengths, max_iter=1)
+    assert fk.converged and fk.status == 0 and fk.iterations > 1
+    assert_poses_close(fk.pose, target, atol_m=1e-9, atol_rad=1e-9)

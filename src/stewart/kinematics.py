@@ -31,6 +31,14 @@ from ._types import Array
 from .checks import as_batch, raise_non_finite
 from .design import PlatformDesign
 from .errors import ConvergenceError, InputError
+from .fk_tracking import (
+    TRACK_CONVERGED,
+    TRACK_TURNING_POINT,
+    det_sign,
+    euler_jacobian_into,
+    fk_residual,
+    track_into,
+)
 from .kernels import (
     all_finite,
     body_accel_into,
@@ -302,12 +310,21 @@ FK_CONVERGED = 0
 FK_MAX_ITERATIONS = 1
 FK_SINGULAR = 2
 FK_NON_FINITE = 3
+FK_TURNING_POINT = TRACK_TURNING_POINT
+FK_OTHER_SIDE = 5
 _FK_STATUS_TEXT = {
     FK_CONVERGED: "converged",
     FK_MAX_ITERATIONS: "did not converge within the iteration limit",
     FK_SINGULAR: "hit a singular Jacobian",
     FK_NON_FINITE: "produced a non-finite iterate",
+    FK_TURNING_POINT: "found no assembly on the guess's side of a singularity (the "
+                      "leg-length path from the guess folds back)",
+    FK_OTHER_SIDE: "converged, but across a singularity from the guess (det J⁻¹ changed "
+                   "sign; the guess's own branch folds back before these lengths)",
 }
+_FK_METHODS = {"auto": 0, "newton": 1, "track": 2}
+#: Path steps the tracker may take per sample (docs/kinematics.md).
+_TRACK_MAX_STEPS = 400
 
 
 @dataclass(frozen=True)
@@ -317,12 +334,16 @@ class FKResult:
     Attributes
     ----------
     pose: the pose found [m, rad], (..., 6).
-    converged: True where ``residual <= tol``, (...).
-    iterations: Newton iterations used, (...).
+    converged: True where ``residual <= tol`` (status 0 or 5), (...).
+    iterations: linear solves used (Newton's iterations plus, where the tracker
+        ran, its predictor and corrector solves), (...).
     residual: max |l_i(pose) − l_i| [m], (...).
     distance_from_guess: translation between guess and result [m], (...).
     rotation_from_guess: rotation angle between guess and result [rad], (...).
-    status: 0 converged, 1 iteration limit, 2 singular Jacobian, 3 non-finite.
+    status: 0 converged, 1 iteration limit, 2 singular Jacobian, 3 non-finite,
+        4 turning point (no assembly reached on the guess's side of
+        ``det J⁻¹ = 0``), 5 converged across ``det J⁻¹ = 0`` from the guess
+        (docs/kinematics.md).
     """
 
     pose: Array
@@ -344,22 +365,61 @@ class FKResult:
 
 
 @kernel
-def _fk_residual(pose: Array, b: Array, p: Array, target: Array, R: Array, r: Array,
-                 n: Array, lengths: Array, f: Array) -> float:
-    legs_into(pose, b, p, R, r, n, lengths)
-    worst = 0.0
-    for i in range(6):
-        f[i] = lengths[i] - target[i]
-        worst = max(worst, abs(f[i]))
-    return worst
+def _newton_into(target: Array, g: Array, b: Array, p: Array, tol: float, max_iter: int,
+                 max_step_m: float, max_step_rad: float, x: Array, R: Array, r: Array,
+                 n: Array, lengths: Array, f: Array, A: Array, step: Array, trial: Array
+                 ) -> tuple[int, int, float]:
+    """Safeguarded Newton–Raphson from ``g`` into ``x``: ``(status, iterations,
+    residual)``; on return ``r`` and ``n`` are those of ``x``."""
+    x[:] = g
+    err = fk_residual(x, b, p, target, R, r, n, lengths, f)
+    it = 0
+    while True:
+        if err <= tol:
+            return FK_CONVERGED, it, err
+        if it >= max_iter:
+            return FK_MAX_ITERATIONS, it, err
+        it += 1
+        euler_jacobian_into(x, r, n, A)
+        for i in range(6):
+            f[i] = -f[i]
+        if not solve6(A, f, step):
+            return FK_SINGULAR, it, err
+        # Safeguard 1: cap the step so one iteration cannot jump to another
+        # assembly mode of the platform.
+        tn = math.sqrt(step[0] ** 2 + step[1] ** 2 + step[2] ** 2)
+        an = math.sqrt(step[3] ** 2 + step[4] ** 2 + step[5] ** 2)
+        scale = 1.0
+        if tn > max_step_m:
+            scale = min(scale, max_step_m / tn)
+        if an > max_step_rad:
+            scale = min(scale, max_step_rad / an)
+        # Safeguard 2: backtracking line search on the max residual.
+        accepted = False
+        e_new = err
+        for _ in range(30):
+            for j in range(6):
+                trial[j] = x[j] + scale * step[j]
+            e_new = fk_residual(trial, b, p, target, R, r, n, lengths, f)
+            if math.isfinite(e_new) and e_new < err:
+                accepted = True
+                break
+            scale *= 0.5
+        if not accepted:
+            # No decrease possible in double precision: stop where we are.
+            err = fk_residual(x, b, p, target, R, r, n, lengths, f)
+            return (FK_CONVERGED if err <= tol else FK_MAX_ITERATIONS), it, err
+        x[:] = trial
+        err = e_new
 
 
 @kernel
 def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
-               max_iter: int, max_step_m: float, max_step_rad: float,
+               max_iter: int, max_step_m: float, max_step_rad: float, method: int,
                poses: Array, iters: NDArray[np.int64], resid: Array,
                status: NDArray[np.int64], dist: Array, rot: Array) -> None:
-    """Newton–Raphson per sample; ``guesses`` has one row (shared) or one per sample.
+    """FK per sample (``method``: 0 auto, 1 Newton only, 2 tracker only; see
+    :func:`forward_kinematics`); ``guesses`` has one row (shared) or one per sample.
 
     Also writes the translation ``dist`` [m] and rotation angle ``rot`` [rad]
     between each guess and its result (here, not in numpy: for one pose the
@@ -374,74 +434,51 @@ def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
     A = np.empty((6, 6))
     step = np.empty(6)
     trial = np.empty(6)
+    tracked = np.empty(6)
     shared = guesses.shape[0] == 1
     for k in range(targets.shape[0]):
         g = guesses[0] if shared else guesses[k]
         x = poses[k]
         x[:] = g
-        st = 1
-        it = 0
         ok = True
         for j in range(6):
             if not (math.isfinite(x[j]) and math.isfinite(targets[k, j])):
                 ok = False
         if not ok:
-            status[k] = 3
+            status[k] = FK_NON_FINITE
             iters[k] = 0
             resid[k] = np.inf
             dist[k] = np.nan
             rot[k] = np.nan
             continue
-        err = _fk_residual(x, b, p, targets[k], R, r, n, lengths, f)
-        while True:
-            if err <= tol:
-                st = 0
-                break
-            if it >= max_iter:
-                st = 1
-                break
-            it += 1
-            # Jacobian of l(pose) w.r.t. [x, y, z, roll, pitch, yaw]:
-            # d l / d euler = (R p_i × n_i)ᵀ E(euler), E the Euler-rate matrix.
-            jacobian_rows_into(r, n, A)
-            cp, sp = math.cos(x[4]), math.sin(x[4])
-            cy, sy = math.cos(x[5]), math.sin(x[5])
-            for i in range(6):
-                w0, w1, w2 = A[i, 3], A[i, 4], A[i, 5]
-                A[i, 3] = w0 * cy * cp + w1 * sy * cp - w2 * sp
-                A[i, 4] = -w0 * sy + w1 * cy
-                A[i, 5] = w2
-            for i in range(6):
-                f[i] = -f[i]
-            if not solve6(A, f, step):
-                st = 2
-                break
-            # Safeguard 1: cap the step so one iteration cannot jump to another
-            # assembly mode of the platform.
-            tn = math.sqrt(step[0] ** 2 + step[1] ** 2 + step[2] ** 2)
-            an = math.sqrt(step[3] ** 2 + step[4] ** 2 + step[5] ** 2)
-            scale = 1.0
-            if tn > max_step_m:
-                scale = min(scale, max_step_m / tn)
-            if an > max_step_rad:
-                scale = min(scale, max_step_rad / an)
-            # Safeguard 2: backtracking line search on the max residual.
-            accepted = False
-            for _ in range(30):
-                for j in range(6):
-                    trial[j] = x[j] + scale * step[j]
-                e_new = _fk_residual(trial, b, p, targets[k], R, r, n, lengths, f)
-                if math.isfinite(e_new) and e_new < err:
-                    accepted = True
-                    break
-                scale *= 0.5
-            if not accepted:
-                # No decrease possible in double precision: stop where we are.
-                err = _fk_residual(x, b, p, targets[k], R, r, n, lengths, f)
-                st = 0 if err <= tol else 1
-                break
-            x[:] = trial
-            err = e_new
+        st, it, err = FK_MAX_ITERATIONS, 0, np.inf
+        if method != 2:
+            legs_into(g, b, p, R, r, n, lengths)
+            side = det_sign(r, n, A)
+            st, it, err = _newton_into(targets[k], g, b, p, tol, max_iter, max_step_m,
+                                       max_step_rad, x, R, r, n, lengths, f, A, step, trial)
+            # Newton's answer stands if it converged without crossing det J⁻¹ = 0
+            # (docs/kinematics.md); otherwise the tracker defines the assembly.
+            if method == 1 or (st == FK_CONVERGED and det_sign(r, n, A) == side):
+                method_done = True
+            else:
+                method_done = False
+        else:
+            method_done = False
+        if not method_done:
+            t_st, t_it, t_err = track_into(targets[k], g, b, p, tol, _TRACK_MAX_STEPS,
+                                           max_step_m, max_step_rad, tracked)
+            it += t_it
+            if t_st == TRACK_CONVERGED:
+                x[:] = tracked
+                st, err = FK_CONVERGED, t_err
+            elif st == FK_CONVERGED:
+                # Newton converged across det J⁻¹ = 0 and the guess's own branch
+                # folds back before these lengths: keep Newton's pose, say so.
+                st = FK_OTHER_SIDE
+            elif method == 2 or t_err < err:
+                x[:] = tracked
+                st, err = t_st, t_err
         iters[k] = it
         resid[k] = err
         status[k] = st
@@ -464,8 +501,10 @@ def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
 def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
                        guess: ArrayLike | None = None, *, tol: float = 1e-12,
                        max_iter: int = 50, max_step_m: float = 0.05,
-                       max_step_rad: float = 0.25, strict: bool = False) -> FKResult:
-    """Platform pose(s) from leg lengths by safeguarded Newton–Raphson.
+                       max_step_rad: float = 0.25, strict: bool = False,
+                       method: str = "auto") -> FKResult:
+    """Platform pose(s) from leg lengths: safeguarded Newton–Raphson, with a
+    leg-length continuation from the guess where Newton fails (docs/kinematics.md).
 
     Parameters
     ----------
@@ -475,14 +514,23 @@ def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
         Leg lengths [m], shape (..., 6).
     guess:
         Starting pose(s) [m, rad], broadcastable to (..., 6); default the
-        design's home pose.  FK converges to the assembly nearest the guess:
-        each Newton step is capped at ``max_step_m`` [m] and ``max_step_rad``
-        [rad] and backtracked until the residual decreases.
+        design's home pose.  The guess picks the assembly: the one its own
+        branch reaches, on its side of the singularity surface ``det J⁻¹ = 0``
+        (docs/kinematics.md).  Each Newton step is capped at ``max_step_m``
+        [m] and ``max_step_rad`` [rad] and backtracked until the residual
+        decreases.
     tol:
         Convergence threshold on max |l_i(pose) − l_i| [m].
     strict:
         Raise :class:`ConvergenceError` instead of returning
         ``converged=False``.
+    method:
+        ``"auto"`` (default): Newton; where it does not converge or converges
+        across ``det J⁻¹ = 0`` from the guess, the tracker follows the
+        straight leg-length path from the guess's own lengths to ``lengths``
+        (predictor–corrector, adaptive step; bent paths if it folds) and its
+        answer is taken.  ``"newton"``: Newton only.  ``"track"``: the
+        tracker only.
 
     Returns
     -------
@@ -499,6 +547,8 @@ def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
         raise InputError(f"leg {i} length {targets[k, i]} m (sample {k}) must be > 0")
     if not (tol > 0 and max_iter >= 1 and max_step_m > 0 and max_step_rad > 0):
         raise InputError("tol, max_iter, max_step_m and max_step_rad must be positive")
+    if method not in _FK_METHODS:
+        raise InputError(f"method {method!r} is not one of {sorted(_FK_METHODS)}")
     g = design.home_pose if guess is None else np.asarray(guess, dtype=np.float64)
     if g.shape[-1:] != (6,):
         raise InputError(f"guess must have shape (..., 6), got {g.shape}")
@@ -522,9 +572,9 @@ def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
     dist = np.empty(n)
     rot = np.empty(n)
     _fk_kernel(targets, guesses, design.base_joints, design.platform_joints, float(tol),
-               int(max_iter), float(max_step_m), float(max_step_rad), poses, iters, resid,
-               status, dist, rot)
-    converged = status == FK_CONVERGED
+               int(max_iter), float(max_step_m), float(max_step_rad), _FK_METHODS[method],
+               poses, iters, resid, status, dist, rot)
+    converged = (status == FK_CONVERGED) | (status == FK_OTHER_SIDE)
     result = FKResult(
         pose=poses.reshape(batch + (6,)),
         converged=converged.reshape(batch),
