@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 
 from fk_cases import FKCases, det_sign, fk_cases, visible
-from stewart import PlatformDesign, forward_kinematics, inverse_kinematics
+from stewart import PlatformDesign, forward_kinematics, inverse_jacobian, inverse_kinematics
+from stewart.fk_tracking import det6, euler_jacobian_into
+from stewart.fk_tracking import det_sign as det_sign_kernel
+from stewart.kernels import legs_into, solve6_sign
 from stewart.kinematics import FK_CONVERGED, FK_OTHER_SIDE, FK_TURNING_POINT
 from stewart.rotations import geodesic_angle, matrix_from_euler
 
@@ -138,3 +141,28 @@ def test_fk_near_singularities_sweep(general_design: PlatformDesign) -> None:
     out = _solve(general_design, fk_cases(general_design, n=300, k=6, seed=2026), "auto")
     _check_policy(out)
     print(out.counts())
+
+
+def test_det_signs_agree_with_numpy(general_design: PlatformDesign) -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        M = rng.normal(size=(6, 6))
+        rhs = rng.normal(size=6)
+        x = np.empty(6)
+        assert solve6_sign(M, rhs, x) == np.sign(np.linalg.det(M))
+        np.testing.assert_allclose(x, np.linalg.solve(M, rhs), rtol=1e-9, atol=1e-12)
+        J = M.copy()
+        assert det6(J) == pytest.approx(np.linalg.det(M), rel=1e-9)
+    assert solve6_sign(np.ones((6, 6)), np.ones(6), np.empty(6)) == 0
+    # det A (Euler-angle columns) = det J⁻¹ · cos(pitch): the sign Newton reads
+    # off its first factorisation is det J⁻¹'s (docs/kinematics.md)
+    d = general_design
+    for pose in d.home_pose + rng.uniform(-1, 1, (50, 6)) * [0.05, 0.05, 0.05, 1.0, 2.0, 3.0]:
+        R, r, n, lengths, A = (np.empty((3, 3)), np.empty((6, 3)), np.empty((6, 3)),
+                               np.empty(6), np.empty((6, 6)))
+        legs_into(pose, d.base_joints, d.platform_joints, R, r, n, lengths)
+        euler_jacobian_into(pose, r, n, A)
+        jinv = inverse_jacobian(d, pose)
+        assert np.linalg.det(A) == pytest.approx(np.linalg.det(jinv) * np.cos(pose[4]),
+                                                 rel=1e-9)
+        assert det_sign_kernel(r, n, np.empty((6, 6))) == np.sign(np.linalg.det(jinv))

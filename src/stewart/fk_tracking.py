@@ -87,9 +87,9 @@ def euler_jacobian_into(pose: Array, r: Array, n: Array, A: Array) -> None:
 
 
 @kernel
-def det6(A: Array) -> float:
-    """Determinant of a 6×6 matrix (LU with partial pivoting on a copy)."""
-    M = A.copy()
+def det6(M: Array) -> float:
+    """Determinant of a 6×6 matrix by LU with partial pivoting, in place
+    (``M`` is overwritten: no allocation on the FK fast path)."""
     det = 1.0
     for c in range(6):
         piv = c
@@ -117,7 +117,7 @@ def det6(A: Array) -> float:
 @kernel
 def det_sign(r: Array, n: Array, J: Array) -> int:
     """Sign (−1, 0, 1) of ``det J⁻¹`` from ``r``, ``n`` of ``legs_into``
-    (``J`` is scratch, 6×6).  The twist form, not ``A``: its sign does not
+    (``J`` is scratch, 6×6, overwritten).  The twist form, not ``A``: its sign does not
     depend on the Euler-angle chart."""
     jacobian_rows_into(r, n, J)
     d = det6(J)

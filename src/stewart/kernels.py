@@ -22,6 +22,7 @@ __all__ = [
     "body_accel_into",
     "jacobian_rows_into",
     "solve6",
+    "solve6_sign",
 ]
 
 
@@ -116,14 +117,23 @@ def jacobian_rows_into(r: Array, n: Array, J: Array) -> None:
 @kernel
 def solve6(A: Array, rhs: Array, x: Array) -> bool:
     """Gaussian elimination with partial pivoting on a 6×6 copy; False if singular."""
+    return solve6_sign(A, rhs, x) != 0
+
+
+@kernel
+def solve6_sign(A: Array, rhs: Array, x: Array) -> int:
+    """:func:`solve6`, also giving the sign of ``det A`` from its LU factors
+    (1 or −1; 0 if singular, ``x`` then unset): forward kinematics compares
+    it along its iterates (docs/kinematics.md) at no extra factorisation."""
     M = A.copy()
     y = rhs.copy()
+    sign = 1
     scale = 0.0
     for i in range(6):
         for j in range(6):
             scale = max(scale, abs(M[i, j]))
     if scale == 0.0:
-        return False
+        return 0
     for c in range(6):
         piv = c
         best = abs(M[c, c])
@@ -132,8 +142,9 @@ def solve6(A: Array, rhs: Array, x: Array) -> bool:
                 best = abs(M[rr, c])
                 piv = rr
         if best <= 1e-13 * scale:
-            return False
+            return 0
         if piv != c:
+            sign = -sign
             for j in range(6):
                 t = M[c, j]
                 M[c, j] = M[piv, j]
@@ -141,6 +152,8 @@ def solve6(A: Array, rhs: Array, x: Array) -> bool:
             t = y[c]
             y[c] = y[piv]
             y[piv] = t
+        if M[c, c] < 0.0:
+            sign = -sign
         for rr in range(c + 1, 6):
             f = M[rr, c] / M[c, c]
             if f != 0.0:
@@ -152,4 +165,4 @@ def solve6(A: Array, rhs: Array, x: Array) -> bool:
         for j in range(c + 1, 6):
             s -= M[c, j] * x[j]
         x[c] = s / M[c, c]
-    return True
+    return sign

@@ -45,7 +45,7 @@ from .kernels import (
     jacobian_rows_into,
     legs_into,
     rotation_into,
-    solve6,
+    solve6_sign,
 )
 
 __all__ = [
@@ -365,26 +365,32 @@ class FKResult:
 
 
 @kernel
-def _newton_into(target: Array, g: Array, b: Array, p: Array, tol: float, max_iter: int,
-                 max_step_m: float, max_step_rad: float, x: Array, R: Array, r: Array,
-                 n: Array, lengths: Array, f: Array, A: Array, step: Array, trial: Array
-                 ) -> tuple[int, int, float]:
-    """Safeguarded Newton–Raphson from ``g`` into ``x``: ``(status, iterations,
-    residual)``; on return ``r`` and ``n`` are those of ``x``."""
-    x[:] = g
-    err = fk_residual(x, b, p, target, R, r, n, lengths, f)
+def _newton_into(target: Array, b: Array, p: Array, tol: float, max_iter: int,
+                 max_step_m: float, max_step_rad: float, x: Array, err: float, R: Array,
+                 r: Array, n: Array, lengths: Array, f: Array, A: Array, step: Array,
+                 trial: Array) -> tuple[int, int, float, int]:
+    """Safeguarded Newton–Raphson in place from ``x`` (``r``, ``n``, ``f`` and
+    ``err`` those of :func:`fk_residual` at it): ``(status, iterations,
+    residual, side)`` with ``side`` the sign of ``det J⁻¹`` at the start (from
+    the first factorisation; 0 if none was made); on return ``r`` and ``n``
+    are those of ``x``."""
     it = 0
+    side = 0
     while True:
         if err <= tol:
-            return FK_CONVERGED, it, err
+            return FK_CONVERGED, it, err, side
         if it >= max_iter:
-            return FK_MAX_ITERATIONS, it, err
+            return FK_MAX_ITERATIONS, it, err, side
         it += 1
         euler_jacobian_into(x, r, n, A)
         for i in range(6):
             f[i] = -f[i]
-        if not solve6(A, f, step):
-            return FK_SINGULAR, it, err
+        sign_a = solve6_sign(A, f, step)
+        if sign_a == 0:
+            return FK_SINGULAR, it, err, side
+        if it == 1:
+            # det A = det J⁻¹ · cos(pitch) (A's angular columns are J⁻¹'s times E)
+            side = sign_a if math.cos(x[4]) > 0.0 else -sign_a
         # Safeguard 1: cap the step so one iteration cannot jump to another
         # assembly mode of the platform.
         tn = math.sqrt(step[0] ** 2 + step[1] ** 2 + step[2] ** 2)
@@ -408,7 +414,7 @@ def _newton_into(target: Array, g: Array, b: Array, p: Array, tol: float, max_it
         if not accepted:
             # No decrease possible in double precision: stop where we are.
             err = fk_residual(x, b, p, target, R, r, n, lengths, f)
-            return (FK_CONVERGED if err <= tol else FK_MAX_ITERATIONS), it, err
+            return (FK_CONVERGED if err <= tol else FK_MAX_ITERATIONS), it, err, side
         x[:] = trial
         err = e_new
 
@@ -453,13 +459,14 @@ def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
             continue
         st, it, err = FK_MAX_ITERATIONS, 0, np.inf
         if method != 2:
-            legs_into(g, b, p, R, r, n, lengths)
-            side = det_sign(r, n, A)
-            st, it, err = _newton_into(targets[k], g, b, p, tol, max_iter, max_step_m,
-                                       max_step_rad, x, R, r, n, lengths, f, A, step, trial)
+            err = fk_residual(x, b, p, targets[k], R, r, n, lengths, f)
+            st, it, err, side = _newton_into(targets[k], b, p, tol, max_iter, max_step_m,
+                                             max_step_rad, x, err, R, r, n, lengths, f, A,
+                                             step, trial)
             # Newton's answer stands if it converged without crossing det J⁻¹ = 0
             # (docs/kinematics.md); otherwise the tracker defines the assembly.
-            if method == 1 or (st == FK_CONVERGED and det_sign(r, n, A) == side):
+            if method == 1 or (st == FK_CONVERGED
+                               and (it == 0 or det_sign(r, n, A) == side)):
                 method_done = True
             else:
                 method_done = False
