@@ -166,3 +166,18 @@ def test_det_signs_agree_with_numpy(general_design: PlatformDesign) -> None:
         assert np.linalg.det(A) == pytest.approx(np.linalg.det(jinv) * np.cos(pose[4]),
                                                  rel=1e-9)
         assert det_sign_kernel(r, n, np.empty((6, 6))) == np.sign(np.linalg.det(jinv))
+
+
+def test_a_tolerance_below_round_off_is_not_a_turning_point(paper: PlatformDesign) -> None:
+    # tol = 1e-300: only an exactly zero residual meets it; the others stop at
+    # round-off and must say "iteration limit" (1), never "turning point" (4)
+    rng = np.random.default_rng(0)
+    targets = paper.home_pose + rng.uniform(-1, 1, (40, 6)) * [0.03, 0.03, 0.03, 0.2, 0.2, 0.2]
+    lengths = inverse_kinematics(paper, targets)
+    for method in ("newton", "track", "auto"):
+        fk = forward_kinematics(paper, lengths, guess=targets + 0.003, tol=1e-300,
+                                method=method)
+        assert set(np.unique(fk.status)) <= {0, 1}, method
+        assert np.sum(fk.status == 1) >= 1, method
+        assert np.all(fk.converged == (fk.residual == 0.0)), method
+        assert np.max(fk.residual) < 1e-15 and np.max(np.abs(fk.pose - targets)) < 1e-12

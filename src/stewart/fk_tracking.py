@@ -52,6 +52,7 @@ _MIN_STEP = 1e-7
 #: Residual [m] the corrector reaches at every intermediate point of the path:
 #: tight enough that the corrected point stays on its branch at cond(J⁻¹) 10⁶.
 _PATH_TOL = 1e-12
+_EPS = 2.220446049250313e-16
 #: Corrector iterations per path step; more means the step was too long.
 _CORRECTOR_ITERATIONS = 6
 #: Bent paths tried (each leg's length up, then down) when the straight one folds.
@@ -127,8 +128,14 @@ def det_sign(r: Array, n: Array, J: Array) -> int:
 @kernel
 def _correct(y: Array, lt: Array, b: Array, p: Array, tol: float, R: Array, r: Array,
              n: Array, lengths: Array, f: Array, A: Array, step: Array) -> int:
-    """Newton on ``l(y) = lt`` in place; the iterations used, or −1 if the
-    corrections stop contracting (the step left the branch's basin)."""
+    """Newton on ``l(y) = lt`` in place; the iterations used, −1 if the
+    corrections stop contracting (the step left the branch's basin), −2 if
+    they reach round-off before ``tol`` (a ``tol`` below what double
+    precision resolves)."""
+    # residuals this small are round-off of the lengths themselves
+    floor = 0.0
+    for i in range(6):
+        floor = max(floor, 64.0 * _EPS * abs(lt[i]))
     prev = np.inf
     for it in range(_CORRECTOR_ITERATIONS + 1):
         err = fk_residual(y, b, p, lt, R, r, n, lengths, f)
@@ -137,7 +144,7 @@ def _correct(y: Array, lt: Array, b: Array, p: Array, tol: float, R: Array, r: A
         if err <= tol:
             return it
         if it == _CORRECTOR_ITERATIONS:
-            return -1
+            return -2 if err <= floor else -1
         euler_jacobian_into(y, r, n, A)
         for i in range(6):
             f[i] = -f[i]
@@ -147,7 +154,7 @@ def _correct(y: Array, lt: Array, b: Array, p: Array, tol: float, R: Array, r: A
         for j in range(6):
             size = max(size, abs(step[j]))
         if size > 0.5 * prev:
-            return -1
+            return -2 if err <= floor else -1
         prev = size
         for j in range(6):
             y[j] += step[j]
@@ -194,6 +201,12 @@ def _segment(x: Array, l_from: Array, l_to: Array, b: Array, p: Array, side: int
             y[i] = x[i] + (t_new - t) * v[i]
         used = _correct(y, lt, b, p, tol if t_new == 1.0 else max(tol, _PATH_TOL), R, r, n,
                         lengths, f, A, step)
+        if used == -2 and t_new == 1.0:
+            # at the end, on the branch, but tol is below round-off: say so
+            legs_into(y, b, p, R, r, n, lengths)
+            if det_sign(r, n, A) == side:
+                x[:] = y
+                return TRACK_NO_CONVERGENCE, solves + _CORRECTOR_ITERATIONS
         if used >= 0:
             solves += used
             legs_into(y, b, p, R, r, n, lengths)
@@ -216,8 +229,9 @@ def track_into(target: Array, guess: Array, b: Array, p: Array, tol: float, max_
     docstring); the pose reached goes into ``x`` (6).
 
     Returns ``(status, iterations, residual)``: status 0 converged to ``tol``
-    [m], 1 step limit, 2 singular Jacobian at the guess, 4 turning point (``x``
-    is then the guess); iterations counts linear solves.
+    [m]; 1 step limit or ``tol`` below round-off (``x`` the last point); 2
+    singular Jacobian at the guess, 4 turning point (``x`` the guess, for
+    these two); iterations counts linear solves.
     """
     R = np.empty((3, 3))
     r = np.empty((6, 3))
@@ -253,6 +267,6 @@ def track_into(target: Array, guess: Array, b: Array, p: Array, tol: float, max_
             st, used = _segment(x, mid, target, b, p, side, tol, max_steps, max_step_m,
                                 max_step_rad, R, r, n, lengths, f, A, scratch)
             solves += used
-    if st != TRACK_CONVERGED:
+    if st != TRACK_CONVERGED and st != TRACK_NO_CONVERGENCE:
         x[:] = guess
     return st, solves, fk_residual(x, b, p, target, R, r, n, lengths, f)

@@ -423,7 +423,8 @@ def _newton_into(target: Array, b: Array, p: Array, tol: float, max_iter: int,
 def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
                max_iter: int, max_step_m: float, max_step_rad: float, method: int,
                poses: Array, iters: NDArray[np.int64], resid: Array,
-               status: NDArray[np.int64], dist: Array, rot: Array) -> None:
+               status: NDArray[np.int64], converged: NDArray[np.bool_], dist: Array,
+               rot: Array) -> None:
     """FK per sample (``method``: 0 auto, 1 Newton only, 2 tracker only; see
     :func:`forward_kinematics`); ``guesses`` has one row (shared) or one per sample.
 
@@ -452,6 +453,7 @@ def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
                 ok = False
         if not ok:
             status[k] = FK_NON_FINITE
+            converged[k] = False
             iters[k] = 0
             resid[k] = np.inf
             dist[k] = np.nan
@@ -489,6 +491,7 @@ def _fk_kernel(targets: Array, guesses: Array, b: Array, p: Array, tol: float,
         iters[k] = it
         resid[k] = err
         status[k] = st
+        converged[k] = st == FK_CONVERGED or st == FK_OTHER_SIDE
         dist[k] = math.sqrt((x[0] - g[0]) ** 2 + (x[1] - g[1]) ** 2 + (x[2] - g[2]) ** 2)
         # rotation angle of Rgᵀ R: atan2(|skew part|, (trace − 1) / 2), accurate near 0
         rotation_into(g[3], g[4], g[5], Rg)
@@ -576,12 +579,12 @@ def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
     iters = np.empty(n, dtype=np.int64)
     resid = np.empty(n)
     status = np.empty(n, dtype=np.int64)
+    converged = np.empty(n, dtype=np.bool_)
     dist = np.empty(n)
     rot = np.empty(n)
     _fk_kernel(targets, guesses, design.base_joints, design.platform_joints, float(tol),
                int(max_iter), float(max_step_m), float(max_step_rad), _FK_METHODS[method],
-               poses, iters, resid, status, dist, rot)
-    converged = (status == FK_CONVERGED) | (status == FK_OTHER_SIDE)
+               poses, iters, resid, status, converged, dist, rot)
     result = FKResult(
         pose=poses.reshape(batch + (6,)),
         converged=converged.reshape(batch),
