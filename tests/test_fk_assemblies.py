@@ -35,6 +35,8 @@ class Outcome:
     visible: np.ndarray     # det J⁻¹ keeps its sign from the guess to that assembly
     kept_side: np.ndarray   # the result has the guess's sign of det J⁻¹
     cond: np.ndarray
+    offset_m: np.ndarray    # distance of the result from that assembly [m]
+    offset_rad: np.ndarray  # and its rotation from it [rad]
 
     def counts(self) -> dict[str, int]:
         return {"cases": len(self.same), "converged": int(np.sum(self.residual <= 1e-10)),
@@ -60,7 +62,7 @@ def _solve(design: PlatformDesign, cases: FKCases, method: str) -> Outcome:
                    same=(dp <= SAME_M) & (dr <= SAME_RAD) & fk.converged,
                    visible=visible(design, guesses, want),
                    kept_side=det_sign(design, fk.pose) == det_sign(design, guesses),
-                   cond=np.repeat(cases.cond, k))
+                   cond=np.repeat(cases.cond, k), offset_m=dp, offset_rad=dr)
 
 
 def _check_policy(out: Outcome) -> None:
@@ -74,6 +76,10 @@ def _check_policy(out: Outcome) -> None:
     assert np.all(out.kept_side[out.status == FK_CONVERGED])
     assert not np.any(out.kept_side[out.status == FK_OTHER_SIDE])
     assert set(np.unique(out.status)) <= {FK_CONVERGED, FK_OTHER_SIDE}
+    # "same" is unambiguous: every other result is another assembly, at least
+    # twice the tolerance away
+    other = ~out.same
+    assert np.all((out.offset_m[other] > 2 * SAME_M) | (out.offset_rad[other] > 2 * SAME_RAD))
 
 
 @pytest.fixture(scope="module")
