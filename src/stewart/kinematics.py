@@ -559,21 +559,7 @@ def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
         raise InputError("tol, max_iter, max_step_m and max_step_rad must be positive")
     if method not in _FK_METHODS:
         raise InputError(f"method {method!r} is not one of {sorted(_FK_METHODS)}")
-    g = design.home_pose if guess is None else np.asarray(guess, dtype=np.float64)
-    if g.shape[-1:] != (6,):
-        raise InputError(f"guess must have shape (..., 6), got {g.shape}")
-    if g.ndim == 1:
-        # one guess for every sample: the kernel shares the row (no broadcast copy)
-        guesses = np.ascontiguousarray(g).reshape(1, 6)
-    else:
-        try:
-            g_full = np.broadcast_to(g, batch + (6,))
-        except ValueError as exc:
-            raise InputError(f"guess of shape {g.shape} does not broadcast to the lengths' "
-                             f"batch {batch + (6,)}") from exc
-        guesses = np.ascontiguousarray(g_full.reshape(-1, 6))
-    if not all_finite(guesses):
-        raise_non_finite(guesses, "guess", "")
+    guesses = _guess_rows(design, guess, batch)
     n = targets.shape[0]
     poses = np.empty((n, 6))
     iters = np.empty(n, dtype=np.int64)
@@ -597,6 +583,27 @@ def forward_kinematics(design: PlatformDesign, lengths: ArrayLike,
     if strict and not np.all(converged):
         raise ConvergenceError(result.message() + "; give a guess closer to the true pose")
     return result
+
+
+def _guess_rows(design: PlatformDesign, guess: ArrayLike | None,
+                batch: tuple[int, ...]) -> Array:
+    """The guesses as rows (k, 6), validated: one shared row or one per sample."""
+    g = design.home_pose if guess is None else np.asarray(guess, dtype=np.float64)
+    if g.shape[-1:] != (6,):
+        raise InputError(f"guess must have shape (..., 6), got {g.shape}")
+    if g.ndim == 1:
+        # one guess for every sample: the kernel shares the row (no broadcast copy)
+        guesses = np.ascontiguousarray(g).reshape(1, 6)
+    else:
+        try:
+            g_full = np.broadcast_to(g, batch + (6,))
+        except ValueError as exc:
+            raise InputError(f"guess of shape {g.shape} does not broadcast to the lengths' "
+                             f"batch {batch + (6,)}") from exc
+        guesses = np.ascontiguousarray(g_full.reshape(-1, 6))
+    if not all_finite(guesses):
+        raise_non_finite(guesses, "guess", "")
+    return guesses
 
 
 @kernel
