@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stewart import PlatformDesign, inverse_jacobian, inverse_kinematics
+from stewart import PlatformDesign, inverse_jacobian, inverse_kinematics, paper_design
+from stewart.errors import DesignError
 from stewart.rotations import euler_from_matrix, matrix_from_euler, matrix_from_rotation_vector
 
 #: Box around the home pose the walks start in [m, m, m, rad, rad, rad].
@@ -34,6 +35,22 @@ class FKCases:
     lengths: np.ndarray
     cond: np.ndarray
     guesses: np.ndarray
+
+
+def perturbed_design(seed: int, scale_m: float = 0.02) -> PlatformDesign:
+    """A random general 6-6 platform: the paper's joints each moved up to
+    ``scale_m`` [m] per axis (``from_points``); the first seed from ``seed`` on
+    whose home pose is valid (the design refuses others)."""
+    ref = paper_design()
+    while True:
+        rng = np.random.default_rng(seed)
+        try:
+            return PlatformDesign.from_points(
+                ref.base_joints + rng.uniform(-scale_m, scale_m, (6, 3)),
+                ref.platform_joints + rng.uniform(-scale_m, scale_m, (6, 3)),
+                name=f"perturbed paper layout (seed {seed})")
+        except DesignError:
+            seed += 1
 
 
 def _det(design: PlatformDesign, poses: np.ndarray) -> np.ndarray:

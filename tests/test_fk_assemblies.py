@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from fk_cases import FKCases, det_sign, fk_cases, visible
+from fk_cases import FKCases, det_sign, fk_cases, perturbed_design, visible
 from stewart import PlatformDesign, forward_kinematics, inverse_jacobian, inverse_kinematics
 from stewart.fk_tracking import det6, euler_jacobian_into
 from stewart.fk_tracking import det_sign as det_sign_kernel
@@ -147,6 +147,12 @@ def test_fk_near_singularities_sweep(general_design: PlatformDesign) -> None:
     out = _solve(general_design, fk_cases(general_design, n=300, k=6, seed=2026), "auto")
     _check_policy(out)
     print(out.counts())
+    # and on two more general platforms (900 cases each)
+    for seed in (100, 101):
+        design = perturbed_design(seed)
+        out = _solve(design, fk_cases(design, n=150, k=6, seed=seed), "auto")
+        _check_policy(out)
+        print(design.name, out.counts())
 
 
 def test_det_signs_agree_with_numpy(general_design: PlatformDesign) -> None:
