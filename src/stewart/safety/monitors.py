@@ -10,9 +10,11 @@ state, the tick timing and the stream's age.  A condition that must last
 :class:`Persistence`.  A monitor returns a typed :class:`Trip` only when its
 limit is exceeded; the supervisor applies it.
 
-The numba kernels below run every RUNNING-tick check in one compiled call per
-hook (:func:`reference_pass`, :func:`forces_pass`; docs/performance.md,
-"safety supervisor"); the general path names whatever does not pass.
+Each monitor's compiled check works on the supervisor's :class:`TickState`
+(its parameters and its timer are slots there); :mod:`stewart.safety.fused`
+runs them all in one compiled call per hook while RUNNING (docs/performance.md,
+"Supervisor per tick (helper round 3)"); the general path names whatever does
+not pass.
 """
 
 from __future__ import annotations
@@ -31,8 +33,10 @@ from ..design import PlatformDesign
 from ..errors import InputError
 from ..kernels import all_finite, legs_into, rotation_into
 from ..workspace import REASONS, PoseValidator, WorkspaceLimits, check_pose
+from . import tickstate as ts
 from .limits import SafetyLimits
 from .states import Reason
+from .tickstate import TickState, deadline_step, timer_step
 
 __all__ = [
     "CHECK_NAMES",
@@ -46,13 +50,14 @@ __all__ = [
     "SCREEN_TOLERANCE",
     "SCREEN_STEPS",
     "SCREEN_SIZE",
+    "SCREEN_WORK",
     "screen_kernel",
     "screen_batch",
     "monitor_kernel",
     "force_kernel",
     "state_kernel",
-    "reference_pass",
-    "forces_pass",
+    "following_step",
+    "rate_step",
     "TickCheck",
     "TICK_OK",
     "Trip",
@@ -88,6 +93,8 @@ SCREEN_ROTATION_STEP = 6
 SCREEN_TOLERANCE = 7
 SCREEN_STEPS = 8  #: how many ticks' steps are allowed (1, 2 or 3)
 SCREEN_SIZE = 9
+#: Scratch floats :func:`screen_kernel` needs (its 3×3, 6×3 and (6,) work arrays).
+SCREEN_WORK = 69
 
 
 # ====================================================================== kernels
@@ -96,13 +103,14 @@ SCREEN_SIZE = 9
 @kernel
 def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist: Array,
                    twist_dot: Array, last_pose: Array, last_lengths: Array, trusted: Array,
-                   b: Array, p: Array, par: Array, out: Array) -> int:
+                   b: Array, p: Array, par: Array, out: Array, work: Array) -> int:
     """The cheap per-tick checks of one reference; returns a code (``CHECK_NAMES``).
 
     ``par`` is :meth:`ScreenParams.vector` (indices ``SCREEN_*``; the steps are
     multiplied by ``par[SCREEN_STEPS]``).  ``out = [value, limit, leg, trusted]``;
     ``trusted`` is 1 if ``pose`` equals ``trusted`` bit for bit (a row of the
-    validated batch).
+    validated batch).  ``work``: ``SCREEN_WORK`` scratch floats (no allocation
+    per tick).
     """
     out[0] = 0.0
     out[1] = 0.0
@@ -122,10 +130,10 @@ def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist:
         if lengths[i] > par[SCREEN_STROKE_MAX]:
             out[0], out[1], out[2] = lengths[i], par[SCREEN_STROKE_MAX], i
             return 3
-    R = np.empty((3, 3))
-    r = np.empty((6, 3))
-    nn = np.empty((6, 3))
-    ik = np.empty(6)
+    R = work[0:9].reshape((3, 3))
+    r = work[9:27].reshape((6, 3))
+    nn = work[27:45].reshape((6, 3))
+    ik = work[45:51]
     legs_into(pose, b, p, R, r, nn, ik)
     for i in range(6):
         d = abs(ik[i] - lengths[i])
@@ -153,9 +161,9 @@ def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist:
         out[0], out[1] = dist, par[SCREEN_TRANSLATION_STEP] * n
         return 8
     # geodesic angle of R_lastᵀ R: atan2 of the skew part, accurate near 0
-    Rl = np.empty((3, 3))
+    Rl = work[51:60].reshape((3, 3))
     rotation_into(last_pose[3], last_pose[4], last_pose[5], Rl)
-    Q = np.zeros((3, 3))
+    Q = work[60:69].reshape((3, 3))
     for a in range(3):
         for c in range(3):
             s = 0.0
@@ -187,9 +195,10 @@ def screen_batch(L: Array, Ld: Array, Ldd: Array, P: Array, T: Array, D: Array,
     ``out[4]`` (every row counts as trusted: it was checked in full before)."""
     last_pose = pose0
     last_len = len0
+    work = np.empty(SCREEN_WORK)
     for k in range(P.shape[0]):
         code = screen_kernel(L[k], Ld[k], Ldd[k], P[k], T[k], D[k], last_pose, last_len,
-                              P[k], b, p, par, out)
+                              P[k], b, p, par, out, work)
         if code != 0:
             out[4] = k
             return code
@@ -290,42 +299,6 @@ def state_kernel(a: Array, check_norm: bool, bound: float, out: Array) -> int:
     return 0
 
 
-@kernel
-def reference_pass(lengths: Array, rates: Array, pose: Array, twist: Array, applied: Array,
-                    ref_lengths: Array, ref_rates: Array, ref_accs: Array, ref_pose: Array,
-                    ref_twist: Array, ref_twist_dot: Array, last_pose: Array,
-                    last_lengths: Array, trusted: Array, b: Array, p: Array, par: Array,
-                    tau: float, mout: Array, sout: Array) -> int:
-    """The RUNNING tick's reference checks in one compiled pass: the measurement
-    and following-error monitor (:func:`monitor_kernel` into ``mout``) and the
-    cheap screen of the reference (:func:`screen_kernel` into ``sout``).
-
-    Returns -2 if the measurement is not finite, else the screen's code (0 =
-    the reference passes).  Pure: the supervisor applies the outcome.
-    """
-    leg = monitor_kernel(lengths, rates, pose, twist, applied, ref_lengths, ref_rates, tau,
-                          mout)
-    if leg == -2:
-        return -2
-    sout[4] = leg
-    return screen_kernel(ref_lengths, ref_rates, ref_accs, ref_pose, ref_twist,
-                          ref_twist_dot, last_pose, last_lengths, trusted, b, p, par, sout)
-
-
-@kernel
-def forces_pass(forces: Array, limit: float, sent: Array, applied: Array, tol: float,
-                 frac: float, gains: Array, bound: float, out: Array) -> int:
-    """The RUNNING tick's force checks in one compiled pass: the controller's gains
-    (:func:`state_kernel`: finite, row norms ≤ ``bound``) and the forces
-    (:func:`force_kernel`).  Returns 0 when everything passes, else -1 (the
-    caller takes the general path, which names what failed)."""
-    if gains.shape[0] and state_kernel(gains, True, bound, out) != 0:
-        return -1
-    if force_kernel(forces, limit, sent, applied, tol, frac, True, out) != 0:
-        return -1
-    return 0
-
-
 # ====================================================================== results
 
 
@@ -371,35 +344,38 @@ class Trip:
 
 class Persistence:
     """How long a condition has been true: it starts at the first tick it
-    holds (:attr:`since` [s]) and is cleared at the first tick it does not."""
+    holds (:attr:`since` [s]) and is cleared at the first tick it does not.
 
-    __slots__ = ("since",)
+    The onset lives in slot ``slot`` of the supervisor's :class:`TickState`
+    (NaN: not holding), where the fused passes update it with the same rule
+    (:func:`~stewart.safety.tickstate.timer_step`)."""
 
-    def __init__(self) -> None:
-        self.since: float | None = None
+    __slots__ = ("store", "slot")
+
+    def __init__(self, store: TickState, slot: int) -> None:
+        self.store = store
+        self.slot = slot
+
+    @property
+    def since(self) -> float | None:
+        """Onset [s] of the condition, None while it does not hold."""
+        return self.store.get(self.slot)
 
     def clear(self) -> None:
         """The condition does not hold (any more)."""
-        self.since = None
-
-    def held(self, t: float, duration: float) -> bool:
-        """The condition holds at ``t`` [s]: True once it has for ``duration`` [s]."""
-        if self.since is None:
-            self.since = t
-        return t - self.since >= duration - 1e-12
+        self.store.put(self.slot, None)
 
     def update(self, t: float, holds: bool, duration: float, *, active: bool = True) -> bool:
         """The condition's value at tick ``t`` [s]: cleared when it does not
         hold; timed only while ``active``; True once it has held ``duration`` [s]."""
-        if not holds:
-            self.since = None
-            return False
-        return active and self.held(t, duration)
+        return bool(timer_step(self.store.v, self.slot, float(t), bool(holds),
+                               float(duration), bool(active)))
 
     def elapsed(self, t: float) -> float:
-        """How long it has held at ``t`` [s] (after :meth:`held`)."""
-        assert self.since is not None
-        return t - self.since
+        """How long it has held at ``t`` [s] (after :meth:`update` returned True)."""
+        since = self.since
+        assert since is not None
+        return t - since
 
 
 # ====================================================================== the screen
@@ -457,11 +433,17 @@ class ReferenceScreen:
     name = "reference"
 
     def __init__(self, design: PlatformDesign, limits: SafetyLimits,
-                 workspace: WorkspaceLimits) -> None:
+                 workspace: WorkspaceLimits, store: TickState) -> None:
         self.design = design
-        self.base = design.base_joints
-        self.plat = design.platform_joints
-        self.info = np.zeros(5)
+        # views of the supervisor's tick state: the fused pass reads the same
+        self.base = store.view(ts.BASE, 18, (6, 3))
+        self.base[:] = design.base_joints
+        self.plat = store.view(ts.PLAT, 18, (6, 3))
+        self.plat[:] = design.platform_joints
+        self.par = store.view(ts.PAR, SCREEN_SIZE)
+        self.info = store.view(ts.SOUT, 5)
+        self.checked_pose = store.view(ts.CHECKED, 6)
+        self.work = store.view(ts.WORK, SCREEN_WORK)
         self.nan6 = np.full(6, np.nan)
         self.configure(limits, workspace)
 
@@ -470,8 +452,8 @@ class ReferenceScreen:
         self.workspace = workspace
         self.validator = PoseValidator(self.design, workspace)
         self.params = ScreenParams.from_limits(limits, self.design, workspace)
-        self.par = self.params.vector()
-        self.checked_pose = np.full(6, np.nan)  # checked against the old limits
+        self.par[:] = self.params.vector()
+        self.checked_pose[:] = np.nan  # checked against the old limits
 
     def set_steps(self, ticks: int) -> Array:
         """Allow ``min(max(ticks, 1), 3)`` ticks' steps; returns ``par``."""
@@ -492,7 +474,7 @@ class ReferenceScreen:
         try:
             code = screen_kernel(ref.lengths, ref.rates, ref.accelerations, ref.pose,
                                  ref.twist, ref.twist_dot, last_pose, last_len, trusted,
-                                 self.base, self.plat, par, info)
+                                 self.base, self.plat, par, info, self.work)
         except Exception as exc:  # noqa: BLE001 - wrong shapes/types: not a valid reference
             return TickCheck(ok=False, check="malformed", value=math.nan, limit=math.nan,
                              leg=-1, text=f"malformed reference ({exc}); arrays of "
@@ -508,7 +490,7 @@ class ReferenceScreen:
             name = REASONS[int(chk.code)]
             return TickCheck(ok=False, check=f"workspace:{name}", value=math.nan, limit=0.0,
                              leg=int(chk.leg), detail=chk)
-        self.checked_pose = np.array(ref.pose, dtype=np.float64)
+        self.checked_pose[:] = ref.pose
         return TICK_OK
 
     def batch(self, L: Array, Ld: Array, Ldd: Array, P: Array, T: Array, D: Array,
@@ -564,20 +546,49 @@ class FollowingParams:
     time: float
 
 
+@kernel
+def following_step(st: Array, t: float) -> bool:
+    """The following monitor's tick on :func:`monitor_kernel`'s output in the
+    tick state: True once the monitored error has exceeded its limit long enough."""
+    return timer_step(st, ts.T_FOLLOW, t, st[ts.MOUT] > st[ts.FOLLOW_LIMIT],
+                      st[ts.FOLLOW_TIME], True)
+
+
+@kernel
+def rate_step(st: Array, t: float, live: bool) -> bool:
+    """The rate-lag monitor's tick (off while its limit is NaN; timed only
+    while ``live``): True once the lag has exceeded its limit long enough."""
+    thr = st[ts.RATE_LIMIT]
+    holds = not math.isnan(thr) and live and st[ts.MOUT + 2] > thr
+    return timer_step(st, ts.T_RATE, t, holds, st[ts.RATE_TIME], True)
+
+
 class FollowingMonitor:
     """``max(|e|, |e + τ ė|)`` above ``limit`` for ``time`` (``fo`` of
-    :func:`monitor_kernel`: ``[monitored, e, ...]``)."""
+    :func:`monitor_kernel`: ``[monitored, e, ...]``, the tick state's ``MOUT``)."""
 
     name = "following-error"
 
-    def __init__(self, params: FollowingParams) -> None:
+    def __init__(self, params: FollowingParams, store: TickState) -> None:
+        self.store = store
+        self.timer = Persistence(store, ts.T_FOLLOW)
         self.params = params
-        self.timer = Persistence()
+
+    @property
+    def params(self) -> FollowingParams:
+        """The monitor's parameters (written into the tick state)."""
+        return self._params
+
+    @params.setter
+    def params(self, p: FollowingParams) -> None:
+        self._params = p
+        v = self.store.v
+        v[ts.TAU], v[ts.FOLLOW_LIMIT], v[ts.FOLLOW_TIME] = p.lookahead, p.limit, p.time
 
     def check(self, t: float, fo: Array, leg: int) -> Trip | None:
         p = self.params
         timer = self.timer
-        if not timer.update(t, fo[0] > p.limit, p.time):
+        if not following_step(self.store.v, float(t)):
             return None
         return Trip(Reason.FOLLOWING_ERROR,
                     f"leg {leg} does not follow: monitored error max(|e|, |e + τ ė|) = "
@@ -601,15 +612,28 @@ class RateFollowingMonitor:
 
     name = "rate-following-error"
 
-    def __init__(self, params: RateFollowingParams) -> None:
+    def __init__(self, params: RateFollowingParams, store: TickState) -> None:
+        self.store = store
+        self.timer = Persistence(store, ts.T_RATE)
         self.params = params
-        self.timer = Persistence()
+
+    @property
+    def params(self) -> RateFollowingParams:
+        """The monitor's parameters (written into the tick state)."""
+        return self._params
+
+    @params.setter
+    def params(self, p: RateFollowingParams) -> None:
+        self._params = p
+        v = self.store.v
+        v[ts.RATE_LIMIT] = math.nan if p.limit is None else p.limit
+        v[ts.RATE_TIME] = p.time
 
     def check(self, t: float, fo: Array, live: bool) -> Trip | None:
         p = self.params
         thr = p.limit
         timer = self.timer
-        if not timer.update(t, thr is not None and live and fo[2] > thr, p.time):
+        if not rate_step(self.store.v, float(t), bool(live)):
             return None
         assert thr is not None  # it held
         rl = int(fo[3])
@@ -640,9 +664,20 @@ class ForceLimitMonitor:
 
     name = "force-limit"
 
-    def __init__(self, params: ForceLimitParams) -> None:
+    def __init__(self, params: ForceLimitParams, store: TickState) -> None:
+        self.store = store
+        self.timer = Persistence(store, ts.T_SATURATION)
         self.params = params
-        self.timer = Persistence()
+
+    @property
+    def params(self) -> ForceLimitParams:
+        """The monitor's parameters (written into the tick state)."""
+        return self._params
+
+    @params.setter
+    def params(self, p: ForceLimitParams) -> None:
+        self._params = p
+        self.store.v[ts.FORCE_LIMIT], self.store.v[ts.SATURATION_TIME] = p.limit, p.time
 
     def check(self, t: float, saturated: bool, active: bool, leg: int,
               force: float) -> Trip | None:
@@ -674,9 +709,21 @@ class ForceTrackingMonitor:
 
     name = "actuator-force"
 
-    def __init__(self, params: ForceTrackingParams) -> None:
+    def __init__(self, params: ForceTrackingParams, store: TickState) -> None:
+        self.store = store
+        self.timer = Persistence(store, ts.T_TRACKING)
         self.params = params
-        self.timer = Persistence()
+
+    @property
+    def params(self) -> ForceTrackingParams:
+        """The monitor's parameters (written into the tick state)."""
+        return self._params
+
+    @params.setter
+    def params(self, p: ForceTrackingParams) -> None:
+        self._params = p
+        v = self.store.v
+        v[ts.TRACK_TOL], v[ts.TRACK_FRAC], v[ts.TRACKING_TIME] = p.tolerance, p.fraction, p.time
 
     def check(self, t: float, mismatch: bool, active: bool, leg: int, applied: float,
               sent: float, difference: float) -> Trip | None:
@@ -702,21 +749,33 @@ class ControllerStateMonitor:
 
     name = "controller-state"
 
-    def __init__(self, limit: float | None) -> None:
+    def __init__(self, limit: float | None, store: TickState) -> None:
         self.out = np.zeros(3)
-        self.limit = limit  # SafetyLimits.max_gain_norm
+        self.store = store
         self.controller_bound = math.inf
+        self.limit = limit  # SafetyLimits.max_gain_norm
+
+    @property
+    def limit(self) -> float | None:
+        """``SafetyLimits.max_gain_norm`` (None: the controller's own bound)."""
+        return self._limit
+
+    @limit.setter
+    def limit(self, value: float | None) -> None:
+        self._limit = value
+        self.store.v[ts.GAIN_BOUND] = self.bound
 
     @property
     def bound(self) -> float:
         """Bound on each leg's gain-row norm (inf = unchecked)."""
-        lim = self.limit
+        lim = self._limit
         return lim if lim is not None else self.controller_bound
 
     def watch(self, controller: Any) -> None:
         """Use ``controller.gain_bound`` when the limits set none."""
         bound = float(getattr(controller, "gain_bound", math.inf))
         self.controller_bound = bound if bound > 0 else math.inf
+        self.store.v[ts.GAIN_BOUND] = self.bound
 
     def check(self, state: Mapping[str, Any]) -> Trip | None:
         bound = self.bound
@@ -760,84 +819,104 @@ class DeadlineParams:
 class DeadlineMonitor:
     """The tick timing, in one place (docs/architecture.md): the loop time's
     interval, the wall clock's interval and how far a paced loop is behind the
-    wall clock (only with a ``clock``)."""
+    wall clock (only with a ``clock``).  Its counters live in the tick state
+    and :func:`~stewart.safety.tickstate.deadline_step` decides; this class
+    names what tripped."""
 
     name = "deadline"
 
-    def __init__(self, params: DeadlineParams, clock: Callable[[], float] | None) -> None:
-        self.params = params
+    def __init__(self, params: DeadlineParams, clock: Callable[[], float] | None,
+                 store: TickState) -> None:
+        self.store = store
         self.clock = clock
-        self.overruns = 0
-        self.wall_overruns = 0
+        self.params = params
+        self.rearm()
         self.restart()
+
+    @property
+    def params(self) -> DeadlineParams:
+        """The monitor's parameters (written into the tick state)."""
+        return self._params
+
+    @params.setter
+    def params(self, p: DeadlineParams) -> None:
+        self._params = p
+        v = self.store.v
+        v[ts.PERIOD], v[ts.DEADLINE_PERIODS] = p.loop_period, p.deadline_periods
+        v[ts.MAX_OVERRUNS] = p.max_overruns
+        v[ts.WALL_DEADLINE] = math.nan if p.wall_deadline is None else p.wall_deadline
+        v[ts.MAX_LATENESS] = math.nan if p.max_lateness is None else p.max_lateness
+
+    @property
+    def overruns(self) -> int:
+        """Consecutive loop-time overruns."""
+        return int(self.store.v[ts.OVERRUNS])
+
+    @property
+    def wall_overruns(self) -> int:
+        """Consecutive wall-clock overruns."""
+        return int(self.store.v[ts.WALL_OVERRUNS])
 
     def restart(self) -> None:
         """A new run: the wall clock starts again at its first tick."""
-        self.wall: float | None = None
-        self.lateness_anchor: float | None = None  # wall time of loop time 0 [s]
-        self.late_reported = False
+        v = self.store.v
+        v[ts.WALL_PREV] = v[ts.ANCHOR] = math.nan
+        v[ts.LATE_REPORTED] = 0.0
 
     def rearm(self) -> None:
         """Forget the missed deadlines."""
-        self.overruns = self.wall_overruns = 0
+        v = self.store.v
+        v[ts.OVERRUNS] = v[ts.WALL_OVERRUNS] = 0.0
+
+    def now(self) -> float:
+        """The wall clock [s] (NaN without one or with neither wall limit)."""
+        p = self._params
+        if self.clock is None or (p.max_lateness is None and p.wall_deadline is None):
+            return math.nan
+        return float(self.clock())
 
     def check(self, t: float, prev: float | None, running: bool,
               react: Callable[[Trip], None]) -> None:
-        """Tick at ``t`` [s] after ``prev``; each problem goes to ``react`` as found."""
-        p = self.params
-        if prev is not None and running:
-            gap = t - prev
-            if gap < 0.0:
-                react(Trip(Reason.INTERNAL_ERROR, f"the loop time went back from "
-                           f"{prev:.6f} s to {t:.6f} s", {"t_prev_s": prev, "t_s": t},
-                           fault=True))
-            elif gap > p.deadline_periods * p.loop_period + 1e-12:
-                self.overruns += 1
-                if self.overruns >= p.max_overruns or gap > 3.0 * p.loop_period:
-                    react(Trip(Reason.DEADLINE, f"tick {gap * 1e3:.3f} ms after the previous "
-                               f"one (deadline {p.deadline_periods * p.loop_period * 1e3:.3f}"
-                               " ms); the control loop is late (or loop_period is wrong)",
-                               {"interval_s": gap, "deadline_s":
-                                p.deadline_periods * p.loop_period}))
-            else:
-                self.overruns = 0
-        if self.clock is not None and p.max_lateness is not None:
-            self._check_lateness(t, p.max_lateness, react)
-        if self.clock is not None and p.wall_deadline is not None:
-            self._check_wall(p.wall_deadline, p.max_overruns, react)
+        """Tick at ``t`` [s] after ``prev``; each problem goes to ``react`` in
+        this order: loop time backwards, loop-time deadline, lateness, wall clock."""
+        flags = deadline_step(self.store.v, float(t), math.nan if prev is None else float(prev),
+                              bool(running), self.now())
+        if flags:
+            for trip in self.trips(flags, t, prev):
+                react(trip)
 
-    def _check_lateness(self, t: float, limit: float, react: Callable[[Trip], None]) -> None:
-        """FAULT once when the loop is more than ``limit`` [s] behind the wall
-        clock; time 0 of the wall clock is the first tick (docs/safety.md)."""
-        assert self.clock is not None
-        now = self.clock()
-        if self.lateness_anchor is None:
-            self.lateness_anchor = now - t
-            return
-        late = now - self.lateness_anchor - t
-        if late > limit and not self.late_reported:
-            self.late_reported = True
-            react(Trip(Reason.DEADLINE,
-                       f"the control loop is {late * 1e3:.1f} ms behind the wall clock "
-                       f"at t = {t:.3f} s (limit {limit * 1e3:.0f} ms); the machine "
-                       "cannot keep real time — stopping",
-                       {"lateness_s": late, "limit_s": limit}, fault=True))
-
-    def _check_wall(self, deadline: float, max_overruns: int,
-                    react: Callable[[Trip], None]) -> None:
-        assert self.clock is not None
-        now = self.clock()
-        if self.wall is not None and now - self.wall > deadline:
-            self.wall_overruns += 1
-            if self.wall_overruns >= max_overruns:
-                react(Trip(Reason.DEADLINE, f"{self.wall_overruns} ticks in a row took "
-                           f"longer than the wall-clock deadline {deadline * 1e3:.3f} ms "
-                           f"(last {(now - self.wall) * 1e3:.3f} ms); the loop cannot keep "
-                           "real time", {"interval_s": now - self.wall,
-                                         "deadline_s": deadline}))
-        elif self.wall is not None:
-            self.wall_overruns = 0
-        self.wall = now
+    def trips(self, flags: int, t: float, prev: float | None) -> list[Trip]:
+        """The :class:`Trip` of each flag of :func:`deadline_step`."""
+        p = self._params
+        v = self.store.v
+        out: list[Trip] = []
+        deadline = p.deadline_periods * p.loop_period
+        if flags & ts.DEADLINE_BACKWARDS:
+            out.append(Trip(Reason.INTERNAL_ERROR, f"the loop time went back from "
+                            f"{prev:.6f} s to {t:.6f} s", {"t_prev_s": prev, "t_s": t},
+                            fault=True))
+        if flags & ts.DEADLINE_INTERVAL:
+            gap = float(v[ts.DOUT])
+            out.append(Trip(Reason.DEADLINE, f"tick {gap * 1e3:.3f} ms after the previous "
+                            f"one (deadline {deadline * 1e3:.3f} ms); the control loop is "
+                            "late (or loop_period is wrong)",
+                            {"interval_s": gap, "deadline_s": deadline}))
+        if flags & ts.DEADLINE_LATENESS:
+            late, limit = float(v[ts.DOUT + 1]), p.max_lateness
+            assert limit is not None
+            out.append(Trip(Reason.DEADLINE,
+                            f"the control loop is {late * 1e3:.1f} ms behind the wall clock "
+                            f"at t = {t:.3f} s (limit {limit * 1e3:.0f} ms); the machine "
+                            "cannot keep real time — stopping",
+                            {"lateness_s": late, "limit_s": limit}, fault=True))
+        if flags & ts.DEADLINE_WALL:
+            gap, wall = float(v[ts.DOUT + 2]), p.wall_deadline
+            assert wall is not None
+            out.append(Trip(Reason.DEADLINE, f"{self.wall_overruns} ticks in a row took "
+                            f"longer than the wall-clock deadline {wall * 1e3:.3f} ms "
+                            f"(last {gap * 1e3:.3f} ms); the loop cannot keep "
+                            "real time", {"interval_s": gap, "deadline_s": wall}))
+        return out
 
 
 class StreamWatch:

@@ -42,6 +42,7 @@ from .run import RunState
 from .states import STOPPED, Reason, SafetyState, StateMachine, Trigger
 from .stop import HoldController, StopPlanner
 from .ticks import ForcePath, ReferencePath
+from .tickstate import TickState
 from .validator import BatchValidator
 
 if TYPE_CHECKING:
@@ -50,6 +51,7 @@ if TYPE_CHECKING:
 __all__ = ["Supervisor", "SupervisorParts", "armed_supervisor"]
 
 _RUNNING = SafetyState.RUNNING
+_isfinite = math.isfinite
 
 
 class SupervisorParts:
@@ -61,7 +63,9 @@ class SupervisorParts:
         self.log = EventLog()
         self.run = run = RunState()
         self.machine = StateMachine(self.log, run.now, self._begin_stop)
-        self.gains = ControllerStateMonitor(None)
+        # the per-tick memory of every monitor, in one array (docs/performance.md)
+        self.store = TickState()
+        self.gains = ControllerStateMonitor(None, self.store)
         self.stream = StreamWatch(math.inf)
         self.clock = clock
         self.built = False
@@ -86,14 +90,15 @@ class SupervisorParts:
                                   max_lateness=limits.max_lateness)
         if not self.built:
             self.built = True
-            self.screen = ReferenceScreen(design, limits, ws)
+            store = self.store
+            self.screen = ReferenceScreen(design, limits, ws, store)
             self.planner = StopPlanner(design, self.run, self.machine, limits, ws)
-            self.deadline = DeadlineMonitor(deadline, self.clock)
+            self.deadline = DeadlineMonitor(deadline, self.clock, store)
             self.validator = BatchValidator(design, self.screen)
             self.refs = ReferencePath(self.run, self.machine, self.planner, self.screen,
-                                      self.deadline, self.stream, self.log, limits)
+                                      self.deadline, self.stream, self.log, limits, store)
             self.forces = ForcePath(self.run, self.machine, self.planner, self.gains, limits,
-                                    limits.force(design))
+                                    limits.force(design), store)
             return limits
         self.screen.configure(limits, ws)
         self.planner.configure(limits, ws)
@@ -473,13 +478,13 @@ class Supervisor:
         refused/clamped replacement; otherwise the hold/stop reference.
         """
         with self._lock:
-            tf = self._finite_time(t)
-            refs = self._refs
+            tf = float(t)
+            # the common case in one compiled call (a non-finite time fails it)
             if self._machine.state is _RUNNING:
-                out = refs.fast(tf, measurement, reference)
+                out = self._refs.fast(tf, measurement, reference)
                 if out is not None:
                     return out
-            return refs.filter(tf, measurement, reference)
+            return self._refs.filter(self._finite_time(tf), measurement, reference)
 
     def filter_forces(self, t: float, measurement: Measurement, forces: Array,
                       controller_state: Mapping[str, Any]) -> Array:
@@ -489,13 +494,13 @@ class Supervisor:
         array if nothing is clipped); every other state: the hold controller's.
         """
         with self._lock:
-            tf = self._finite_time(t)
-            fp = self._forces
-            if self._machine.state is _RUNNING:
-                out = fp.fast(measurement, forces, controller_state)
+            tf = float(t)
+            if self._machine.state is _RUNNING and _isfinite(tf):
+                out = self._forces.fast(measurement, forces, controller_state)
                 if out is not None:
                     return out
-            return fp.filter(tf, measurement, forces, controller_state)
+            return self._forces.filter(self._finite_time(tf), measurement, forces,
+                                       controller_state)
 
     def _finite_time(self, t: float) -> float:
         """``t`` [s], or (a FAULT, and) the last good time if it is not finite."""

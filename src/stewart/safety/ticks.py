@@ -2,9 +2,10 @@
 
 :class:`ReferencePath` decides the reference the controller gets and
 :class:`ForcePath` the forces the plant gets.  Each has a RUNNING fast path
-(every check in one compiled pass, no state changed until all passed;
-docs/performance.md, "safety supervisor") and the general path, which
-decides, per state, whatever the fast path does not pass and names it.
+(every check in one compiled call, :mod:`.fused`; nothing changed unless all
+passed; docs/performance.md, "Supervisor per tick (helper round 3)") and the
+general path, which decides, per state, whatever the fast path does not pass
+and names it.
 """
 
 from __future__ import annotations
@@ -21,10 +22,11 @@ from ..errors import SafetyError, StewartError
 from ..kernels import all_finite
 from ..trajectory import ReferenceSample
 from ..workspace import bisect_to_valid, check_pose
+from . import tickstate as ts
 from .events import EventLog
+from .fused import PASSED, running_forces, running_reference
 from .limits import SafetyLimits
 from .monitors import (
-    SCREEN_STEPS,
     ControllerStateMonitor,
     DeadlineMonitor,
     FollowingMonitor,
@@ -40,13 +42,12 @@ from .monitors import (
     TickCheck,
     Trip,
     force_kernel,
-    forces_pass,
     monitor_kernel,
-    reference_pass,
 )
 from .run import RunState
 from .states import MOVING, STOPPED, Reason, SafetyState, StateMachine, Trigger
 from .stop import StopPlanner
+from .tickstate import TickState
 from .validator import BatchValidator
 
 if TYPE_CHECKING:
@@ -55,6 +56,7 @@ if TYPE_CHECKING:
 __all__ = ["react", "ReferencePath", "RefusePolicy", "ForcePath"]
 
 _RUNNING = SafetyState.RUNNING
+_F64 = np.dtype(np.float64)
 
 
 def react(machine: StateMachine, trip: Trip) -> None:
@@ -68,7 +70,7 @@ class ReferencePath:
 
     def __init__(self, run: RunState, machine: StateMachine, planner: StopPlanner,
                  screen: ReferenceScreen, deadline: DeadlineMonitor, stream: StreamWatch,
-                 log: EventLog, limits: SafetyLimits) -> None:
+                 log: EventLog, limits: SafetyLimits, store: TickState) -> None:
         self.run = run
         self.machine = machine
         self.planner = planner
@@ -76,11 +78,13 @@ class ReferencePath:
         self.deadline = deadline
         self.stream = stream
         self.log = log
-        self.mout = np.zeros(6)  # monitor_kernel's output
+        self.store = store
+        self.mout = store.view(ts.MOUT, 6)  # monitor_kernel's output
+        self.no_batch = np.zeros((0, 6))
         self.limits = limits
         self.policy = RefusePolicy(run, machine, planner, screen, log, limits)
-        self.following = FollowingMonitor(self._following(limits))
-        self.rate = RateFollowingMonitor(self._rate(limits))
+        self.following = FollowingMonitor(self._following(limits), store)
+        self.rate = RateFollowingMonitor(self._rate(limits), store)
 
     @staticmethod
     def _following(limits: SafetyLimits) -> FollowingParams:
@@ -132,52 +136,51 @@ class ReferencePath:
 
     def fast(self, t: float, meas: Measurement, ref: LegReference) -> LegReference | None:
         """RUNNING, and every check passes: the general path's outcome with one
-        compiled pass.  Returns None — before any state changes — when something
-        does not pass, and the general path then decides (and names it)."""
-        lim = self.limits
+        compiled call (:func:`~stewart.safety.fused.running_reference`).
+        Returns None — with nothing changed — when something does not pass,
+        and the general path then decides (and names it)."""
         run = self.run
-        scr = self.screen
-        par = scr.par
-        par[SCREEN_STEPS] = float(min(max(run.since_ok, 1), 3))
-        last = run.last_ok
-        last_pose, last_len = (ref.pose, ref.lengths) if last is None else \
-            (last.pose, last.lengths)
-        info = scr.info
-        try:
-            code = reference_pass(meas.leg_lengths, meas.leg_rates, meas.pose, meas.twist,
-                                  meas.actuator_forces, ref.lengths, ref.rates,
-                                  ref.accelerations, ref.pose, ref.twist, ref.twist_dot,
-                                  last_pose, last_len, run.trusted_row(t, lim.loop_period),
-                                  scr.base, scr.plat, par, lim.following_lookahead,
-                                  self.mout, info)
-        except Exception:  # noqa: BLE001 - malformed arrays: the general path names them
-            return None
-        if code != 0:
-            return None
-        if run.mode == "live":
+        mode = run.mode
+        batch: Array | None
+        if mode == "batch":
+            full = -1  # a pose that is not the validated row: the general path checks it
+            batch = run.batch_pose
+            if batch is None:
+                return None
+        elif mode == "live":
             last_t = self.stream.last()
             if last_t is None or t - last_t > self.stream.window:
                 return None
-        fresh_pose = info[3] != 1.0 and not bool((ref.pose == scr.checked_pose).all())
-        if fresh_pose and scr.validator.code(ref.pose) != 0:
+            batch = self.no_batch
+            try:
+                full = self.screen.validator.code(ref.pose)
+            except Exception:  # noqa: BLE001 - malformed pose: the general path names it
+                return None
+        else:
             return None
-        # everything passed: the general path's side effects, in its order
+        last = run.last_ok
+        prev = run.t
+        clock = self.deadline.clock
+        try:
+            code = running_reference(
+                self.store.v, t, math.nan if prev is None else prev, run.since_ok, full,
+                math.nan if clock is None else self.deadline.now(), run.batch_t0,
+                meas.leg_lengths, meas.leg_rates, meas.pose, meas.twist, meas.actuator_forces,
+                ref.lengths, ref.rates, ref.accelerations, ref.pose, ref.twist, ref.twist_dot,
+                ref.pose if last is None else last.pose,
+                ref.lengths if last is None else last.lengths, batch)
+        except Exception:  # noqa: BLE001 - malformed arrays: the general path names them
+            return None
+        if code != PASSED:
+            return None
+        # everything passed: the general path's bookkeeping
         run.meas = meas
         run.last_finite_meas = meas
-        self.tick_time(t)
-        machine = self.machine
-        if machine.state is not _RUNNING:  # the tick interval tripped
-            out = self.planner.reference(t)
-            run.out = out
-            return out
-        if fresh_pose:
-            scr.checked_pose = np.array(ref.pose, dtype=np.float64)
+        run.t = t
         run.last_ok = ref
         run.since_ok = 1
-        self.check_following(t, int(info[4]))
-        out = self.planner.reference(t) if machine.state in STOPPED else ref
-        run.out = out
-        return out
+        run.out = ref
+        return ref
 
     def filter(self, t: float, meas: Measurement, ref: LegReference) -> LegReference:
         """The general path (every state)."""
@@ -384,18 +387,22 @@ class ForcePath:
     hold controller's otherwise."""
 
     def __init__(self, run: RunState, machine: StateMachine, planner: StopPlanner,
-                 gains: ControllerStateMonitor, limits: SafetyLimits, force: float) -> None:
+                 gains: ControllerStateMonitor, limits: SafetyLimits, force: float,
+                 store: TickState) -> None:
         self.run = run
         self.machine = machine
         self.planner = planner
         self.gains = gains
-        self.fout = np.zeros(3)
+        self.store = store
+        self.fout = store.view(ts.FOUT, 3)
+        self.sent = store.view(ts.SENT, 6)  # the forces the fast path sent last
         self.zero6 = np.zeros(6)
         self.no_gains = np.zeros((0, 3))
+        self.no_values = np.zeros(0)
         self.limits = limits
         self.force = force
-        self.saturation = ForceLimitMonitor(ForceLimitParams(limit=force, time=0.0))
-        self.tracking = ForceTrackingMonitor(ForceTrackingParams(0.0, 0.0, 0.0))
+        self.saturation = ForceLimitMonitor(ForceLimitParams(limit=force, time=0.0), store)
+        self.tracking = ForceTrackingMonitor(ForceTrackingParams(0.0, 0.0, 0.0), store)
         self.configure(limits, force)
 
     def configure(self, limits: SafetyLimits, force: float) -> None:
@@ -416,32 +423,32 @@ class ForcePath:
     def fast(self, meas: Measurement, forces: Array,
              state: Mapping[str, Any]) -> Array | None:
         """RUNNING, and every force and controller-state check passes: the general
-        path's outcome (the forces unchanged) with one compiled pass; None, with
-        nothing changed, when something does not pass."""
+        path's outcome (the forces unchanged) with one compiled call
+        (:func:`~stewart.safety.fused.running_forces`); None, with nothing
+        changed, when something does not pass."""
         run = self.run
         sent = run.sent
         applied = meas.actuator_forces
         if sent is None or type(forces) is not np.ndarray or forces.shape != (6,) \
-                or forces.dtype != np.float64 or type(applied) is not np.ndarray \
-                or applied.dtype != np.float64:
+                or forces.dtype is not _F64 or type(applied) is not np.ndarray \
+                or applied.dtype is not _F64:
             return None
         gains = self.no_gains
+        other = self.no_values
         for key, value in state.items():
-            if type(value) is not np.ndarray or value.dtype != np.float64:
+            if type(value) is not np.ndarray or value.dtype is not _F64:
                 return None
             if key == "gains" and value.size:
                 if value.ndim != 2 or value.shape[0] != 6 or not value.flags.c_contiguous:
                     return None
                 gains = value
+            elif other is self.no_values and value.ndim == 1:
+                other = value  # checked in the compiled call
             elif not all_finite(value):
                 return None
-        lim = self.limits
-        if forces_pass(forces, self.force, sent, applied, lim.force_tracking_tolerance,
-                       lim.force_tracking_fraction, gains, self.gains.bound, self.fout):
+        if running_forces(self.store.v, forces, applied, sent, gains, other) != PASSED:
             return None
-        self.saturation.timer.clear()
-        self.tracking.timer.clear()
-        run.sent = forces.copy()
+        run.sent = self.sent
         return forces
 
     def filter(self, t: float, meas: Measurement, forces: Array,

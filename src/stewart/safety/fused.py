@@ -1,0 +1,141 @@
+"""The supervisor's RUNNING tick in one compiled call per hook (docs/safety.md,
+"What is checked, and when"; docs/performance.md, "Supervisor per tick
+(helper round 3)").
+
+:func:`running_reference` fuses, for ``filter_reference``, the monitors'
+kernels: the measurement and following-error pass (:func:`monitor_kernel`),
+the cheap screen of the reference (:func:`screen_kernel`) with the lookup of
+the validated row, the tick timing (:func:`deadline_step`) and the two timed
+following monitors (:func:`following_step`, :func:`rate_step`).
+:func:`running_forces` fuses, for ``filter_forces``, the controller-state
+check (:func:`state_kernel`), the force checks (:func:`force_kernel`) and the
+force monitors' timers.
+
+Both work on the :class:`~stewart.safety.tickstate.TickState` array.  They
+return 0 when everything passed — the general path's outcome, with its state
+changes made (timers, counters, the checked pose) — and 1 otherwise, with the
+tick state as it was: the general path then decides and names what did not
+pass.  No Python object is made on the way.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import kernel
+from .._types import Array
+from . import tickstate as ts
+from .monitors import (
+    SCREEN_SIZE,
+    SCREEN_STEPS,
+    SCREEN_WORK,
+    following_step,
+    force_kernel,
+    monitor_kernel,
+    rate_step,
+    screen_kernel,
+    state_kernel,
+)
+from .tickstate import deadline_step, timer_step
+
+__all__ = ["running_reference", "running_forces", "PASSED"]
+
+#: What the fused passes return when every check passed.
+PASSED = 0
+
+_N_MUTABLE = ts.MUT_END - ts.MUT
+
+
+@kernel
+def running_reference(st: Array, t: float, prev: float, since_ok: int, full: int,
+                      now: float, t0: float, lengths: Array, rates: Array, pose: Array,
+                      twist: Array, applied: Array, ref_lengths: Array, ref_rates: Array,
+                      ref_accs: Array, ref_pose: Array, ref_twist: Array,
+                      ref_twist_dot: Array, last_pose: Array, last_lengths: Array,
+                      batch_pose: Array) -> int:
+    """``filter_reference`` while RUNNING, every check in one pass.
+
+    ``t``, ``prev``: this tick's and the previous tick's loop time [s] (NaN:
+    none); ``since_ok``: ticks since the last accepted reference (the step
+    limits are multiplied by it, at most 3); ``full``: the code of the full
+    ``check_pose`` of ``ref_pose`` (0 valid) or -1 if not computed; ``now``:
+    the wall clock [s] (NaN: none); ``t0``, ``batch_pose``: start [s] and the
+    poses (N, 6) of the validated trajectory ((0, 6) without one); the
+    measurement, the reference and the last accepted reference's pose and
+    lengths as (6,) arrays [SI].  Returns :data:`PASSED` or 1 (nothing changed).
+    """
+    if not math.isfinite(t):
+        return 1
+    mout = st[ts.MOUT:ts.MOUT + 6]
+    sout = st[ts.SOUT:ts.SOUT + 5]
+    par = st[ts.PAR:ts.PAR + SCREEN_SIZE]
+    leg = monitor_kernel(lengths, rates, pose, twist, applied, ref_lengths, ref_rates,
+                         st[ts.TAU], mout)
+    if leg == -2:
+        return 1
+    par[SCREEN_STEPS] = min(max(since_ok, 1), 3)
+    trusted = st[ts.TRUSTED:ts.TRUSTED + 6]
+    trusted[:] = math.nan
+    n = batch_pose.shape[0]
+    if n:
+        k = int(np.rint((t - t0) / st[ts.PERIOD]))
+        if 0 <= k < n:
+            for i in range(6):
+                trusted[i] = batch_pose[k, i]
+    code = screen_kernel(ref_lengths, ref_rates, ref_accs, ref_pose, ref_twist,
+                         ref_twist_dot, last_pose, last_lengths, trusted,
+                         st[ts.BASE:ts.BASE + 18].reshape((6, 3)),
+                         st[ts.PLAT:ts.PLAT + 18].reshape((6, 3)), par, sout,
+                         st[ts.WORK:ts.WORK + SCREEN_WORK])
+    sout[4] = leg
+    if code != 0:
+        return 1
+    checked = st[ts.CHECKED:ts.CHECKED + 6]
+    fresh = False
+    if sout[3] != 1.0:
+        for i in range(6):
+            if ref_pose[i] != checked[i]:
+                fresh = True
+        if fresh and full != 0:
+            return 1
+    # the timed monitors change the state: keep it, to restore if one trips
+    save = st[ts.SAVE:ts.SAVE + _N_MUTABLE]
+    save[:] = st[ts.MUT:ts.MUT_END]
+    if deadline_step(st, t, prev, True, now) == 0 and not following_step(st, t) \
+            and not rate_step(st, t, True):
+        if fresh:
+            checked[:] = ref_pose
+        return PASSED
+    st[ts.MUT:ts.MUT_END] = save
+    return 1
+
+
+@kernel
+def running_forces(st: Array, forces: Array, applied: Array, sent: Array, gains: Array,
+                   other: Array) -> int:
+    """``filter_forces`` while RUNNING, every check in one pass.
+
+    ``forces``: the controller's (6,) [N]; ``applied``: the measured applied
+    forces [N]; ``sent``: the forces sent last [N]; ``gains``: the controller's
+    gains (6, k) ((0, k): none); ``other``: another state value that must be
+    finite ((0,): none).  On :data:`PASSED` the forces pass unchanged, the
+    force monitors' timers are cleared and ``forces`` is copied into the tick
+    state's ``SENT`` slots; else 1 (nothing changed)."""
+    fout = st[ts.FOUT:ts.FOUT + 3]
+    if gains.shape[0] and state_kernel(gains, True, st[ts.GAIN_BOUND], fout) != 0:
+        return 1
+    for i in range(other.shape[0]):
+        if not math.isfinite(other[i]):
+            return 1
+    if force_kernel(forces, st[ts.FORCE_LIMIT], sent, applied, st[ts.TRACK_TOL],
+                    st[ts.TRACK_FRAC], True, fout) != 0:
+        return 1
+    # neither force condition holds: their timers clear (the one timer rule)
+    timer_step(st, ts.T_SATURATION, 0.0, False, 0.0, True)
+    timer_step(st, ts.T_TRACKING, 0.0, False, 0.0, True)
+    out = st[ts.SENT:ts.SENT + 6]
+    for i in range(6):
+        out[i] = forces[i]
+    return PASSED
