@@ -707,6 +707,8 @@ class _Logs:
         self.applied = np.empty((n_rows, 6))
         self.reference = {name: np.empty((n_rows, 6)) for name in
                           ("pose", "twist", "lengths", "rates")} if per_tick_reference else None
+        # rows whose reference is logged (the others are the precomputed row)
+        self.own_reference = np.zeros(n_rows, dtype=bool) if per_tick_reference else None
         state0 = ctrl.state()
         self.state_keys = list(state0)
         self.state = {k: np.empty((n_rows, int(np.asarray(state0[k]).size)))
@@ -715,8 +717,10 @@ class _Logs:
         self.rows = 0
 
     def record(self, t: float, meas: Measurement, forces: Array, st: dict[str, Array],
-               ref: LegReference) -> None:
-        """The tick's state before the plant step (row ``rows``, not yet complete)."""
+               ref: LegReference, own: bool) -> None:
+        """The tick's state before the plant step (row ``rows``, not yet complete);
+        ``own``: ``ref`` is not the precomputed row (a live sample, or what the
+        supervisor put in its place), so it is logged."""
         row = self.rows
         self.t[row] = t
         self.pose[row] = meas.pose
@@ -727,11 +731,29 @@ class _Logs:
         for key in self.state_keys:
             self.state[key][row] = st[key].ravel()
         logged_ref = self.reference
-        if logged_ref is not None:
+        if own and logged_ref is not None:
+            self.own_reference[row] = True  # type: ignore[index]
             logged_ref["pose"][row] = ref.pose
             logged_ref["twist"][row] = ref.twist
             logged_ref["lengths"][row] = ref.lengths
             logged_ref["rates"][row] = ref.rates
+
+    def references(self, batch: _ReferenceBatch | None) -> tuple[Array, Array, Array, Array]:
+        """The reference of each complete row: pose, twist, lengths, rates, (rows, 6)
+        each — the precomputed rows, with the logged ones in their place."""
+        rows, lr, own = self.rows, self.reference, self.own_reference
+        if batch is None:
+            assert lr is not None
+            return lr["pose"][:rows], lr["twist"][:rows], lr["lengths"][:rows], \
+                lr["rates"][:rows]
+        sl = slice(0, rows * self.every, self.every)
+        out = (batch.sample.pose[sl].copy(), batch.sample.twist[sl].copy(),
+               batch.lengths[sl].copy(), batch.rates[sl].copy())
+        if lr is not None and own is not None and own[:rows].any():
+            mask = own[:rows]
+            for arr, key in zip(out, ("pose", "twist", "lengths", "rates"), strict=True):
+                arr[mask] = lr[key][:rows][mask]
+        return out
 
     def complete(self, applied: Array) -> None:
         """The plant stepped: the row is complete."""
@@ -946,7 +968,7 @@ class _Run:
                                  leg_rates=m_ctrl.leg_rates + self.noise_rate[k],  # type: ignore[index]
                                  actuator_forces=m_ctrl.actuator_forces, pose=m_ctrl.pose,
                                  twist=m_ctrl.twist)
-        ref = self._reference(t)
+        ref = given = self._reference(t)
         if sup is not None:
             ref = sup.filter_reference(t, m_ctrl, ref)
         forces = _controller_forces(self.ctrl, sup, t, m_ctrl, ref, self.idle)
@@ -958,7 +980,8 @@ class _Run:
         elif logged or self.observers.active:
             st = self.ctrl.state()
         if logged:
-            logs.record(t, meas, forces, st, ref)
+            # the precomputed row itself need not be logged (result() has it)
+            logs.record(t, meas, forces, st, ref, ref is not given or self.batch is None)
         u = forces if self.dist is None else forces + self.dist[k]
         for _ in range(self.config.substeps):
             meas = self.plant.step(u, h)
@@ -1016,19 +1039,7 @@ class _Run:
         """The logged run as a :class:`SimulationResult`."""
         config, logs, batch = self.config, self.logs, self.batch
         rows = logs.rows
-        pose_d: Array
-        twist_d: Array
-        len_d: Array
-        rate_d: Array
-        if logs.reference is not None:
-            lr = logs.reference
-            pose_d, twist_d = lr["pose"][:rows], lr["twist"][:rows]
-            len_d, rate_d = lr["lengths"][:rows], lr["rates"][:rows]
-        else:
-            assert batch is not None
-            sl = slice(0, rows * logs.every, logs.every)
-            pose_d, twist_d = batch.sample.pose[sl].copy(), batch.sample.twist[sl].copy()
-            len_d, rate_d = batch.lengths[sl].copy(), batch.rates[sl].copy()
+        pose_d, twist_d, len_d, rate_d = logs.references(batch)
         lengths = logs.lengths[:rows]
         sup = self.supervisor
         metadata = _metadata(config, self.ctrl, self.plant, batch is None, sup is not None,

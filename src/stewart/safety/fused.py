@@ -40,31 +40,35 @@ from .monitors import (
 )
 from .tickstate import deadline_step, timer_step
 
-__all__ = ["running_reference", "running_forces", "PASSED"]
+__all__ = ["running_reference", "running_forces", "PASSED", "NEEDS_FULL_CHECK"]
 
 #: What the fused passes return when every check passed.
 PASSED = 0
+#: :func:`running_reference`: the cheap checks passed but the pose is new (not
+#: the validated row, not the last one checked): call again with ``full`` set.
+NEEDS_FULL_CHECK = 2
 
 _N_MUTABLE = ts.MUT_END - ts.MUT
 
 
 @kernel
-def running_reference(st: Array, t: float, prev: float, since_ok: int, full: int,
-                      now: float, t0: float, lengths: Array, rates: Array, pose: Array,
-                      twist: Array, applied: Array, ref_lengths: Array, ref_rates: Array,
-                      ref_accs: Array, ref_pose: Array, ref_twist: Array,
-                      ref_twist_dot: Array, last_pose: Array, last_lengths: Array,
-                      batch_pose: Array) -> int:
+def running_reference(st: Array, t: float, prev: float, since_ok: int, now: float,
+                      t0: float, lengths: Array, rates: Array, pose: Array, twist: Array,
+                      applied: Array, ref_lengths: Array, ref_rates: Array, ref_accs: Array,
+                      ref_pose: Array, ref_twist: Array, ref_twist_dot: Array,
+                      last_pose: Array, last_lengths: Array, batch_pose: Array,
+                      full: int) -> int:
     """``filter_reference`` while RUNNING, every check in one pass.
 
     ``t``, ``prev``: this tick's and the previous tick's loop time [s] (NaN:
     none); ``since_ok``: ticks since the last accepted reference (the step
-    limits are multiplied by it, at most 3); ``full``: the code of the full
-    ``check_pose`` of ``ref_pose`` (0 valid) or -1 if not computed; ``now``:
-    the wall clock [s] (NaN: none); ``t0``, ``batch_pose``: start [s] and the
-    poses (N, 6) of the validated trajectory ((0, 6) without one); the
-    measurement, the reference and the last accepted reference's pose and
-    lengths as (6,) arrays [SI].  Returns :data:`PASSED` or 1 (nothing changed).
+    limits are multiplied by it, at most 3); ``now``: the wall clock [s] (NaN:
+    none); ``t0``, ``batch_pose``: start [s] and the poses (N, 6) of the
+    validated trajectory ((0, 6) without one); the measurement, the reference
+    and the last accepted reference's pose and lengths as (6,) arrays [SI];
+    ``full``: the code of the full ``check_pose`` of ``ref_pose`` (0 valid) or
+    -1 if not computed.  Returns :data:`PASSED`, :data:`NEEDS_FULL_CHECK`
+    or 1 (in both, nothing changed).
     """
     if not math.isfinite(t):
         return 1
@@ -98,6 +102,8 @@ def running_reference(st: Array, t: float, prev: float, since_ok: int, full: int
         for i in range(6):
             if ref_pose[i] != checked[i]:
                 fresh = True
+        if fresh and full == -1:
+            return NEEDS_FULL_CHECK
         if fresh and full != 0:
             return 1
     # the timed monitors change the state: keep it, to restore if one trips

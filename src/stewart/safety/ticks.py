@@ -24,7 +24,7 @@ from ..trajectory import ReferenceSample
 from ..workspace import bisect_to_valid, check_pose
 from . import tickstate as ts
 from .events import EventLog
-from .fused import PASSED, running_forces, running_reference
+from .fused import NEEDS_FULL_CHECK, PASSED, running_forces, running_reference
 from .limits import SafetyLimits
 from .monitors import (
     ControllerStateMonitor,
@@ -143,7 +143,7 @@ class ReferencePath:
         mode = run.mode
         batch: Array | None
         if mode == "batch":
-            full = -1  # a pose that is not the validated row: the general path checks it
+            full = -1  # computed only for a pose that is new (NEEDS_FULL_CHECK)
             batch = run.batch_pose
             if batch is None:
                 return None
@@ -161,14 +161,17 @@ class ReferencePath:
         last = run.last_ok
         prev = run.t
         clock = self.deadline.clock
-        try:
-            code = running_reference(
-                self.store.v, t, math.nan if prev is None else prev, run.since_ok, full,
+        args = (t, math.nan if prev is None else prev, run.since_ok,
                 math.nan if clock is None else self.deadline.now(), run.batch_t0,
                 meas.leg_lengths, meas.leg_rates, meas.pose, meas.twist, meas.actuator_forces,
                 ref.lengths, ref.rates, ref.accelerations, ref.pose, ref.twist, ref.twist_dot,
                 ref.pose if last is None else last.pose,
                 ref.lengths if last is None else last.lengths, batch)
+        try:
+            code = running_reference(self.store.v, *args, full)
+            if code == NEEDS_FULL_CHECK:  # a new pose: the full check, in one compiled call
+                code = running_reference(self.store.v, *args,
+                                         self.screen.validator.code(ref.pose))
         except Exception:  # noqa: BLE001 - malformed arrays: the general path names them
             return None
         if code != PASSED:
