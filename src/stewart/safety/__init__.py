@@ -80,8 +80,9 @@ Every transition and every fault is recorded once (:class:`SafetyEvent`,
 :func:`print_fault`) prints faults as they happen.
 
 The parts, one job each (docs/safety.md, "Structure"): :mod:`.states`,
-:mod:`.events`, :mod:`.limits`, :mod:`.monitors`, :mod:`.stop`,
-:mod:`.validator`, :mod:`.run`, :mod:`.ticks`, :mod:`.supervisor`.
+:mod:`.events`, :mod:`.limits`, :mod:`.monitors`, :mod:`.tickstate`,
+:mod:`.fused`, :mod:`.stop`, :mod:`.validator`, :mod:`.run`, :mod:`.ticks`,
+:mod:`.supervisor`.
 
 Units: SI ([m], [rad], [s], [N]) throughout.
 """
