@@ -26,6 +26,14 @@ Run: ``.venv/bin/python benchmarks/bench_loop.py``.  Prints medians of:
 "warm" = after a first run in this process; "cold" = the first run in a fresh
 process (numba kernels from the on-disk cache, MuJoCo model compiled).
 Exits non-zero if a target is missed.
+
+``bench_loop.py --supervisor [--cpu]`` measures only the supervisor's share:
+rounds of (bare ``mj_step`` block, unsupervised run, supervised run) in turn,
+the two supervisor ratios above, and the time inside each of its hooks during
+a supervised run; ``--cpu`` times with this thread's CPU time
+(``time.thread_time``) instead of the wall clock, so that the figures hold on
+a loaded shared machine (docs/performance.md, "Supervisor per tick (helper
+round 3)").
 """
 
 from __future__ import annotations
@@ -35,6 +43,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -57,18 +67,100 @@ SUP_SHARE_TARGET = 0.10   # supervisor per tick / bare mj_step
 E2E_RATIO_TARGET = 0.35   # 1000 bare mj_step / end-to-end per simulated second
 
 
-def _bare_block(plant: MujocoPlant, forces: np.ndarray, steps: int) -> float:
-    """Wall time [s] of ``steps`` bare ``mj_step`` calls on the plant's own model."""
+def _bare_block(plant: MujocoPlant, forces: np.ndarray, steps: int,
+                clock: Callable[[], float] = time.perf_counter) -> float:
+    """Time [s] (``clock``) of ``steps`` bare ``mj_step`` calls on the plant's own model."""
     m, d = plant.model, plant.data
     plant.reset()
     d.ctrl[:] = forces
-    t0 = time.perf_counter()
+    t0 = clock()
     for _ in range(steps):
         mujoco.mj_step(m, d)
-    return time.perf_counter() - t0
+    return clock() - t0
+
+
+def _timed_hooks(sup_cls: type, clock: Callable[[], float]) -> dict[str, float]:
+    """Seconds per tick inside each supervisor hook during a supervised default
+    run (each hook wrapped by ``clock``; the wrapper's own cost subtracted)."""
+    spent: dict[str, float] = {}
+    saved = {}
+    for name in ("filter_reference", "filter_forces", "start"):
+        inner = saved[name] = getattr(sup_cls, name)
+        spent[name] = 0.0
+
+        def timed(self: Any, *args: Any, _inner: Any = inner, _name: str = name) -> Any:
+            t0 = clock()
+            try:
+                return _inner(self, *args)
+            finally:
+                spent[_name] += clock() - t0
+        setattr(sup_cls, name, timed)
+    try:
+        cfg = LoopConfig()
+        supervised_run(cfg)
+        for name in spent:
+            spent[name] = 0.0
+        supervised_run(cfg)
+    finally:
+        for name, inner in saved.items():
+            setattr(sup_cls, name, inner)
+    t0 = clock()
+    for _ in range(1000):
+        clock()
+    overhead = (clock() - t0) / 1000
+    ticks = cfg.ticks
+    return {name: v / ticks - (overhead if name != "start" else 0.0)
+            for name, v in spent.items()}
+
+
+def supervisor_only(clock: Callable[[], float]) -> int:
+    """The supervisor's share of the closed loop (``--supervisor``)."""
+    from stewart.safety import Supervisor
+
+    print(f"machine: {machine_info()}; MuJoCo {mujoco.__version__}; clock "
+          f"{clock.__name__}")
+    design = paper_design()
+    cfg = LoopConfig()
+    ticks = cfg.ticks
+    z = np.zeros(6)
+    hold = np.ascontiguousarray(inverse_dynamics(design, design.home_pose, z, z))
+    bare_plant = MujocoPlant(design)
+    run_closed_loop(cfg, progress=False)  # warm
+    supervised_run(cfg)
+    _bare_block(bare_plant, hold, ticks, clock)
+    bares, plain, supervised = [], [], []
+    for _ in range(ROUNDS):
+        bares.append(_bare_block(bare_plant, hold, ticks, clock))
+        t0 = clock()
+        run_closed_loop(cfg, progress=False)
+        plain.append(clock() - t0)
+        t0 = clock()
+        supervised_run(cfg)
+        supervised.append(clock() - t0)
+    med = statistics.median
+    bare = med(bares) / ticks
+    sup_tick = med([(b - a) / ticks for a, b in zip(plain, supervised, strict=True)])
+    sup_ratio = med([b / s for b, s in zip(bares, supervised, strict=True)])
+    print(f"\nmedians of {ROUNDS} rounds (bare block, unsupervised, supervised in turn)")
+    report("bare mj_step, per step", bare)
+    report("unsupervised closed loop, per tick", med(plain) / ticks)
+    report("supervised closed loop, per tick", med(supervised) / ticks)
+    report("supervisor per tick (paired difference, incl. start())", sup_tick)
+    print(f"  {'ratio bare mj_step / supervised loop (paired rounds)':<52s} {sup_ratio:>10.2f}"
+          f"   target ≥ {SUP_RATIO_TARGET:g}")
+    print(f"  {'supervisor per tick / bare mj_step':<52s} {100 * sup_tick / bare:>9.0f} %   "
+          f"target ≤ {100 * SUP_SHARE_TARGET:g} %")
+    print("inside the hooks during one supervised run, per tick")
+    for name, sec in _timed_hooks(Supervisor, clock).items():
+        report(f"  Supervisor.{name}" + (" (amortised)" if name == "start" else ""), sec)
+    ok = sup_ratio >= SUP_RATIO_TARGET and sup_tick / bare <= SUP_SHARE_TARGET
+    return 0 if ok else 1
 
 
 def main() -> int:
+    if "--supervisor" in sys.argv[1:]:
+        return supervisor_only(time.thread_time if "--cpu" in sys.argv[1:]
+                               else time.perf_counter)
     print(f"machine: {machine_info()}; MuJoCo {mujoco.__version__}")
     design = paper_design()
     cfg = LoopConfig()

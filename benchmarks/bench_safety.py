@@ -14,6 +14,9 @@ Run: ``.venv/bin/python benchmarks/bench_safety.py``.  Prints medians of:
 
 Target: one RUNNING tick on a validated trajectory ≤ 20 µs.
 
+``--cpu``: time with this thread's CPU time (``time.thread_time``) instead of
+the wall clock, for figures that hold on a loaded shared machine.
+
 "warm" = after a first call in this process; "cold" = ``import stewart.safety``
 and the first supervised tick in a fresh process (numba kernels from the cache).
 Exits non-zero if a target is missed.
@@ -24,6 +27,7 @@ from __future__ import annotations
 import statistics
 import sys
 import time
+import types
 
 import numpy as np
 
@@ -85,7 +89,13 @@ class _PassThrough:
 
 
 def main() -> int:
-    print(f"machine: {machine_info()}")
+    clock = time.perf_counter
+    if "--cpu" in sys.argv[1:]:
+        import _bench
+
+        clock = time.thread_time
+        _bench.time = types.SimpleNamespace(perf_counter=clock)  # type: ignore[assignment]
+    print(f"machine: {machine_info()}; clock {clock.__name__}")
     design = paper_design()
     cfg = LoopConfig()
     times = np.arange(cfg.ticks) * cfg.dt
@@ -158,18 +168,18 @@ def main() -> int:
     print("default experiment on MuJoCo (10 s at 1 kHz), warm, interleaved rounds:")
     plain, null, supervised = [], [], []
     for _ in range(7):
-        t0 = time.perf_counter()
+        t0 = clock()
         run_closed_loop(cfg, progress=False)
-        plain.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
+        plain.append(clock() - t0)
+        t0 = clock()
         run_closed_loop(cfg, progress=False, supervisor=_PassThrough())
-        null.append(time.perf_counter() - t0)
+        null.append(clock() - t0)
         ctrl = cfg.controller.build(design, dt=cfg.dt)
         sup = Supervisor(design)
         sup.arm()  # the loop itself guards the controller (controller_active)
-        t0 = time.perf_counter()
+        t0 = clock()
         run_closed_loop(cfg, progress=False, supervisor=sup, controller=ctrl)
-        supervised.append(time.perf_counter() - t0)
+        supervised.append(clock() - t0)
     a, n0, b = (statistics.median(x) for x in (plain, null, supervised))
     report("run_closed_loop without supervisor", a)
     report("run_closed_loop with a pass-through supervisor", n0)

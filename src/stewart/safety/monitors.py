@@ -368,8 +368,11 @@ class Persistence:
     def update(self, t: float, holds: bool, duration: float, *, active: bool = True) -> bool:
         """The condition's value at tick ``t`` [s]: cleared when it does not
         hold; timed only while ``active``; True once it has held ``duration`` [s]."""
-        return bool(timer_step(self.store.v, self.slot, float(t), bool(holds),
-                               float(duration), bool(active)))
+        if not holds:  # timer_step's first case, without a compiled call (the usual one)
+            self.store.v[self.slot] = math.nan
+            return False
+        return bool(timer_step(self.store.v, self.slot, float(t), True, float(duration),
+                               bool(active)))
 
     def elapsed(self, t: float) -> float:
         """How long it has held at ``t`` [s] (after :meth:`update` returned True)."""
