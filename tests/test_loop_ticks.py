@@ -4,6 +4,7 @@ the Python tick wherever a run needs it."""
 
 from __future__ import annotations
 
+import threading
 from dataclasses import replace
 
 import numpy as np
@@ -12,8 +13,10 @@ import pytest
 from stewart import loop_ticks, paper_design
 from stewart.control import PaperAdaptivePIDParams, RobustAdaptivePIDParams
 from stewart.design import ActuatorLimits
+from stewart.experiments import supervised_run
 from stewart.loop import Disturbance, LoopConfig, SimulationResult, run_closed_loop
 from stewart.plants.base import MeasurementNoise
+from stewart.safety import SafetyLimits, SafetyState, Supervisor
 
 _FIELDS = ("time", "pose", "pose_desired", "twist", "leg_lengths", "leg_lengths_desired",
            "leg_rates", "leg_errors", "forces_commanded", "forces_applied")
@@ -112,3 +115,74 @@ def test_runs_that_need_python_keep_the_python_tick(monkeypatch: pytest.MonkeyPa
     run_closed_loop(short, progress=False, observers=[type("O", (), {
         "on_tick": lambda self, snap: None})()])
     assert used == [False, False]
+
+
+def _both_supervised(config: LoopConfig, monkeypatch: pytest.MonkeyPatch
+                     ) -> tuple[tuple[SimulationResult, Supervisor],
+                                tuple[SimulationResult, Supervisor], list[bool]]:
+    used: list[bool] = []
+    build = loop_ticks.CompiledTicks.for_run
+
+    def spy(*args: object, **kwargs: object) -> object:
+        made = build(*args, **kwargs)  # type: ignore[arg-type]
+        used.append(made is not None)
+        return made
+
+    monkeypatch.setattr(loop_ticks.CompiledTicks, "for_run", spy)
+    fast = supervised_run(config)
+    monkeypatch.setattr(loop_ticks.CompiledTicks, "for_run",
+                        lambda *a, **k: used.append(False))
+    slow = supervised_run(config)
+    return fast, slow, used
+
+
+@pytest.mark.parametrize("case", ["nothing-trips", "trips-to-safe-stop"])
+def test_supervised_compiled_ticks_are_bitwise_the_hooks(case: str,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    # the supervisor's RUNNING ticks through its fused passes inside the chunk;
+    # a tick that does not pass goes back to the hooks (docs/safety.md)
+    config = LoopConfig(duration=1.5)
+    if case == "trips-to-safe-stop":
+        # a disturbance the controller cannot follow: following error -> HOLD -> SAFE_STOP,
+        # with measurement noise on the way
+        config = replace(config, disturbance=Disturbance(amplitude_n=60.0, frequency_hz=5.0),
+                         noise=MeasurementNoise(length_std_m=2e-5, rate_std_m_s=1e-3))
+    (fast, sup_f), (slow, sup_s), used = _both_supervised(config, monkeypatch)
+    assert used == [True, False]
+    _assert_bitwise(fast, slow)
+    assert [e.to_dict() for e in sup_f.events] == [e.to_dict() for e in sup_s.events]
+    assert sup_f.state is sup_s.state
+    if case == "trips-to-safe-stop":
+        assert sup_f.state is SafetyState.SAFE_STOP and len(sup_f.events) > 2
+
+
+def test_an_e_stop_from_another_thread_reaches_a_compiled_run() -> None:
+    # an action from outside raises the interrupt before it waits for the lock
+    # the chunk holds: the chunk ends at the next tick and the e-stop is taken
+    supervised_run(LoopConfig(duration=0.05))  # compiled once, before the clock matters
+    config = LoopConfig(duration=30.0)
+    sup = Supervisor(config.design, SafetyLimits(loop_period=config.dt))
+    moving = threading.Event()
+
+    def press() -> None:
+        while sup.state is not SafetyState.RUNNING:
+            if moving.wait(0.001):
+                return
+        # well into the compiled chunks (the run takes seconds of wall time)
+        if not moving.wait(0.25):
+            sup.estop("test e-stop from a thread")
+
+    presser = threading.Thread(target=press)
+    presser.start()
+    result, _ = supervised_run(config, supervisor=sup)
+    moving.set()
+    presser.join(timeout=10)
+    assert not presser.is_alive()
+    assert sup.state is SafetyState.SAFE_STOP and sup.estopped
+    stop = [e for e in sup.events if "test e-stop" in e.message]
+    assert stop and 0.0 < stop[0].time < config.duration  # taken during the run
+    # at the tick the chunk saw it, not where the chunk would have ended: an
+    # event stamped with the last tick of a 1000-tick chunk (1 in 1000 by chance)
+    # is what an e-stop that waited for the chunk looks like
+    assert round(stop[0].time / config.dt) % 1000 != 999
+    assert result.time.size == config.ticks  # the run went on, stopped and held

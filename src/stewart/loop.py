@@ -998,15 +998,15 @@ class _Run:
 
     def _compiled_ticks(self, meas: Measurement) -> Any:
         """The run's ticks in compiled chunks when nothing in them needs Python
-        (stewart.loop_ticks: a precomputed reference, no supervisor, no
-        observers, no pacing, and a plant and controller that allow it)."""
-        if (self.batch is None or self.supervisor is not None or self.realtime
-                or self.observers.active):
+        (stewart.loop_ticks: a precomputed reference, no observers, no pacing,
+        and a plant, a controller and a supervisor that allow it)."""
+        if self.batch is None or self.realtime or self.observers.active:
             return None
         from .loop_ticks import CompiledTicks
 
         return CompiledTicks.for_run(self.config, self.plant, self.ctrl, self.logs, self.batch,
-                                     self.noise_len, self.noise_rate, self.dist, self.t0, meas)
+                                     self.noise_len, self.noise_rate, self.dist, self.t0, meas,
+                                     self.supervisor)
 
     def go(self, meas: Measurement, progress: bool) -> float:
         """Run every tick (or until a divergence / Ctrl-C); returns the wall time [s]."""
@@ -1026,13 +1026,20 @@ class _Run:
         try:
             while self.k < n_ticks:
                 stop = min(n_ticks, self.k + chunk)
-                if fast is not None:  # the same ticks, compiled (stewart.loop_ticks)
-                    self.k, failure = fast.advance(self.k, stop)
-                    if failure is not None:
-                        raise failure
                 while self.k < stop:
+                    if fast is not None:  # the same ticks, compiled (stewart.loop_ticks)
+                        k0 = self.k
+                        self.k, failure = fast.advance(k0, stop)
+                        if self.k != k0:
+                            meas = fast.measurement()
+                        if failure is not None:
+                            raise failure
+                        if self.k >= stop:
+                            break
                     meas = self._tick(meas, h)
                     self.k += 1
+                    if fast is not None:  # the supervisor's hooks took that tick
+                        fast.resume(meas)
                     if self.realtime:
                         now = _time.perf_counter()
                         self.busy += now - mark

@@ -23,6 +23,7 @@ docs/architecture.md, "The data path of one run", has the whole picture.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import mujoco
@@ -32,49 +33,88 @@ from numpy.typing import NDArray
 from ._jit import kernel
 from ._types import Array
 from .control.adaptive import PaperAdaptivePID, adaptive_pid_kernel
-from .plants.base import whole_steps
+from .control.base import LegReference
+from .plants.base import Measurement, whole_steps
 from .plants.mujoco import MujocoPlant, plant_step_kernel
+from .safety.fused import running_forces, running_reference
 
 __all__ = ["CompiledTicks"]
 
 IntArray = NDArray[np.int64]
 
 #: The chunk's outcome in ``ints`` slot 2 besides the plant's own statuses:
-#: all ticks done, or the controller's force was non-finite.
-_DONE, _CONTROLLER_NON_FINITE = 0, -1
+#: all ticks done, the controller's force was non-finite, or the tick needs
+#: the supervisor's Python hooks (a fused pass did not pass, or another thread
+#: waits to act): nothing of it was done.
+_DONE, _CONTROLLER_NON_FINITE, _HOOKS = 0, -1, -2
 #: Slots of the chunk's carried state: ``ints`` = [tick reached, log rows,
-#: outcome, oldest slot of the latency ring, ring filled]; ``floats`` =
-#: [plant time, start time of the last (or failing) model step].
-_K, _ROWS, _OUTCOME, _HEAD, _FILLED = range(5)
+#: outcome, oldest slot of the latency ring, ring filled, last tick that passed
+#: the supervisor's passes (−1: none)]; ``floats`` = [plant time, start time of
+#: the last (or failing) model step].
+_K, _ROWS, _OUTCOME, _HEAD, _FILLED, _PASSED = range(6)
 _TP, _TSTEP = range(2)
+
+
+@kernel
+def _keep(gains: Array, integ: Array, xi: Array, u: Array, saved: Array, save: bool) -> None:
+    """The controller's state into ``saved`` (4, 18), or back from it."""
+    for i in range(6):
+        for j in range(3):
+            if save:
+                saved[0, 3 * i + j] = gains[i, j]
+                saved[2, 3 * i + j] = xi[i, j]
+            else:
+                gains[i, j] = saved[0, 3 * i + j]
+                xi[i, j] = saved[2, 3 * i + j]
+        if save:
+            saved[1, i] = integ[i]
+            saved[3, i] = u[i]
+        else:
+            integ[i] = saved[1, i]
+            u[i] = saved[3, i]
 
 
 @kernel
 def _ticks_kernel(k1: int, t0: float, dt: float, every: int, substeps: int, n_sub: int,
                   timestep: float, ints: IntArray, floats: Array,
-                  ref_len: Array, ref_rate: Array, noise_len: Array, noise_rate: Array,
-                  dist: Array, ring: Array,
+                  ref_len: Array, ref_rate: Array, ref_acc: Array, ref_pose: Array,
+                  ref_twist: Array, ref_twist_dot: Array,
+                  noise_len: Array, noise_rate: Array, dist: Array, ring: Array,
                   ff: Array, gains: Array, integ: Array, k_ref: Array, xi: Array,
-                  k_box: Array, par: Array, u: Array,
+                  k_box: Array, par: Array, u: Array, ctrl_save: Array,
                   log_t: Array, log_pose: Array, log_twist: Array, log_len: Array,
                   log_rate: Array, log_cmd: Array, log_app: Array, log_gains: Array,
                   log_integ: Array,
                   p_ints: IntArray, p_floats: Array, p_buf: Array, p_warn: Array,
-                  meas: Array, step_out: Array, ctrl_meas: Array, u_total: Array) -> None:
-    """Ticks ``ints[_K]`` … ``k1 − 1`` of ``stewart.loop._Run._tick``, unsupervised.
+                  meas: Array, step_out: Array, ctrl_meas: Array, u_total: Array,
+                  sup_st: Array, sup_save: Array, sup_batch: Array, sup_t0: float,
+                  sup_scalars: Array, sup_last: Array, sup_sent: Array,
+                  sup_interrupt: Array, seen: Array) -> None:
+    """Ticks ``ints[_K]`` … ``k1 − 1`` of ``stewart.loop._Run._tick``.
 
     ``meas`` (5, 6) is the plant's current measurement (lengths, rates,
     applied forces, pose, twist), updated in place; ``ring`` (L+1, 2, 6) the
     measurements the controller has not seen yet (latency L ticks; empty
     when 0); ``noise_len``/``noise_rate``/``dist`` have zero rows when off.
+    Supervised (``sup_st`` not empty): each tick first passes
+    :func:`~stewart.safety.fused.running_reference` and, after the controller,
+    :func:`~stewart.safety.fused.running_forces` — the hooks' fast paths —
+    or the chunk ends before it (``_HOOKS``) with the supervisor's state and
+    the controller's as they were; ``seen`` (5, 6) keeps what the controller
+    saw at the last tick that passed.
     """
     lat = ring.shape[0] - 1
     rows = ints[_ROWS]
     tp = floats[_TP]
     has_noise = noise_len.shape[0] > 0
     has_dist = dist.shape[0] > 0
+    supervised = sup_st.shape[0] > 0
     for k in range(ints[_K], k1):
         t = t0 + k * dt
+        if supervised and sup_interrupt[0] != 0.0:
+            ints[_K], ints[_ROWS], ints[_OUTCOME] = k, rows, _HOOKS
+            floats[_TP] = tp
+            return
         # what the controller sees: the delayed measurement, plus noise
         src = meas
         if lat > 0:
@@ -97,11 +137,42 @@ def _ticks_kernel(k1: int, t0: float, dt: float, every: int, substeps: int, n_su
             else:
                 ctrl_meas[0, i] = src[0, i]
                 ctrl_meas[1, i] = src[1, i]
-        if not adaptive_pid_kernel(ctrl_meas[0], ctrl_meas[1], ref_len[k], ref_rate[k], ff,
-                                   gains, integ, k_ref, xi, k_box, par, u):
+        if supervised:
+            sup_save[:] = sup_st
+            code = running_reference(sup_st, t, sup_scalars[0], int(sup_scalars[1]), math.nan,
+                                     sup_t0, ctrl_meas[0], ctrl_meas[1], meas[3], meas[4],
+                                     meas[2], ref_len[k], ref_rate[k], ref_acc[k],
+                                     ref_pose[k], ref_twist[k], ref_twist_dot[k],
+                                     sup_last[0], sup_last[1], sup_batch, -1)
+            if code != 0:
+                sup_st[:] = sup_save
+                ints[_K], ints[_ROWS], ints[_OUTCOME] = k, rows, _HOOKS
+                floats[_TP] = tp
+                return
+            _keep(gains, integ, xi, u, ctrl_save, True)
+        ok = adaptive_pid_kernel(ctrl_meas[0], ctrl_meas[1], ref_len[k], ref_rate[k], ff,
+                                 gains, integ, k_ref, xi, k_box, par, u)
+        if supervised and (not ok or running_forces(sup_st, u, meas[2], sup_sent, gains,
+                                                    integ) != 0):
+            # the hooks take this tick from the start: everything as it was
+            sup_st[:] = sup_save
+            _keep(gains, integ, xi, u, ctrl_save, False)
+            ints[_K], ints[_ROWS], ints[_OUTCOME] = k, rows, _HOOKS
+            floats[_TP] = tp
+            return
+        if not ok:
             ints[_K], ints[_ROWS], ints[_OUTCOME] = k, rows, _CONTROLLER_NON_FINITE
             floats[_TP] = tp
             return
+        if supervised:  # the hooks' bookkeeping of a tick that passed
+            sup_scalars[0] = t
+            sup_scalars[1] = 1.0
+            sup_last[0, :] = ref_pose[k]
+            sup_last[1, :] = ref_len[k]
+            seen[0, :] = ctrl_meas[0]
+            seen[1, :] = ctrl_meas[1]
+            seen[2:, :] = meas[2:]
+            ints[_PASSED] = k
         logged = k % every == 0
         if logged:
             log_t[rows] = t
@@ -139,72 +210,120 @@ class CompiledTicks:
     """A run's ticks in compiled chunks (see the module doc); build with
     :meth:`for_run`, which returns None for a run that needs the Python tick."""
 
-    def __init__(self, plant: MujocoPlant, ctrl: PaperAdaptivePID, logs: Any,
-                 config: Any, ref_len: Array, ref_rate: Array, noise_len: Array | None,
-                 noise_rate: Array | None, dist: Array | None, t0: float,
-                 meas: Any, controller_state: tuple[Array, ...],
-                 step: tuple[Any, tuple[Any, ...]]) -> None:
-        self.plant, self.ctrl = plant, ctrl
+    def __init__(self, plant: MujocoPlant, ctrl: PaperAdaptivePID, logs: Any, config: Any,
+                 batch: Any, noise_len: Array | None, noise_rate: Array | None,
+                 dist: Array | None, t0: float, meas: Measurement,
+                 controller_state: tuple[Array, ...], step: tuple[Any, tuple[Any, ...]],
+                 supervisor: Any) -> None:
+        self.plant, self.ctrl, self.supervisor, self.batch = plant, ctrl, supervisor, batch
         self._consts = (config.dt, config.log_every, config.substeps,
                         whole_steps(config.dt / config.substeps, plant.timestep,
                                     "the MuJoCo timestep"), plant.timestep)
         self.t0 = t0
-        self._ints = np.zeros(5, dtype=np.int64)
+        self._ints = np.zeros(6, dtype=np.int64)
         self._floats = np.array([plant.time, plant.time])
         empty = np.zeros((0, 6))
         lat = config.latency_ticks
-        self._meas = np.array([meas.leg_lengths, meas.leg_rates, meas.actuator_forces,
-                               meas.pose, meas.twist], dtype=np.float64)
+        self._meas = np.empty((5, 6))
+        self._seen = np.empty((5, 6))
+        self.resume(meas)
         self._logs = logs
         st = logs.state
-        self._arrays: tuple[Any, ...] = (
-            ref_len, ref_rate,
+        sample = batch.sample
+        self._head: tuple[Any, ...] = (
+            batch.lengths, batch.rates, batch.accelerations, sample.pose, sample.twist,
+            sample.twist_dot,
             empty if noise_len is None else noise_len,
             empty if noise_rate is None else noise_rate,
             empty if dist is None else np.ascontiguousarray(dist, dtype=np.float64),
             np.zeros((lat + 1 if lat else 0, 2, 6)),
-            *controller_state,
+            *controller_state, np.zeros((4, 18)),
             logs.t, logs.pose, logs.twist, logs.lengths, logs.rates, logs.commanded,
             logs.applied, st["gains"], st["integrators"],
             *step[1],
             self._meas, np.empty((5, 6)), np.empty((2, 6)), np.empty(6))
+        self._unsupervised: tuple[Any, ...] = (np.zeros(0), np.zeros(0), empty, 0.0, np.zeros(2),
+                              np.zeros((2, 6)), np.zeros(6), np.zeros(1), self._seen)
 
     @classmethod
     def for_run(cls, config: Any, plant: Any, ctrl: Any, logs: Any, batch: Any,
                 noise_len: Array | None, noise_rate: Array | None, dist: Array | None,
-                t0: float, meas: Any) -> CompiledTicks | None:
-        """The compiled ticks of an unsupervised batch run (no observers, not
-        paced: the caller's part), or None if the run needs the Python tick."""
+                t0: float, meas: Measurement, supervisor: Any = None) -> CompiledTicks | None:
+        """The compiled ticks of a batch run (no observers, not paced: the
+        caller's part), or None if the run needs the Python tick."""
         if not isinstance(plant, MujocoPlant) or not isinstance(ctrl, PaperAdaptivePID):
             return None
         step = plant.compiled_step()
         state = ctrl.kernel_state()
         if step is None or step[0] is not plant_step_kernel or state is None:
             return None
-        if logs.reference is not None or logs.state_keys != ["gains", "integrators"]:
+        if logs.state_keys != ["gains", "integrators"]:
+            return None
+        if supervisor is None:
+            if logs.reference is not None:
+                return None
+        elif not hasattr(supervisor, "compiled_running") or config.latency_ticks:
+            # the hooks hand ticks back and forth: one measurement, no latency pipe
             return None
         # the Python tick's clock check is what catches MuJoCo's silent auto-reset;
         # here the model must not be able to do it
         if not int(plant.model.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_AUTORESET):
             return None
-        return cls(plant, ctrl, logs, config, batch.lengths, batch.rates, noise_len,
-                   noise_rate, dist, t0, meas, state, step)
+        return cls(plant, ctrl, logs, config, batch, noise_len, noise_rate, dist, t0, meas,
+                   state, step, supervisor)
+
+    def resume(self, meas: Measurement) -> None:
+        """Take the plant's current measurement (after ticks of the Python tick)."""
+        self._meas[:] = (meas.leg_lengths, meas.leg_rates, meas.actuator_forces, meas.pose,
+                         meas.twist)
+
+    def measurement(self) -> Measurement:
+        """The plant's current measurement (for a tick of the Python tick)."""
+        m = self._meas.copy()
+        return Measurement(time=self.plant.time, leg_lengths=m[0], leg_rates=m[1],
+                           actuator_forces=m[2], pose=m[3], twist=m[4])
 
     def advance(self, k: int, stop: int) -> tuple[int, BaseException | None]:
-        """Run ticks ``k`` … ``stop − 1``; the tick reached and, if a tick
-        failed there, the error the Python tick would have raised."""
+        """Run ticks ``k`` … ``stop − 1`` as far as they can be compiled; the
+        tick reached (where the Python tick must go on, if before ``stop``)
+        and, if a tick failed there, the error the Python tick would have raised."""
+        if self.supervisor is None:
+            return self._advance(k, stop, self._unsupervised)
+        with self.supervisor.compiled_running() as port:
+            if port is None:
+                return k, None
+            self._ints[_PASSED] = -1
+            sup = (port.state, np.empty_like(port.state), port.batch_pose, port.batch_t0,
+                   port.scalars, port.last, port.sent, port.interrupt, self._seen)
+            reached, failure = self._advance(k, stop, sup)
+            passed = int(self._ints[_PASSED])
+            if passed >= 0:  # the hooks' bookkeeping, as of the last tick that passed
+                seen = self._seen.copy()
+                s, b = self.batch.sample, self.batch
+                port.settle(self.t0 + passed * self._consts[0],
+                            Measurement(time=self.plant.time, leg_lengths=seen[0],
+                                        leg_rates=seen[1], actuator_forces=seen[2],
+                                        pose=seen[3], twist=seen[4]),
+                            LegReference.of(b.lengths[passed], b.rates[passed],
+                                            b.accelerations[passed], s.pose[passed],
+                                            s.twist[passed], s.twist_dot[passed]))
+        return reached, failure
+
+    def _advance(self, k: int, stop: int, sup: tuple[Any, ...]
+                 ) -> tuple[int, BaseException | None]:
         dt, every, substeps, n_sub, timestep = self._consts
         ints, floats = self._ints, self._floats
         ints[_K] = k
+        ints[_ROWS] = self._logs.rows  # the Python tick may have logged rows meanwhile
         _ticks_kernel(stop, self.t0, dt, every, substeps, n_sub, timestep, ints, floats,
-                      *self._arrays)
+                      *self._head, *sup)
         reached, outcome = int(ints[_K]), int(ints[_OUTCOME])
         self._logs.rows = int(ints[_ROWS])
+        if reached > k or outcome > 0:  # the plant stepped (or failed): its clock, its error
+            try:
+                self.plant.settle(float(floats[_TSTEP]), max(outcome, 0), self._head[-1])
+            except Exception as exc:  # noqa: BLE001 - handed to the loop, which reports it
+                return reached, exc
         if outcome == _CONTROLLER_NON_FINITE:
             return reached, self.ctrl.non_finite_error(self.t0 + reached * dt)
-        u_total = self._arrays[-1]
-        try:
-            self.plant.settle(float(floats[_TSTEP]), outcome, u_total)
-        except Exception as exc:  # noqa: BLE001 - handed to the loop, which reports it
-            return reached, exc
         return reached, None

@@ -11,9 +11,10 @@ trajectory with the batch validator (:mod:`.validator`).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -27,6 +28,7 @@ from ..errors import InputError, SafetyError
 from ..kernels import all_finite
 from ..trajectory import ReferenceSample
 from ..workspace import WorkspaceLimits, check_pose
+from .compiled import RunningPort, running_port
 from .events import EventLog, SafetyEvent, print_fault
 from .limits import SafetyLimits
 from .monitors import (
@@ -222,6 +224,9 @@ class Supervisor:
             raise InputError(f"design must be a PlatformDesign, got {type(design).__name__}")
         self.design = design
         self._lock = threading.RLock()
+        # raised by an action from outside the loop before it waits for the lock:
+        # a compiled loop holding the lock stops at the next tick (safety.compiled)
+        self._interrupt = np.zeros(1)
         self._p = parts = SupervisorParts(design, clock)
         self._log = parts.log
         self._run = parts.run
@@ -342,50 +347,63 @@ class Supervisor:
 
     # ------------------------------------------------------------ operator actions
 
+    @contextlib.contextmanager
+    def _outside(self) -> Iterator[None]:
+        """The lock, for an action that may come from another thread than the
+        loop's: raise the interrupt first (a compiled loop holds the lock
+        for many ticks and stops at the next one when it sees it)."""
+        # a count, not a flag: nested or concurrent actions each hold it up
+        self._interrupt[0] += 1.0  # one element: done under the interpreter lock
+        try:
+            with self._lock:
+                yield
+        finally:
+            self._interrupt[0] -= 1.0
+
     def arm(self) -> None:
         """Allow motion (explicit operator action): from DISARMED, or from
         SAFE_STOP/FAULT once at rest with the e-stop released; motion then needs
         a fresh reference (:meth:`OperatorActions.arm`)."""
-        with self._lock:
+        with self._outside():
             self._ops.arm()
 
     def disarm(self) -> None:
         """ARMED → DISARMED."""
-        with self._lock:
+        with self._outside():
             self._ops.disarm()
 
     def reset(self) -> None:
         """Return to DISARMED while not moving; nothing moves (the hold stays)."""
-        with self._lock:
+        with self._outside():
             self._ops.reset()
 
     def estop(self, message: str = "software e-stop") -> None:
         """Software e-stop: from every state to SAFE_STOP (FAULT stays FAULT),
         latched; safe to call from any thread."""
-        with self._lock:
+        with self._outside():
             self._ops.estop(message)
 
     def release_estop(self) -> None:
         """Unlatch the e-stop; nothing moves (arm() and a fresh reference are needed)."""
-        with self._lock:
+        with self._outside():
             self._ops.release_estop()
 
     def hold(self, message: str) -> bool:
         """RUNNING → HOLD at the last valid pose (the operator's page went away,
         docs/safety.md); it stays held (then times out into SAFE_STOP) until
         :meth:`resume_control` or a re-arm.  True if it held.  Any thread."""
-        with self._lock:
+        with self._outside():
             return self._ops.hold(message)
 
     def resume_control(self, message: str = "the operator's control is back") -> None:
         """Allow a :meth:`hold` to resume on a fresh, continuous reference."""
-        with self._lock:
+        with self._outside():
             self._ops.resume_control(message)
 
     def fault(self, message: str, *, reason: Reason = Reason.INTERNAL_ERROR,
               values: dict[str, Any] | None = None) -> None:
         """Enter FAULT because of an internal error found outside the supervisor."""
-        with self._lock:
+        with self._outside():
             self._fault_now(reason, message, values)
 
     def record_exception(self, t: float, exc: BaseException) -> None:
@@ -469,6 +487,16 @@ class Supervisor:
         with self._lock:
             self._p.start(float(t0), measurement, reference_batch, self._limits,
                           self._ops.estopped, self.workspace)
+
+    @contextlib.contextmanager
+    def compiled_running(self) -> Iterator[RunningPort | None]:
+        """For a compiled loop (:mod:`stewart.loop_ticks`): under the lock, the
+        :class:`~stewart.safety.compiled.RunningPort` with which it runs RUNNING
+        ticks through the fused passes itself, or None when the next tick needs
+        the hooks (docs/safety.md, "Compiled ticks")."""
+        with self._lock:
+            yield running_port(self._run, self._machine.state, self._refs, self._forces,
+                               self._interrupt)
 
     def filter_reference(self, t: float, measurement: Measurement,
                          reference: LegReference) -> LegReference:
