@@ -1,14 +1,18 @@
 """Benchmark: tick lateness of live teleoperation with the live web view closed
 and open (docs/performance.md, "the operator's view").
 
-Run: ``.venv/bin/python benchmarks/bench_view.py [SECONDS]`` (default 10 s
-per session).  Two sessions of ``stewart.teleop.run_teleop`` on the emulated
-sensor (the paper's motion, the default limits, 1 kHz):
+Run: ``.venv/bin/python benchmarks/bench_view.py [SECONDS] [RUNS]`` (default
+10 s per session, 3 runs).  Per run two wall-clock sessions of
+``stewart.teleop.run_teleop`` on the emulated sensor (the paper's motion, the
+default limits, 1 kHz) — what ``stewart teleop --port emulated [--web]`` runs
+— after one unmeasured 1 s session that warms the caches:
 
 * view closed: the console's hooks only;
-* view open: :class:`stewart.view.live.LiveView` publishing at 30 Hz with a
-  page open in Debian's headless Chromium (software WebGL, 880×520, frame
-  rate capped at 30 fps, niced +10) — the tests' browser.
+* view open: :class:`stewart.view.live.LiveView` (its server and publisher
+  in their own niced process, docs/operator-view.md "Two processes")
+  publishing at 30 Hz with a page open in Debian's headless Chromium
+  (software WebGL, 880×520, frame rate capped at 30 fps, niced +10) — the
+  tests' browser.
 
 Per session: tick lateness after the first 100 ticks (median / p99 / max),
 deadline faults, the supervisor's final state; with the view the frames it
@@ -89,23 +93,29 @@ def _print(label: str, f: dict[str, Any]) -> None:
 
 def main() -> int:
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
+    runs = int(sys.argv[2]) if len(sys.argv) > 2 else 3
     from browser_support import CHROMIUM
 
     if not os.access(CHROMIUM, os.X_OK):
         print(f"bench_view: {CHROMIUM} is missing (scripts/install-system-deps.sh)")
         return 1
-    print(f"bench_view: {seconds:g} s sessions, emulated sensor, 1 kHz; {machine_info()}")
-    print(f"  bare mj_step of the default model: {_bare_mj_step_us():.1f} µs")
-    closed = _closed(seconds)
-    _print("view closed", closed)
-    opened = _open(seconds)
-    _print("view open (headless Chromium page)", opened)
-    ratio = opened["p99"] / closed["p99"] if closed["p99"] else float("nan")
-    print(f"  lateness p99 open / closed: {ratio:.2f}")
-    ok = opened["deadline"] == 0 and opened["p99"] <= P99_TARGET_MS
-    print(f"  target (no deadline fault, p99 ≤ {P99_TARGET_MS} ms with the view open): "
-          f"{'met' if ok else 'MISSED'}")
-    print(f"  bare mj_step again: {_bare_mj_step_us():.1f} µs")
+    print(f"bench_view: {seconds:g} s sessions, {runs} runs, emulated sensor, 1 kHz; "
+          f"{machine_info()}")
+    _closed(1.0)  # warm-up, not measured
+    ok = True
+    for k in range(runs):
+        print(f"run {k + 1} (load {os.getloadavg()[0]:.1f}): bare mj_step of the default "
+              f"model {_bare_mj_step_us():.1f} µs")
+        closed = _closed(seconds)
+        _print("view closed", closed)
+        opened = _open(seconds)
+        _print("view open (headless Chromium page)", opened)
+        ratio = opened["p99"] / closed["p99"] if closed["p99"] else float("nan")
+        met = opened["deadline"] == 0 and opened["p99"] <= P99_TARGET_MS
+        ok = ok and met
+        print(f"  lateness p99 open / closed: {ratio:.2f}; target (no deadline fault, p99 ≤ "
+              f"{P99_TARGET_MS} ms with the view open): {'met' if met else 'MISSED'}; "
+              f"load {os.getloadavg()[0]:.1f}, bare mj_step again {_bare_mj_step_us():.1f} µs")
     return 0 if ok else 1
 
 

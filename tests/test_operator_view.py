@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
+import signal
 import threading
 import time
 from collections.abc import Iterator
@@ -130,6 +132,52 @@ def test_replay_shows_the_platform_and_the_slider_moves_it(run_dir: Path,
         _save_figures(art)
 
 
+def _token_input(pg: Any) -> Any:
+    # viser's label names another id than its input: the input in its row
+    return pg.locator("label", has_text="token").locator(
+        "xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]//input")
+
+
+def _take_control(page: Any, view: Any) -> None:
+    _token_input(page).fill(view.token)
+    page.get_by_role("button", name="take control").click()
+    wait_for(lambda: view.holder is not None, 10, "control taken")
+
+
+def _ensure_running(page: Any, view: Any, sup: Any) -> None:
+    """RUNNING after 0.3 s of loop time.  The emulated stream of the
+    simulated clock passes through a pty, whose kernel delivery can lag the
+    unpaced loop on this loaded machine: the supervisor then holds
+    (stream-stale) and, past its hold timeout, stops — its job, not this
+    test's subject.  A stop at rest before a step is re-armed from the page
+    (the operator's own, token-gated action), at most 3 times, and reported."""
+    from stewart.safety import SafetyState
+
+    stopped = (SafetyState.SAFE_STOP, SafetyState.FAULT)
+
+    def settled() -> bool:
+        return sup.state is SafetyState.RUNNING or (sup.state in stopped and not sup.moving)
+
+    for _ in range(4):
+        wait_for(settled, 20, "RUNNING or stopped at rest")
+        if sup.state is SafetyState.RUNNING:
+            # 0.3 s of the loop, then RUNNING again (short stream-stale HOLDs
+            # in between resume by themselves)
+            k = view.tap.ticks
+            wait_for(lambda k=k: view.tap.ticks > k + 300, 20, "0.3 s")
+            wait_for(settled, 20, "RUNNING or stopped at rest")
+            if sup.state is SafetyState.RUNNING:
+                return
+            continue
+        FIGURES.setdefault("stops_rearmed", []).append(
+            " | ".join(str(e) for e in sup.events[-3:]))
+        n = len(sup.events)
+        page.get_by_role("button", name="re-arm").click()
+        wait_for(lambda n=n: any(e.reason.value == "armed" for e in sup.events[n:]), 10,
+                 "re-armed")
+    raise AssertionError("never RUNNING: " + " | ".join(str(e) for e in sup.events[-6:]))
+
+
 @contextlib.contextmanager
 def _captured(store: dict[str, Any]) -> Iterator[Any]:
     def running(session: Any) -> Any:
@@ -139,94 +187,76 @@ def _captured(store: dict[str, Any]) -> Iterator[Any]:
     yield running
 
 
+class _LiveSession:
+    """An emulated teleop session bound to ``view``, in a thread.
+
+    The view's paths are under test, not real time: the session runs on the
+    simulated clock (docs/teleop.md, "Simulated clock": the loop's ticks
+    drive the session, unpaced, so no tick is ever late on this shared
+    machine) with every supervisor limit at its default and a moving
+    reference (the paper's motion).  It is long enough for the page's steps
+    and is ended by the test; click → event latencies are wall time."""
+
+    def __init__(self, view: Any, on_event: Any = None) -> None:
+        from stewart.teleop import TeleopConfig, TeleopHooks, run_teleop
+        from stewart.view.live import teleop_hooks
+
+        self.store: dict[str, Any] = {}
+        self.result: dict[str, Any] = {}
+        with _captured(self.store) as capture:
+            extra = {} if on_event is None else {"on_event": on_event}
+            hooks = teleop_hooks(view, TeleopHooks(running=capture, **extra))
+        cfg = TeleopConfig(seconds=600.0, motion="paper", clock="simulated", log_every=10)
+
+        def main() -> None:
+            try:
+                self.result["r"] = run_teleop(cfg, hooks=hooks)
+            except BaseException as exc:  # noqa: BLE001 - reported by the test
+                self.result["error"] = exc
+
+        self.thread = threading.Thread(target=main, daemon=True)
+
+    def start(self) -> Any:
+        """Start it; returns the running TeleopSession."""
+        self.thread.start()
+        wait_for(lambda: "session" in self.store or "error" in self.result, 60, "the session")
+        assert "error" not in self.result, self.result.get("error")
+        return self.store["session"]
+
+    def stop(self) -> None:
+        if "session" in self.store:
+            self.store["session"].request_stop()
+        if self.thread.is_alive():
+            self.thread.join(timeout=30)
+
+
 def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
     from stewart.safety import SafetyState
-    from stewart.teleop import TeleopConfig, TeleopHooks, run_teleop
-    from stewart.view.live import LiveView, teleop_hooks
+    from stewart.view.live import LiveView
 
     art = artifacts_dir(tmp_path)
     lines: list[tuple[float, str]] = []
-    store: dict[str, Any] = {}
     view = LiveView(paper_design(), port=0)
-    with _captured(store) as capture:
-        hooks = teleop_hooks(view, TeleopHooks(
-            on_event=lambda text: lines.append((time.perf_counter(), text)),
-            running=capture))
-    # The view's paths are under test, not real time: the session runs on the
-    # simulated clock (docs/teleop.md, "Simulated clock": the loop's ticks
-    # drive the session, unpaced, so no tick is ever late on this shared
-    # machine) with every supervisor limit at its default and a moving
-    # reference (the paper's motion).  It is long enough for the page's steps
-    # and is ended by the test; click → event latencies are wall time.
-    cfg = TeleopConfig(seconds=600.0, motion="paper", clock="simulated", log_every=10)
-    result: dict[str, Any] = {}
-
-    def session_thread() -> None:
-        try:
-            result["r"] = run_teleop(cfg, hooks=hooks)
-        except BaseException as exc:  # noqa: BLE001 - reported by the test
-            result["error"] = exc
-
-    thread = threading.Thread(target=session_thread, daemon=True)
+    live = _LiveSession(view, on_event=lambda text: lines.append((time.perf_counter(), text)))
     try:
         with browser(tmp_path) as b:
             page = open_page(b, view.url)
-            thread.start()
-            wait_for(lambda: "session" in store or "error" in result, 60, "the session")
-            assert "error" not in result, result.get("error")
-            session = store["session"]
+            session = live.start()
             sup = session.supervisor
             # no page holds control yet: the session is not "lost"
             wait_for(lambda: view.tap.ticks > 1000, 30, "1 s of the loop")
             assert not any(e.reason.value == "control-lost" for e in sup.events)
 
             # ---- control needs the token
-            def token_input(pg: Any) -> Any:
-                # viser's label names another id than its input: the input in its row
-                return pg.locator("label", has_text="token").locator(
-                    "xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]//input")
-
-            token_input(page).fill("not-the-token")
+            _token_input(page).fill("not-the-token")
             page.get_by_role("button", name="take control").click()
             wait_for(lambda: any(a.action == "take-refused" for a in view.actions), 10,
                      "the refusal")
             assert view.holder is None
-            token_input(page).fill(view.token)
-            page.get_by_role("button", name="take control").click()
-            wait_for(lambda: view.holder is not None, 10, "control taken")
+            _take_control(page, view)
 
             def ensure_running() -> None:
-                """RUNNING after 0.3 s of loop time.  The emulated stream of the
-                simulated clock passes through a pty, whose kernel delivery
-                can lag the unpaced loop on this loaded machine: the
-                supervisor then holds (stream-stale) and, past its hold
-                timeout, stops — its job, not this test's subject.  A stop at
-                rest before a step is re-armed from the page (the operator's
-                own, token-gated action), at most 3 times, and reported."""
-                stopped = (SafetyState.SAFE_STOP, SafetyState.FAULT)
-                for _ in range(4):
-                    wait_for(lambda: sup.state is SafetyState.RUNNING or
-                             (sup.state in stopped and not sup.moving), 20,
-                             "RUNNING or stopped at rest")
-                    if sup.state is SafetyState.RUNNING:
-                        # 0.3 s of the loop, then RUNNING again (short
-                        # stream-stale HOLDs in between resume by themselves)
-                        k = view.tap.ticks
-                        wait_for(lambda k=k: view.tap.ticks > k + 300, 20, "0.3 s")
-                        wait_for(lambda: sup.state is SafetyState.RUNNING or
-                                 (sup.state in stopped and not sup.moving), 20,
-                                 "RUNNING or stopped at rest")
-                        if sup.state is SafetyState.RUNNING:
-                            return
-                        continue
-                    FIGURES.setdefault("stops_rearmed", []).append(
-                        " | ".join(str(e) for e in sup.events[-3:]))
-                    n = len(sup.events)
-                    page.get_by_role("button", name="re-arm").click()
-                    wait_for(lambda n=n: any(e.reason.value == "armed"
-                                             for e in sup.events[n:]), 10, "re-armed")
-                raise AssertionError("never RUNNING: " +
-                                     " | ".join(str(e) for e in sup.events[-6:]))
+                _ensure_running(page, view, sup)
 
             ensure_running()
             # the frame rate the view publishes and the page renders
@@ -254,11 +284,17 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
             press_ms = page.evaluate("window.__stewartPressEpochMs")
             t_press = t_click if press_ms is None else \
                 press_ms / 1e3 - (time.time() - time.perf_counter())
-            t_handler = next(a.perf_s for a in view.actions if a.action == "estop")
+            estop_action = next(a for a in view.actions if a.action == "estop")
+            t_handler = estop_action.perf_s
             FIGURES["estop_state_at_click"] = state_at_click.value
             FIGURES["estop_press_to_event_ms"] = (t_event - t_press) * 1e3
             FIGURES["estop_press_to_rest_ms"] = (t_rest - t_press) * 1e3
             FIGURES["estop_press_to_handler_done_ms"] = (t_handler - t_press) * 1e3
+            # the view's process got the click → the loop's process had stopped
+            FIGURES["estop_press_to_view_process_ms"] = \
+                (estop_action.view_perf_s - t_press) * 1e3
+            FIGURES["estop_view_process_to_handler_done_ms"] = \
+                (t_handler - estop_action.view_perf_s) * 1e3
             FIGURES["estop_playwright_click_call_to_press_ms"] = (t_press - t_click) * 1e3
             FIGURES["estop_playwright_click_call_to_event_ms"] = (t_event - t_click) * 1e3
             assert sup.state in (SafetyState.SAFE_STOP, SafetyState.FAULT)
@@ -276,8 +312,6 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
             def page_log() -> str:
                 text = " ".join(page.locator("#stewart-events").inner_text().split())
                 FIGURES["page_event_log_last_seen"] = text[:300]
-                FIGURES["server_event_log_last_set"] = " ".join(
-                    view.view.events.content.split())[:300]
                 return text
 
             t_log = wait_for(lambda: "operator e-stop (browser page" in page_log(), 30,
@@ -312,18 +346,16 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
             assert lost.from_state is SafetyState.RUNNING
             assert lost.to_state is SafetyState.HOLD
             assert "browser page holding control" in lost.message
-            session.request_stop()
-            thread.join(timeout=30)
+            live.stop()
     finally:
-        if "session" in store:
-            store["session"].request_stop()
-        thread.join(timeout=30) if thread.is_alive() else None
+        live.stop()
         print("control actions:", view.actions)
         FIGURES["publisher_errors"] = view.errors[:5]
         view.close()
         _save_figures(art)
-    res = result.get("r")
-    assert res is not None, result.get("error")
+    assert view.process.returncode == 0  # the view's process ended when asked, reaped
+    res = live.result.get("r")
+    assert res is not None, live.result.get("error")
     # the simulated clock's session: never late by construction (the wall-clock
     # figures with the view open are benchmarks/bench_view.py's)
     FIGURES["simulated_session_realtime_factor"] = res.report["realtime"]["realtime_factor"]
@@ -332,6 +364,88 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
     FIGURES["live_view_observer"] = res.result.metadata.get("observers") \
         if res.result is not None else None
     _save_figures(art)
+
+
+def _socket_inodes(pid: int | str) -> set[str]:
+    """The inodes of the sockets process ``pid`` holds open."""
+    out = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        with contextlib.suppress(OSError):
+            target = os.readlink(fd)
+            if target.startswith("socket:["):
+                out.add(target[8:-1])
+    return out
+
+
+def _listening_inode(port: int) -> str:
+    """The inode of the TCP socket listening on ``port`` (Linux /proc/net)."""
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for row in Path(table).read_text().splitlines()[1:]:
+            f = row.split()
+            if int(f[1].rsplit(":", 1)[1], 16) == port and f[3] == "0A":  # LISTEN
+                return f[9]
+    raise AssertionError(f"nothing listens on port {port}")
+
+
+def _view_children() -> list[int]:
+    """Processes of ours running the view's host (stewart.view.host)."""
+    found = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        with contextlib.suppress(OSError):
+            ppid = int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmd = (proc / "cmdline").read_bytes()
+            if ppid == os.getpid() and b"stewart.view.host" in cmd:
+                found.append(int(proc.name))
+    return found
+
+
+def test_live_view_runs_in_a_child_and_its_crash_holds(tmp_path: Path) -> None:
+    """The server, the pages' control and the publisher run in a child
+    process (docs/operator-view.md, "Two processes"): the port it serves is
+    the child's socket, none of its threads is ours.  Killed while RUNNING
+    with a page in control, the session logs it and holds (the page is lost,
+    docs/safety.md), and no process is left behind."""
+    from stewart.safety import SafetyState
+    from stewart.view.live import LiveView
+
+    lines: list[str] = []
+    view = LiveView(paper_design(), port=0)
+    live = _LiveSession(view, on_event=lines.append)
+    try:
+        assert view.pid != os.getpid() and view.process.poll() is None
+        assert _view_children() == [view.pid]
+        inode = _listening_inode(view.port)
+        assert inode in _socket_inodes(view.pid)
+        assert inode not in _socket_inodes("self")
+        assert not any(t.name.startswith("stewart-view-publish") for t in threading.enumerate())
+        with browser(tmp_path) as b:
+            page = open_page(b, view.url)
+            session = live.start()
+            sup = session.supervisor
+            _take_control(page, view)
+            holder = view.holder
+            _ensure_running(page, view, sup)
+            assert view.published > 0  # the child publishes the loop's ticks
+            os.kill(view.pid, signal.SIGKILL)
+            wait_for(lambda: any(e.reason.value == "control-lost" for e in sup.events), 5.0,
+                     "HOLD on the killed view")
+            lost = next(e for e in sup.events if e.reason.value == "control-lost")
+            assert lost.from_state is SafetyState.RUNNING
+            assert lost.to_state is SafetyState.HOLD
+            assert f"client {holder}" in lost.message
+            assert "live view's process ended (exit code -9)" in lost.message
+            assert view.process.returncode == -9  # reaped by the session
+            assert any("process ended" in e for e in view.errors)
+            assert view.holder is None
+            live.stop()
+    finally:
+        live.stop()
+        view.close()
+    assert _view_children() == []
+    res = live.result.get("r")
+    assert res is not None, live.result.get("error")
 
 
 def test_binds_loopback_unless_allowed(capsys: pytest.CaptureFixture[str]) -> None:

@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from .runlog import RunLog
 
 __all__ = ["ViewServer", "ReplayView", "STATE_CODES", "check_bind", "state_series",
-           "banner_html", "PLOT_POINTS"]
+           "banner_html", "PLOT_POINTS", "decimate", "events_html", "view_url"]
 
 #: The supervisor's states as the numbers the state plot shows.
 STATE_CODES: dict[str, int] = {"UNSUPERVISED": -1, "DISARMED": 0, "ARMED": 1, "RUNNING": 2,
@@ -68,6 +68,12 @@ def check_bind(host: str, allow_remote: bool) -> None:
                          "on purpose (or use 127.0.0.1, the default)")
     print(f"warning: the view listens on {host}, reachable from other machines; anyone "
           "who reaches it can press the e-stop (control needs the token)", file=sys.stderr)
+
+
+def view_url(host: str, port: int) -> str:
+    """The page's address on ``host``:``port``."""
+    name = f"[{host}]" if ":" in host else host
+    return f"http://{name}:{port}/"
 
 
 def banner_html(state: str, t_s: float, extra: str = "") -> str:
@@ -176,7 +182,7 @@ class _Plot:
             self.handle.data = data
 
 
-def _decimate(n: int, points: int = PLOT_POINTS) -> np.ndarray:
+def decimate(n: int, points: int = PLOT_POINTS) -> np.ndarray:
     if n <= points:
         return np.arange(n)
     return np.unique(np.linspace(0, n - 1, points).round().astype(int))
@@ -261,8 +267,7 @@ class ViewServer:
     @property
     def url(self) -> str:
         """Where the page is served."""
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}/"
+        return view_url(self.host, self.port)
 
     def show_frame(self, pose: Array, pose_desired: Array, forces: Array) -> None:
         """Move the scene to one tick (batched into one websocket flush)."""
@@ -321,7 +326,7 @@ class ReplayView:
         self.fps = float(fps)
         t = log.time
         self.states = state_series(t, log.events, supervised=bool(md.get("supervised", True)))
-        idx = _decimate(log.n)
+        idx = decimate(log.n)
         view.set_plot_data(t[idx], log.leg_errors[idx], log.forces_applied[idx],
                            log.gains[idx], log.gain_labels, self.states[idx])
         dt = float(np.median(np.diff(t))) if log.n > 1 else 1e-3
