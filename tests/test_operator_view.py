@@ -404,9 +404,9 @@ def _view_children() -> list[int]:
 def test_live_view_runs_in_a_child_and_its_crash_holds(tmp_path: Path) -> None:
     """The server, the pages' control and the publisher run in a child
     process (docs/operator-view.md, "Two processes"): the port it serves is
-    the child's socket, none of its threads is ours.  Killed while RUNNING
-    with a page in control, the session logs it and holds (the page is lost,
-    docs/safety.md), and no process is left behind."""
+    the child's socket, none of its threads is ours.  Stopped (SIGSTOP) or
+    killed while RUNNING with a page in control, the session holds (the page
+    is lost, docs/safety.md) and says why, and no process is left behind."""
     from stewart.safety import SafetyState
     from stewart.view.live import LiveView
 
@@ -425,13 +425,27 @@ def test_live_view_runs_in_a_child_and_its_crash_holds(tmp_path: Path) -> None:
             session = live.start()
             sup = session.supervisor
             _take_control(page, view)
-            holder = view.holder
             _ensure_running(page, view, sup)
             assert view.published > 0  # the child publishes the loop's ticks
+            # a view process that stops running (stopped here) is a lost page too
+            os.kill(view.pid, signal.SIGSTOP)
+            try:
+                wait_for(lambda: any(e.reason.value == "control-lost" for e in sup.events),
+                         view.heartbeat_timeout_s + 3.0, "HOLD on the stopped view")
+            finally:
+                os.kill(view.pid, signal.SIGCONT)
+            stalled = next(e for e in sup.events if e.reason.value == "control-lost")
+            assert "live view's process has not run for" in stalled.message
+            assert stalled.to_state is SafetyState.HOLD and view.holder is None
+            # it runs again: control taken again, re-armed from the page, RUNNING
+            _take_control(page, view)
+            holder = view.holder
+            _ensure_running(page, view, sup)
+            n_events = len(sup.events)
             os.kill(view.pid, signal.SIGKILL)
-            wait_for(lambda: any(e.reason.value == "control-lost" for e in sup.events), 5.0,
-                     "HOLD on the killed view")
-            lost = next(e for e in sup.events if e.reason.value == "control-lost")
+            wait_for(lambda: any(e.reason.value == "control-lost"
+                                 for e in sup.events[n_events:]), 5.0, "HOLD on the killed view")
+            lost = next(e for e in sup.events[n_events:] if e.reason.value == "control-lost")
             assert lost.from_state is SafetyState.RUNNING
             assert lost.to_state is SafetyState.HOLD
             assert f"client {holder}" in lost.message
@@ -446,6 +460,48 @@ def test_live_view_runs_in_a_child_and_its_crash_holds(tmp_path: Path) -> None:
     assert _view_children() == []
     res = live.result.get("r")
     assert res is not None, live.result.get("error")
+
+
+def test_the_shared_block_hands_over_whole_ticks_only() -> None:
+    """The tap's seqlock block (stewart.view.shared): a complete tick reads
+    back as written; one caught mid-write (odd counter) is never read."""
+    from stewart.loop import TickSnapshot
+    from stewart.view.live import LiveTap
+    from stewart.view.shared import SnapshotBlock
+
+    rng = np.random.default_rng(3)
+    block = SnapshotBlock()
+    try:
+        tap = LiveTap(block)
+        assert block.read() is None  # nothing written yet
+        snaps = [TickSnapshot(t_s=0.001 * k, pose=rng.normal(size=6),
+                              pose_desired=rng.normal(size=6), leg_lengths=rng.normal(size=6),
+                              leg_lengths_desired=rng.normal(size=6),
+                              forces_commanded=rng.normal(size=6),
+                              forces_applied=rng.normal(size=6),
+                              gains=rng.normal(size=(6, 3)) if k else None,
+                              state="RUNNING" if k else "ARMED") for k in range(2)]
+        tap.events = ["e1", "e2", "e3"]
+        for snap in snaps:
+            tap.on_tick(snap)
+            frame = block.read()
+            assert frame is not None and frame.ticks == tap.ticks
+            assert frame.t_s == snap.t_s and frame.state == snap.state
+            assert frame.n_events == 3
+            assert (frame.gains is None) == (snap.gains is None)
+            for name in ("pose", "pose_desired", "leg_lengths", "leg_lengths_desired",
+                         "forces_applied"):
+                assert np.array_equal(getattr(frame, name), getattr(snap, name)), name
+        assert snaps[0].gains is None and frame.gains is not None
+        assert np.array_equal(frame.gains, np.ravel(snaps[1].gains))
+        # a writer stopped between its two counter stores: the reader gives up
+        raw = np.frombuffer(block._mm, np.int64, 1, 0)  # noqa: SLF001 - the test's probe
+        raw[0] += 1
+        assert block.read(tries=5) is None
+        raw[0] += 1
+        assert block.read() is not None
+    finally:
+        block.close()
 
 
 def test_binds_loopback_unless_allowed(capsys: pytest.CaptureFixture[str]) -> None:

@@ -54,6 +54,8 @@ HEARTBEAT_PERIOD_S = 0.5
 LAG_S = 1.0
 #: The plots show this much of the loop's time [s].
 HISTORY_S = 10.0
+#: The child stamps the shared block this often [s].
+ALIVE_PERIOD_S = 0.25
 #: The newest supervisor events the child keeps (the page shows 12).
 EVENTS_KEPT = 50
 
@@ -132,7 +134,9 @@ class LiveHost:
         self._threads = [threading.Thread(target=self.publisher.run, daemon=True,
                                           name="stewart-view-publish"),
                          threading.Thread(target=self._watch, daemon=True,
-                                          name="stewart-view-watchdog")]
+                                          name="stewart-view-watchdog"),
+                         threading.Thread(target=self._alive, daemon=True,
+                                          name="stewart-view-alive")]
         for t in self._threads:
             t.start()
 
@@ -278,6 +282,16 @@ class LiveHost:
             elif time.perf_counter() - self.heartbeat_at >= self.heartbeat_timeout_s:
                 self._lost(cid, f"no heartbeat for {self.heartbeat_timeout_s * 1e3:.0f} ms")
 
+    def _alive(self) -> None:
+        """The liveness stamp the loop's process watches (a view process that
+        stops running is a lost page there), and the end of the view once
+        the loop's process is gone (its socket's EOF says so too)."""
+        parent = os.getppid()
+        while not self.stop.wait(ALIVE_PERIOD_S):
+            self.block.stamp()
+            if os.getppid() != parent:
+                os._exit(0)
+
     def close(self) -> None:
         """Stop publishing and serving."""
         self.stop.set()
@@ -300,7 +314,6 @@ class Publisher:
         self.history: collections.deque[Frame] = collections.deque(
             maxlen=int(HISTORY_S * publish_hz) + 10)
         self._lag_frame_at = 0.0
-        self._parent = os.getppid()
 
     def run(self) -> None:
         """The publisher thread: one failing frame is logged, never the end of the view."""
@@ -323,9 +336,6 @@ class Publisher:
                 host.stop.wait(deadline - now)
             elif now - deadline > self.period:
                 deadline = now  # more than a frame late: drop the missed ones
-            block.mark(self.published)
-            if os.getppid() != self._parent:
-                os._exit(0)  # the loop's process is gone (its socket's EOF also says so)
             frame = block.read()
             if frame is None:
                 continue
@@ -341,6 +351,7 @@ class Publisher:
                 continue  # a page has not answered lately: drop this frame
             view.show_frame(frame.pose, frame.pose_desired, frame.forces_applied)
             self.published += 1
+            block.set_published(self.published)
             holder = host.holder
             view.banner.content = banner_html(
                 frame.state, frame.t_s,

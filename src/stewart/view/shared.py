@@ -152,9 +152,12 @@ class SnapshotBlock:
                          gains=None if n < 0 else data[31:31 + n])
         return None
 
-    def mark(self, published: int) -> None:
-        """The view: its frame count and a liveness stamp."""
+    def set_published(self, published: int) -> None:
+        """The view: its frame count."""
         self._c[0] = published
+
+    def stamp(self) -> None:
+        """The view: its liveness stamp (now)."""
         self._c[1] = time.perf_counter()
 
     def close(self) -> None:
