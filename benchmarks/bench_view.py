@@ -54,6 +54,12 @@ def _figures(res: Any) -> dict[str, Any]:
             "observers": res.result.metadata.get("observers") if res.result else None}
 
 
+def _cpu_s(pid: int) -> float:
+    """CPU time process ``pid`` has used [s] (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _closed(seconds: float) -> dict[str, Any]:
     return _figures(run_teleop(TeleopConfig(seconds=seconds), hooks=TeleopHooks()))
 
@@ -68,9 +74,11 @@ def _open(seconds: float) -> dict[str, Any]:
         time.sleep(3.0)
         f0, p0, t0 = page.evaluate("window.__stewartFrames"), view.published, \
             time.perf_counter()
+        c0 = _cpu_s(view.pid)
         res = run_teleop(TeleopConfig(seconds=seconds), hooks=teleop_hooks(view, TeleopHooks()))
         dt = time.perf_counter() - t0
         out = _figures(res)
+        out["view_cpu"] = (_cpu_s(view.pid) - c0) / dt
         out["page_fps"] = (page.evaluate("window.__stewartFrames") - f0) / dt
         out["published_fps"] = (view.published - p0) / dt
     view.close()
@@ -81,7 +89,8 @@ def _print(label: str, f: dict[str, Any]) -> None:
     extra = ""
     if "page_fps" in f:
         extra = (f"; view published {f['published_fps']:.1f} frames/s, the page drew "
-                 f"{f['page_fps']:.1f} frames/s")
+                 f"{f['page_fps']:.1f} frames/s; the view's process used "
+                 f"{f['view_cpu'] * 100:.0f} % of a core")
     print(f"  {label}: tick lateness median {f['median']:.3f} ms, p99 {f['p99']:.3f} ms, "
           f"max {f['max']:.2f} ms; deadline faults {f['deadline']}; final "
           f"{f['state']}{extra}")
@@ -99,8 +108,11 @@ def main() -> int:
     if not os.access(CHROMIUM, os.X_OK):
         print(f"bench_view: {CHROMIUM} is missing (scripts/install-system-deps.sh)")
         return 1
+    from browser_support import NICE, group_nice
+
     print(f"bench_view: {seconds:g} s sessions, {runs} runs, emulated sensor, 1 kHz; "
-          f"{machine_info()}")
+          f"{machine_info()}; the browser at nice +{NICE}, its autogroup at "
+          f"{group_nice():+d}")
     _closed(1.0)  # warm-up, not measured
     ok = True
     for k in range(runs):

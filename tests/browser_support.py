@@ -26,6 +26,8 @@ VIEWPORT = {"width": 880, "height": 520}
 #: the page's animation-frame cap [frames/s]
 FPS_CAP = 30
 NICE = 10
+#: the nice of the browser's autogroup (``$STEWART_BROWSER_GROUP_NICE``)
+GROUP_NICE = 0
 FLAGS = ["--use-angle=swiftshader", "--use-gl=angle", "--enable-unsafe-swiftshader",
          "--ignore-gpu-blocklist", "--disable-dev-shm-usage", "--mute-audio",
          "--disable-background-networking", "--no-first-run"]
@@ -84,10 +86,38 @@ def require_chromium() -> str:
     return CHROMIUM
 
 
+def group_nice() -> int:
+    """The browser's autogroup nice: ``$STEWART_BROWSER_GROUP_NICE`` or GROUP_NICE."""
+    return int(os.environ.get("STEWART_BROWSER_GROUP_NICE", GROUP_NICE))
+
+
 def _niced_wrapper(folder: Path) -> Path:
+    """The browser under ``nice -n NICE``, and kept there: Chromium raises its
+    own GPU and browser processes to nice -8 and its visible renderer to 0
+    (display-critical threads) wherever it may — as root it may (measured:
+    the "niced" page's processes ran at -8 and 0, above the control loop;
+    docs/operator-view.md, "Measured", third round).  Without
+    ``CAP_SYS_NICE`` (dropped from the bounding set by util-linux
+    ``setpriv``, so root's exec cannot regain it) it cannot lower a nice
+    value, and every process of the browser stays at +NICE or below.  Its
+    autogroup gets :func:`group_nice` (below)."""
     path = folder / "chromium-niced"
     nice = shutil.which("nice") or "/usr/bin/nice"
-    path.write_text(f'#!/bin/sh\nexec {nice} -n {NICE} {CHROMIUM} "$@"\n')
+    setpriv = shutil.which("setpriv")
+    keep = f"{setpriv} --bounding-set -sys_nice --inh-caps -sys_nice " \
+        if setpriv is not None and os.geteuid() == 0 else ""
+    # playwright starts the browser in a session of its own, hence in an
+    # autogroup of its own where the kernel has one (sched_autogroup): nice
+    # values then only rank the browser's processes among themselves, and
+    # the group competes with the control loop's as an equal.  Its session
+    # leader (this script) sets the group's nice, GROUP_NICE: 0 by default,
+    # like a desktop browser in a session of its own (+10 starved the page
+    # at load 7-9: its canvas never came within 60 s; +5 left it 1-2
+    # frames/s at load 10); never another's group.
+    group = (f'sid=$(cut -d" " -f6 /proc/$$/stat)\n'
+             f'if [ "$sid" = "$$" ] && [ -w /proc/$$/autogroup ]; then\n'
+             f'  echo {group_nice()} > /proc/$$/autogroup 2>/dev/null\nfi\n')
+    path.write_text(f'#!/bin/sh\n{group}exec {keep}{nice} -n {NICE} {CHROMIUM} "$@"\n')
     path.chmod(path.stat().st_mode | stat.S_IXUSR)
     return path
 

@@ -3,8 +3,11 @@ docs/logs.md).
 
 ``runlog`` reads a run folder back; ``mcap_export`` writes it as MCAP with ROS 2
 messages; ``scene`` draws the platform; ``app`` is the viser server (replay and
-live); ``live`` is the loop observer and the browser's control (e-stop, token,
-heartbeat).  viser is imported only by ``scene``/``app`` when a view opens.
+live); ``live`` is the loop's side of a live view (the observer, the pages'
+commands: e-stop, re-arm, lost page), ``host`` the live view's own process
+(the server, the token and heartbeat, the publisher) and ``shared`` the tick
+handed between them.  viser is imported only when a view opens (for a live
+view: in its process).
 """
 
 from __future__ import annotations
