@@ -260,13 +260,15 @@ def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
 
             ensure_running()
             # the frame rate the view publishes and the page renders
-            p0, f0, t0 = view.published, page.evaluate("window.__stewartFrames"), \
-                time.perf_counter()
+            # (the server's count and the clock read together: a page.evaluate
+            # between them takes up to ~0.3 s on the niced page)
+            f0, tf0 = page.evaluate("window.__stewartFrames"), time.perf_counter()
+            p0, t0 = view.published, time.perf_counter()
             time.sleep(2.0)
-            dt = time.perf_counter() - t0
-            FIGURES["live_published_frames_per_s"] = (view.published - p0) / dt
-            FIGURES["live_browser_frames_per_s"] = \
-                (page.evaluate("window.__stewartFrames") - f0) / dt
+            p1, t1 = view.published, time.perf_counter()
+            FIGURES["live_published_frames_per_s"] = (p1 - p0) / (t1 - t0)
+            f1 = page.evaluate("window.__stewartFrames")
+            FIGURES["live_browser_frames_per_s"] = (f1 - f0) / (time.perf_counter() - tf0)
             page.screenshot(path=str(art / "operator-view-live.png"))
 
             # ---- E-STOP: the supervisor's own e-stop, the page named as its source

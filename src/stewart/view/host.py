@@ -160,8 +160,8 @@ class LiveHost:
                 self.events_asked = False
         elif kind == "revoke":
             with self._lock:
-                if self.holder != client:
-                    return
+                if self.holder not in (client, None):
+                    return  # another page has taken control since
                 self.holder = None
             self._set_panel(int(client), f"**control lost** ({detail}) · watching", False)
 
@@ -259,6 +259,8 @@ class LiveHost:
                 return
             self.holder = None
         self.link.send("lost", cid, why)
+        # a page that is still there (a late heartbeat) may take control again
+        self._set_panel(cid, f"**control lost** ({why}) · watching", False)
 
     def _watch(self) -> None:
         """Round trips to every page (the heartbeat, and the publisher's
