@@ -24,6 +24,7 @@ import signal
 import threading
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -474,7 +475,7 @@ def test_the_shared_block_hands_over_whole_ticks_only() -> None:
     rng = np.random.default_rng(3)
     block = SnapshotBlock()
     try:
-        tap = LiveTap(block)
+        tap = LiveTap(block, every=1)
         assert block.read() is None  # nothing written yet
         snaps = [TickSnapshot(t_s=0.001 * k, pose=rng.normal(size=6),
                               pose_desired=rng.normal(size=6), leg_lengths=rng.normal(size=6),
@@ -496,6 +497,17 @@ def test_the_shared_block_hands_over_whole_ticks_only() -> None:
                 assert np.array_equal(getattr(frame, name), getattr(snap, name)), name
         assert snaps[0].gains is None and frame.gains is not None
         assert np.array_equal(frame.gains, np.ravel(snaps[1].gains))
+        # every 4th tick, and every change of state or events
+        sparse = LiveTap(block, every=4)
+        sparse.events = []
+        seen = []
+        for k in range(12):
+            if k == 6:
+                sparse.events.append("e")
+            state = "HOLD" if k >= 9 else "RUNNING"
+            sparse.on_tick(replace(snaps[1], t_s=float(k), state=state))
+            seen.append(block.read().t_s)  # type: ignore[union-attr]
+        assert seen == [0, 0, 0, 0, 4, 4, 6, 6, 6, 9, 9, 9]
         # a writer stopped between its two counter stores: the reader gives up
         raw = np.frombuffer(block._mm, np.int64, 1, 0)  # noqa: SLF001 - the test's probe
         raw[0] += 1

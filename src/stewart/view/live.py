@@ -55,7 +55,7 @@ if TYPE_CHECKING:
 _log = logging.getLogger(__name__)
 
 __all__ = ["LiveTap", "LiveView", "HEARTBEAT_PERIOD_S", "HEARTBEAT_TIMEOUT_S", "PUBLISH_HZ",
-           "VIEW_NICE",
+           "VIEW_NICE", "WRITE_EVERY",
            "teleop_hooks", "ControlEvent"]
 
 #: No heartbeat answered for this long: the page is lost [s] (docs/safety.md).
@@ -70,6 +70,9 @@ PUBLISH_HZ = 30.0
 #: The view's process runs at this niceness: below the loop, above the
 #: tests' browser (``nice -n 10``), which draws what it publishes.
 VIEW_NICE = 5
+#: The tap writes every this many ticks into the shared block (and every
+#: change of state or events): 250 Hz at 1 kHz, ≥ 8 writes per frame.
+WRITE_EVERY = 4
 #: How long the child may take to import viser and serve [s].
 START_TIMEOUT_S = 60.0
 #: The command thread looks at the child's liveness stamp this often [s].
@@ -77,14 +80,24 @@ _POLL_S = 0.5
 
 
 class LiveTap:
-    """The loop observer of the live view (see the module doc)."""
+    """The loop observer of the live view (see the module doc).
 
-    def __init__(self, block: SnapshotBlock | None = None) -> None:
+    It writes every ``every``-th tick into the block, and every tick whose
+    state or event count changed: the view reads it at most 30 times a
+    second, so a write per tick would be 97 % overwritten unread.
+    """
+
+    def __init__(self, block: SnapshotBlock | None = None, *,
+                 every: int = WRITE_EVERY) -> None:
         self.latest: TickSnapshot | None = None
         self.ticks = 0
         self.block = block
+        self.every = int(every)
         #: the attached supervisor's event list (its length goes to the view)
         self.events: list[Any] | None = None
+        self._k = 0
+        self._state = ""
+        self._n_events = -1
 
     def on_tick(self, snapshot: TickSnapshot) -> None:
         # the snapshot is immutable (stewart.loop.TickSnapshot): a reference
@@ -92,9 +105,16 @@ class LiveTap:
         self.latest = snapshot
         self.ticks += 1
         block = self.block
-        if block is not None:
-            events = self.events
-            block.write(snapshot, self.ticks, 0 if events is None else len(events))
+        if block is None:
+            return
+        events = self.events
+        n = 0 if events is None else len(events)
+        self._k += 1
+        if self._k >= self.every or snapshot.state != self._state or n != self._n_events:
+            self._k = 0
+            self._state = snapshot.state
+            self._n_events = n
+            block.write(snapshot, self.ticks, n)
 
 
 @dataclass(frozen=True)
