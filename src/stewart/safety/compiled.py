@@ -16,7 +16,10 @@ is seen at the next tick, as with the Python hooks.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import threading
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,7 +30,29 @@ from .run import RunState
 from .states import SafetyState
 from .ticks import ForcePath, ReferencePath
 
-__all__ = ["RunningPort", "running_port"]
+__all__ = ["ActionGate", "RunningPort", "running_port"]
+
+
+class ActionGate:
+    """The supervisor's lock, and the interrupt that tells a compiled loop
+    holding it (for many ticks) that an action from outside waits."""
+
+    def __init__(self) -> None:
+        self.lock = threading.RLock()
+        #: how many actions wait or run (a count: nested or concurrent ones each hold it up)
+        self.interrupt = np.zeros(1)
+
+    @contextlib.contextmanager
+    def outside(self) -> Iterator[None]:
+        """The lock, for an action that may come from another thread than the
+        loop's: raise the interrupt first, so a compiled loop stops at its
+        next tick and lets the action in."""
+        self.interrupt[0] += 1.0  # one element: done under the interpreter lock
+        try:
+            with self.lock:
+                yield
+        finally:
+            self.interrupt[0] -= 1.0
 
 
 @dataclass(eq=False)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import threading
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -28,7 +27,7 @@ from ..errors import InputError, SafetyError
 from ..kernels import all_finite
 from ..trajectory import ReferenceSample
 from ..workspace import WorkspaceLimits, check_pose
-from .compiled import RunningPort, running_port
+from .compiled import ActionGate, RunningPort, running_port
 from .events import EventLog, SafetyEvent, print_fault
 from .limits import SafetyLimits
 from .monitors import (
@@ -74,6 +73,37 @@ class SupervisorParts:
 
     def _begin_stop(self) -> None:
         self.planner.begin_stop()
+
+    def change_limits(self, limits: SafetyLimits, old: SafetyLimits,
+                      moving: bool) -> SafetyLimits:
+        """Install ``limits`` instead of ``old`` while not moving, and only if
+        a held pose still passes them (:class:`SafetyError` otherwise)."""
+        state = self.machine.state
+        if moving:
+            raise SafetyError(
+                f"limits can only change while the platform is not moving (state "
+                f"{state.value}); stop (estop or wait for SAFE_STOP) first")
+        installed = self.install(limits)
+        plan = self.planner.plan
+        if plan is not None:
+            chk = check_pose(self.design, plan.final_pose, self.screen.workspace)
+            if not chk.all_valid:
+                self.install(old)
+                raise SafetyError("the held pose would violate the new limits: "
+                                  + chk.reason() + "; the limits were not changed")
+        self.machine.record(Reason.LIMITS_CHANGED, state, "limits changed",
+                            {"limits": limits.to_json_dict(self.design)}, force=True)
+        return installed
+
+    def finite_time(self, t: float) -> float:
+        """``t`` [s], or (a FAULT, and) the last good time if it is not finite."""
+        tf = float(t)
+        if math.isfinite(tf):
+            return tf
+        if self.machine.state is not SafetyState.FAULT:
+            self.machine.fire(Trigger.FAULT, Reason.NON_FINITE, f"the loop time {tf} is not "
+                              "finite; the control loop is broken")
+        return self.run.t if self.run.t is not None else 0.0
 
     def install(self, limits: SafetyLimits) -> SafetyLimits:
         """Check ``limits`` (within the design's) and give every part its own."""
@@ -223,10 +253,8 @@ class Supervisor:
         if not isinstance(design, PlatformDesign):
             raise InputError(f"design must be a PlatformDesign, got {type(design).__name__}")
         self.design = design
-        self._lock = threading.RLock()
-        # raised by an action from outside the loop before it waits for the lock:
-        # a compiled loop holding the lock stops at the next tick (safety.compiled)
-        self._interrupt = np.zeros(1)
+        self._gate = ActionGate()  # the lock, and the interrupt of a compiled loop
+        self._lock = self._gate.lock
         self._p = parts = SupervisorParts(design, clock)
         self._log = parts.log
         self._run = parts.run
@@ -311,21 +339,8 @@ class Supervisor:
     def set_limits(self, limits: SafetyLimits) -> None:
         """Change the limits; only while not moving (raises :class:`SafetyError`)."""
         with self._lock:
-            if self.moving:
-                raise SafetyError(
-                    f"limits can only change while the platform is not moving (state "
-                    f"{self.state.value}); stop (estop or wait for SAFE_STOP) first")
-            old = self._limits
-            self._install_limits(limits)
-            plan = self._p.planner.plan
-            if plan is not None:
-                chk = check_pose(self.design, plan.final_pose, self.workspace)
-                if not chk.all_valid:
-                    self._install_limits(old)
-                    raise SafetyError("the held pose would violate the new limits: "
-                                      + chk.reason() + "; the limits were not changed")
-            self._machine.record(Reason.LIMITS_CHANGED, self.state, "limits changed",
-                                 {"limits": limits.to_json_dict(self.design)}, force=True)
+            self._limits = self._p.change_limits(limits, self._limits, self.moving)
+            self.workspace = self._p.screen.workspace
 
     # ------------------------------------------------------------ events
 
@@ -347,63 +362,50 @@ class Supervisor:
 
     # ------------------------------------------------------------ operator actions
 
-    @contextlib.contextmanager
-    def _outside(self) -> Iterator[None]:
-        """The lock, for an action that may come from another thread than the
-        loop's: raise the interrupt first (a compiled loop holds the lock
-        for many ticks and stops at the next one when it sees it)."""
-        # a count, not a flag: nested or concurrent actions each hold it up
-        self._interrupt[0] += 1.0  # one element: done under the interpreter lock
-        try:
-            with self._lock:
-                yield
-        finally:
-            self._interrupt[0] -= 1.0
-
     def arm(self) -> None:
         """Allow motion (explicit operator action): from DISARMED, or from
         SAFE_STOP/FAULT once at rest with the e-stop released; motion then needs
         a fresh reference (:meth:`OperatorActions.arm`)."""
-        with self._outside():
+        with self._gate.outside():
             self._ops.arm()
 
     def disarm(self) -> None:
         """ARMED → DISARMED."""
-        with self._outside():
+        with self._gate.outside():
             self._ops.disarm()
 
     def reset(self) -> None:
         """Return to DISARMED while not moving; nothing moves (the hold stays)."""
-        with self._outside():
+        with self._gate.outside():
             self._ops.reset()
 
     def estop(self, message: str = "software e-stop") -> None:
         """Software e-stop: from every state to SAFE_STOP (FAULT stays FAULT),
         latched; safe to call from any thread."""
-        with self._outside():
+        with self._gate.outside():
             self._ops.estop(message)
 
     def release_estop(self) -> None:
         """Unlatch the e-stop; nothing moves (arm() and a fresh reference are needed)."""
-        with self._outside():
+        with self._gate.outside():
             self._ops.release_estop()
 
     def hold(self, message: str) -> bool:
         """RUNNING → HOLD at the last valid pose (the operator's page went away,
         docs/safety.md); it stays held (then times out into SAFE_STOP) until
         :meth:`resume_control` or a re-arm.  True if it held.  Any thread."""
-        with self._outside():
+        with self._gate.outside():
             return self._ops.hold(message)
 
     def resume_control(self, message: str = "the operator's control is back") -> None:
         """Allow a :meth:`hold` to resume on a fresh, continuous reference."""
-        with self._outside():
+        with self._gate.outside():
             self._ops.resume_control(message)
 
     def fault(self, message: str, *, reason: Reason = Reason.INTERNAL_ERROR,
               values: dict[str, Any] | None = None) -> None:
         """Enter FAULT because of an internal error found outside the supervisor."""
-        with self._outside():
+        with self._gate.outside():
             self._fault_now(reason, message, values)
 
     def record_exception(self, t: float, exc: BaseException) -> None:
@@ -418,13 +420,9 @@ class Supervisor:
 
     @property
     def controller_active(self) -> bool:
-        """True while the controller is in charge (RUNNING).
-
-        Outside RUNNING the hold controller acts and the loop does not call the
-        controller, so its state (adaptive gains, integrators) stays frozen: an
-        adaptive law must not adapt against a hold reference it does not act
-        on (it would, e.g., raise its D gain beyond the stability limit while
-        the reference stops, and diverge when motion resumes)."""
+        """True while the controller is in charge (RUNNING); outside it the hold
+        controller acts and the controller's state stays frozen (docs/safety.md,
+        "The controller outside RUNNING")."""
         return self._machine.state is _RUNNING
 
     def controller_failed(self, t: float, exc: BaseException) -> None:
@@ -463,15 +461,7 @@ class Supervisor:
         the supervisor in FAULT and is replaced by the pose it holds.  A finite
         sample passes as it is (the same object).
         """
-        parts: list[Array] = [np.asarray(a, dtype=np.float64)
-                              for a in (sample.pose, sample.twist, sample.twist_dot)]
-        if all_finite(parts[0]) and all_finite(parts[1]) and all_finite(parts[2]):
-            return sample
-        tt = np.asarray(t, dtype=np.float64)
-        with self._lock:
-            if tt.ndim == 0:
-                return self._refs.live_sample_fault(float(tt), parts)
-            raise self._refs.refuse_sample(tt, parts)
+        return self._refs.screen_sample(t, sample, self._lock)
 
     # ------------------------------------------------------------ hook protocol
 
@@ -496,7 +486,7 @@ class Supervisor:
         the hooks (docs/safety.md, "Compiled ticks")."""
         with self._lock:
             yield running_port(self._run, self._machine.state, self._refs, self._forces,
-                               self._interrupt)
+                               self._gate.interrupt)
 
     def filter_reference(self, t: float, measurement: Measurement,
                          reference: LegReference) -> LegReference:
@@ -512,7 +502,7 @@ class Supervisor:
                 out = self._refs.fast(tf, measurement, reference)
                 if out is not None:
                     return out
-            return self._refs.filter(self._finite_time(tf), measurement, reference)
+            return self._refs.filter(self._p.finite_time(tf), measurement, reference)
 
     def filter_forces(self, t: float, measurement: Measurement, forces: Array,
                       controller_state: Mapping[str, Any]) -> Array:
@@ -527,18 +517,8 @@ class Supervisor:
                 out = self._forces.fast(measurement, forces, controller_state)
                 if out is not None:
                     return out
-            return self._forces.filter(self._finite_time(tf), measurement, forces,
+            return self._forces.filter(self._p.finite_time(tf), measurement, forces,
                                        controller_state)
-
-    def _finite_time(self, t: float) -> float:
-        """``t`` [s], or (a FAULT, and) the last good time if it is not finite."""
-        tf = float(t)
-        if math.isfinite(tf):
-            return tf
-        if self.state is not SafetyState.FAULT:
-            self._fault_now(Reason.NON_FINITE, f"the loop time {tf} is not finite; the "
-                            "control loop is broken")
-        return self._run.t if self._run.t is not None else 0.0
 
 
 def armed_supervisor(design: PlatformDesign, *, controller: Controller | None = None,

@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from contextlib import AbstractContextManager
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._types import Array
 from ..control.base import LegReference
@@ -133,6 +135,21 @@ class ReferencePath:
         ref = self.planner.reference(t)
         return ReferenceSample(pose=np.array(ref.pose), twist=np.zeros(6),
                                twist_dot=np.zeros(6))
+
+    def screen_sample(self, t: ArrayLike, sample: ReferenceSample,
+               lock: AbstractContextManager[Any]) -> ReferenceSample:
+        """``Supervisor.screen_reference``: a finite sample passes as it is; a
+        non-finite trajectory is refused, a non-finite live sample faults
+        (under ``lock``, the supervisor's)."""
+        parts: list[Array] = [np.asarray(a, dtype=np.float64)
+                              for a in (sample.pose, sample.twist, sample.twist_dot)]
+        if all_finite(parts[0]) and all_finite(parts[1]) and all_finite(parts[2]):
+            return sample
+        tt = np.asarray(t, dtype=np.float64)
+        with lock:
+            if tt.ndim == 0:
+                return self.live_sample_fault(float(tt), parts)
+            raise self.refuse_sample(tt, parts)
 
     def fast(self, t: float, meas: Measurement, ref: LegReference) -> LegReference | None:
         """RUNNING, and every check passes: the general path's outcome with one
