@@ -31,7 +31,7 @@ from stewart.sensors.calibration import (
     orientation_tilt,
 )
 from stewart.sensors.emulator import firmware_timing
-from stewart.sensors.frames import SampleFrame, StatusFrame, StatusReason
+from stewart.sensors.frames import FRAME_LEN, SampleFrame, StatusFrame, StatusReason
 from stewart.sensors.hil import (
     HilArtifacts,
     HilConfig,
@@ -85,9 +85,13 @@ class Bench:
         want = len(self.h.frames)
         deadline = time.monotonic() + 5.0
         # a pty hands written bytes to its reader asynchronously; poll only once
-        # they are readable, or the jump of the emulated clock looks like silence
-        missing = 14 * (want - self.link.status.decoder.frames)
-        while self.link.bytes_waiting < missing and time.monotonic() < deadline:
+        # they are readable, or the jump of the emulated clock looks like silence.
+        # Count bytes, not frames: the link may already hold the first bytes of
+        # a frame that was half sent when the last advance stopped (otherwise
+        # this wait ran into its 5 s deadline on such chunks).
+        total = FRAME_LEN * want
+        while (self.link.status.decoder.bytes_in + self.link.bytes_waiting < total
+               and time.monotonic() < deadline):
             time.sleep(0.0001)
         while self.link.status.decoder.frames < want and time.monotonic() < deadline:
             res = self.link.poll()
