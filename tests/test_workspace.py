@@ -548,6 +548,22 @@ def test_position_workspace_errors(paper: PlatformDesign) -> None:
         position_workspace(paper, limits=lim)
 
 
+def test_a_position_grid_over_budget_is_refused_before_its_axes_are_allocated(
+        paper: PlatformDesign) -> None:
+    """The budget is checked from the point count alone: at 4e-8 m each axis of
+    the default box would hold ~10⁷ points (~80 MB), at 1e-9 m GBs."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        with pytest.raises(InputError, match=r"more than the budget"):
+            position_workspace(paper, resolution=4e-8)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 8e6, f"{peak / 1e6:.0f} MB allocated before the refusal"
+
+
 def test_orientation_ranges(paper: PlatformDesign) -> None:
     ow = orientation_workspace(paper, step=math.radians(1.0), tol=1e-7)
     base = np.concatenate([paper.home_pose[:3], np.zeros(3)])

@@ -1244,11 +1244,13 @@ def _default_bounds(design: PlatformDesign, R: Array, lim: WorkspaceLimits) -> A
     return np.column_stack([lo, hi])
 
 
-def _grid_axis(lo: float, hi: float, anchor: float, h: float) -> Array:
-    # Grid points anchor + k h covering [lo, hi] (plus one cell), so that the
-    # home position and its z/y planes lie exactly on the grid.
-    k0 = math.floor((lo - anchor) / h) - 1
-    k1 = math.ceil((hi - anchor) / h) + 1
+def _grid_range(lo: float, hi: float, anchor: float, h: float) -> tuple[int, int]:
+    # Grid points anchor + k h, k0 <= k <= k1, covering [lo, hi] (plus one
+    # cell), so that the home position and its z/y planes lie exactly on the grid.
+    return math.floor((lo - anchor) / h) - 1, math.ceil((hi - anchor) / h) + 1
+
+
+def _grid_axis(k0: int, k1: int, anchor: float, h: float) -> Array:
     return anchor + h * np.arange(k0, k1 + 1)
 
 
@@ -1415,14 +1417,16 @@ def _position_grid(design: PlatformDesign, orientation: ArrayLike, lim: Workspac
             raise InputError(f"bounds must be finite ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi))"
                              f" with lo < hi [m], got {bounds}")
     home = design.home_pose[:3]
-    axes = [_grid_axis(box[a, 0], box[a, 1], float(home[a]), h) for a in range(3)]
-    n_points = axes[0].size * axes[1].size * axes[2].size
+    ranges = [_grid_range(box[a, 0], box[a, 1], float(home[a]), h) for a in range(3)]
+    # counted before any axis is allocated: at 1e-9 m one axis alone is GBs
+    n_points = math.prod(k1 - k0 + 1 for k0, k1 in ranges)
     from .memory import check_budget
 
     # poses, the grid, margins and legs per constraint, codes, the result's copies
     check_budget(n_points * (8 * (6 + 3 + 2 * _N_MARGINS + 4) * 2),
                  f"a position grid at {h * 1e3:.3g} mm ({n_points:.3g} points)",
                  "use a coarser --resolution or smaller bounds")
+    axes = [_grid_axis(k0, k1, float(home[a]), h) for a, (k0, k1) in enumerate(ranges)]
     X, Y, Z = np.meshgrid(*axes, indexing="ij")
     poses = np.empty(X.shape + (6,))
     poses[..., 0], poses[..., 1], poses[..., 2] = X, Y, Z
