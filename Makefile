@@ -29,12 +29,22 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(PY) -m mypy
 
+# The suite in two parts (README, "Tests"): everything but the real-time
+# pacing tests on $(PYTEST_WORKERS) pytest-xdist workers, then those alone, so
+# no CPU-bound test worker shares the cores with them (only the files that
+# hold a `realtime` test are collected again).  Both parts always run; the
+# target fails if either did.
+PYTEST_WORKERS ?= 2
+REALTIME_FILES = $(shell grep -l 'pytest.mark.realtime' tests/test_*.py)
 pytest: $(STAMP)
-	$(PY) -m pytest
+	@rc=0; \
+	$(PY) -m pytest -n $(PYTEST_WORKERS) --dist worksteal -m "not slow and not realtime" || rc=$$?; \
+	$(PY) -m pytest -m "realtime and not slow" $(REALTIME_FILES) || rc=$$?; \
+	exit $$rc
 
 slow: $(STAMP) system-deps
-	$(PY) -m pytest -m slow
-	FUZZ_SCALE=10 $(PY) -m pytest tests/test_fuzz_inputs.py
+	$(PY) -m pytest -n $(PYTEST_WORKERS) --dist worksteal -m slow
+	FUZZ_SCALE=10 $(PY) -m pytest -n $(PYTEST_WORKERS) --dist worksteal tests/test_fuzz_inputs.py
 
 validate: $(STAMP)
 	$(VENV)/bin/stewart validate --out out/validate

@@ -1,5 +1,5 @@
 """Shared fixtures: the paper design, a general (asymmetric) design, pose comparison,
-the HIL toolchain check."""
+the HIL toolchain check; the numba cache filled before parallel workers start."""
 
 from __future__ import annotations
 
@@ -36,6 +36,30 @@ def make_general_design() -> PlatformDesign:
         home_pose=np.array([0.006, -0.004, 0.31, 0.03, -0.02, 0.05]),
         name="general (asymmetric test design)",
     )
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_setupnodes(config: pytest.Config, specs: list[Any]) -> None:
+    """Under pytest-xdist (``make pytest``), before any worker starts: compile
+    the loop's numba kernels into the on-disk cache once, here.  On a fresh
+    clone two workers would otherwise compile the same kernels at once and
+    write the same cache index side by side; numba replaces each file
+    atomically, but two different signatures compiled at once can leave an
+    index entry pointing at the other's data.  Costs a few seconds when the
+    cache is warm."""
+    import contextlib
+    import io
+    import tempfile
+
+    from stewart.cli import main
+
+    with tempfile.TemporaryDirectory(prefix="stewart-numba-warm-") as tmp, \
+            contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        for k, extra in enumerate((["--plant", "model"], ["--no-supervise"], [])):
+            code = main(["run", "--duration", "0.05", "--no-progress", "--out",
+                         f"{tmp}/run{k}", *extra])
+            if code != 0:
+                raise pytest.UsageError(f"the numba warm-up run {extra} exited {code}")
 
 
 @pytest.fixture(scope="session")

@@ -176,6 +176,7 @@ def test_corrupt_frames_are_all_rejected_by_the_crc() -> None:
     assert fault.frames_rewritten == 100 and dec.stats.rejected >= 100
 
 
+@pytest.mark.realtime
 def test_dropout_on_the_emulator_pty_makes_the_real_link_silent() -> None:
     """The port wrapper on a real pty (pyserial) read by the real link, in real time."""
     from stewart.sensors.emulator import EmulatorConfig, SensorEmulator

@@ -412,6 +412,7 @@ def test_build_errors_name_the_packages(monkeypatch: pytest.MonkeyPatch,
         hil.build_hil(build_dir=tmp_path)
 
 
+@pytest.mark.realtime
 def test_realtime_mode_is_paced_to_the_wall_clock(artifacts: HilArtifacts) -> None:
     """--realtime (what `--port hil` uses): never faster than 100 frames per
     wall-clock second (fast mode runs ≈ 60× faster).  How closely it keeps

@@ -139,6 +139,7 @@ def _captured(store: dict[str, Any]) -> Iterator[Any]:
     yield running
 
 
+@pytest.mark.realtime
 def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
     from stewart.safety import SafetyState
     from stewart.teleop import TeleopConfig, TeleopHooks, run_teleop

@@ -278,6 +278,7 @@ def test_loop_url_with_pyserial() -> None:
     assert np.allclose(got[0].counts, [512, 512, 614])
 
 
+@pytest.mark.realtime
 def test_socket_url_with_pyserial() -> None:
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
@@ -321,6 +322,7 @@ def test_config_and_command_validation() -> None:
 
 # ---- real ptys with the pure-Python emulator ----
 
+@pytest.mark.realtime
 def test_emulator_rate_change_and_query() -> None:
     noise = bytes(range(256)) + b"\xa5\x5a" * 40  # a chatty bootloader before the firmware
     with SensorEmulator(EmulatorConfig(tilt=still_tilt, boot_garbage=noise)) as emu, \
@@ -335,6 +337,7 @@ def test_emulator_rate_change_and_query() -> None:
         assert link.query().rate_hz == 50
 
 
+@pytest.mark.realtime
 def test_emulator_pause_reported_silent_within_three_periods() -> None:
     with SensorEmulator(EmulatorConfig(rate_hz=20, tilt=still_tilt)) as emu, \
             SensorLink(LinkConfig(port=emu.port, expected_rate_hz=20)) as link:

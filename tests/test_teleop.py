@@ -183,6 +183,7 @@ def _real_time_held(rep: dict, events: list[dict], sensor: dict) -> bool:
     return False
 
 
+@pytest.mark.realtime
 def test_teleop_emulated_runs_in_real_time_and_the_platform_follows_the_sensor(
         tmp_path: Path, calibration_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "teleop"
@@ -414,6 +415,7 @@ def hil_built(hil_toolchain: None) -> None:
 
 
 @pytest.mark.hil
+@pytest.mark.realtime
 def test_teleop_on_the_hil_firmware_drives_the_robot_and_a_dropout_stops_it(
         tmp_path: Path, calibration_file: Path, hil_built: None,
         capsys: pytest.CaptureFixture[str]) -> None:
