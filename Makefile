@@ -32,18 +32,20 @@ typecheck: $(STAMP)
 # The suite in two parts (README, "Tests"): everything but the real-time
 # pacing tests on $(PYTEST_WORKERS) pytest-xdist workers, then those alone, so
 # no CPU-bound test worker shares the cores with them (only the files that
-# hold a `realtime` test are collected again).  Both parts always run; the
-# target fails if either did.
+# hold a `realtime` test are collected again).  A file runs whole on one
+# worker (--dist loadfile): its module fixtures (a Dask cluster, HIL builds,
+# runs) are set up once, not on both.  Both parts always run; the target
+# fails if either did.
 PYTEST_WORKERS ?= 2
 REALTIME_FILES = $(shell grep -l 'pytest.mark.realtime' tests/test_*.py)
 pytest: $(STAMP)
 	@rc=0; \
-	$(PY) -m pytest -n $(PYTEST_WORKERS) --dist worksteal -m "not slow and not realtime" || rc=$$?; \
+	$(PY) -m pytest -n $(PYTEST_WORKERS) --dist loadfile -m "not slow and not realtime" || rc=$$?; \
 	$(PY) -m pytest -m "realtime and not slow" $(REALTIME_FILES) || rc=$$?; \
 	exit $$rc
 
 slow: $(STAMP) system-deps
-	$(PY) -m pytest -n $(PYTEST_WORKERS) --dist worksteal -m slow
+	$(PY) -m pytest -n $(PYTEST_WORKERS) --dist loadfile -m slow
 	FUZZ_SCALE=10 $(PY) -m pytest -n $(PYTEST_WORKERS) --dist worksteal tests/test_fuzz_inputs.py
 
 validate: $(STAMP)
