@@ -231,6 +231,7 @@ class _LiveSession:
             self.thread.join(timeout=30)
 
 
+@pytest.mark.realtime
 def test_live_estop_token_and_lost_page(tmp_path: Path) -> None:
     from stewart.safety import SafetyState
     from stewart.view.live import LiveView
