@@ -4,10 +4,14 @@ The Python tick of :func:`stewart.loop.run_closed_loop` is already a few
 calls (reference row, controller kernel, logs, the plant's one compiled
 step), but on the slower machines of our kind those calls cost as much as
 the MuJoCo step itself (docs/performance.md).  When a run's every tick is
-fixed in advance — a precomputed reference, no supervisor, no observers, no
-real-time pacing, the generated MuJoCo plant stepping compiled, a controller
-of the adaptive-PID family whose feedforward does not depend on the tick —
+fixed in advance — a precomputed reference, no observers, no real-time
+pacing, the generated MuJoCo plant stepping compiled, a controller of the
+adaptive-PID family whose feedforward does not depend on the tick —
 :class:`CompiledTicks` runs the ticks a chunk at a time in one numba call.
+With a supervisor (no latency pipe then), each tick also goes through the
+supervisor's fused RUNNING passes (:mod:`stewart.safety.compiled`), and the
+first tick that does not pass is handed back to the Python tick and its
+hooks with the supervisor's and the controller's state as they were.
 
 The chunk kernel calls the very kernels the Python tick calls, with the same
 arguments in the same order (the controller's
