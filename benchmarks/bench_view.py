@@ -1,8 +1,10 @@
 """Benchmark: tick lateness of live teleoperation with the live web view closed
 and open (docs/performance.md, "the operator's view").
 
-Run: ``.venv/bin/python benchmarks/bench_view.py [SECONDS] [RUNS]`` (default
-10 s per session, 3 runs).  Per run two wall-clock sessions of
+Run: ``.venv/bin/python benchmarks/bench_view.py [SECONDS] [RUNS] [RT_PRIORITY]``
+(default 10 s per session, 3 runs, the normal scheduler; ``RT_PRIORITY``: the
+loop at that SCHED_FIFO priority, as ``stewart teleop --rt-priority``).
+Per run two wall-clock sessions of
 ``stewart.teleop.run_teleop`` on the emulated sensor (the paper's motion, the
 default limits, 1 kHz) — what ``stewart teleop --port emulated [--web]`` runs
 — after one unmeasured 1 s session that warms the caches:
@@ -38,6 +40,8 @@ from stewart import paper_design
 from stewart.teleop import TeleopConfig, TeleopHooks, run_teleop
 
 P99_TARGET_MS = 2.0
+#: SCHED_FIFO priority of the sessions' loop (argument 3; None: normal scheduler)
+RT_PRIORITY: int | None = int(sys.argv[3]) if len(sys.argv) > 3 else None
 # the tests' browser (Debian Chromium, niced, software WebGL, 880×520, frames
 # capped at 30/s by one fair pump for every requestAnimationFrame caller):
 # tests/browser_support.py, one definition for both
@@ -61,7 +65,8 @@ def _cpu_s(pid: int) -> float:
 
 
 def _closed(seconds: float) -> dict[str, Any]:
-    return _figures(run_teleop(TeleopConfig(seconds=seconds), hooks=TeleopHooks()))
+    config = TeleopConfig(seconds=seconds, rt_priority=RT_PRIORITY)
+    return _figures(run_teleop(config, hooks=TeleopHooks()))
 
 
 def _open(seconds: float) -> dict[str, Any]:
@@ -75,7 +80,8 @@ def _open(seconds: float) -> dict[str, Any]:
         f0, p0, t0 = page.evaluate("window.__stewartFrames"), view.published, \
             time.perf_counter()
         c0 = _cpu_s(view.pid)
-        res = run_teleop(TeleopConfig(seconds=seconds), hooks=teleop_hooks(view, TeleopHooks()))
+        config = TeleopConfig(seconds=seconds, rt_priority=RT_PRIORITY)
+        res = run_teleop(config, hooks=teleop_hooks(view, TeleopHooks()))
         dt = time.perf_counter() - t0
         out = _figures(res)
         out["view_cpu"] = (_cpu_s(view.pid) - c0) / dt

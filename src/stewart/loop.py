@@ -832,7 +832,8 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
                     live_reference: LiveReference | None = None,
                     realtime: bool = False, plant: Plant | None = None,
                     controller: Controller | None = None,
-                    observers: Sequence[Observer] = ()) -> SimulationResult:
+                    observers: Sequence[Observer] = (),
+                    rt_priority: int | None = None) -> SimulationResult:
     """Run one closed-loop experiment.
 
     Parameters
@@ -844,6 +845,8 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
     live_reference: sampled every tick instead of the precomputed reference
         (teleoperation); ``config.reference`` is then ignored.
     realtime: sleep so that simulated time follows the wall clock.
+    rt_priority: with ``realtime``, run the loop's thread at this SCHED_FIFO
+        priority (1–49; :mod:`stewart.rt_priority`); None: the normal scheduler.
     plant: use this plant instead of building ``config.plant`` (e.g. a test
         double or a remote plant); it is reset to the design's home pose.
     controller: use this controller instead of building ``config.controller``.
@@ -893,8 +896,14 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
     logs = _Logs(n_ticks, config.log_every, ctrl, supervisor is not None or batch is None)
     run = _Run(config, the_plant, ctrl, supervisor, live_reference, batch, logs,
                _Observers(observers), realtime, t0, times)
-    wall = run.go(meas, progress)
-    return run.result(wall)
+    from .rt_priority import check_rt_priority, real_time_priority
+
+    with real_time_priority(check_rt_priority(rt_priority) if realtime else None) as sched:
+        wall = run.go(meas, progress)
+    result = run.result(wall)
+    if realtime:
+        result.metadata["scheduling"] = sched
+    return result
 
 
 #: Bytes per tick of the precomputed reference (time, pose, twist, twist_dot,

@@ -202,6 +202,9 @@ class TeleopConfig:
         the same session logic, never late, whatever the machine and its load;
         docs/teleop.md, "Simulated clock").  ``"simulated"`` needs
         ``port="emulated"``.
+    rt_priority: run the paced loop's thread at this SCHED_FIFO priority
+        (1–49; None: the normal scheduler; :mod:`stewart.rt_priority`,
+        docs/teleop.md "Real-time priority").
     """
 
     port: str = "emulated"
@@ -229,8 +232,12 @@ class TeleopConfig:
     max_lateness_s: float = 0.1
     trust_timeout_s: float = 10.0
     clock: Literal["wall", "simulated"] = "wall"
+    rt_priority: int | None = None
 
     def __post_init__(self) -> None:
+        from .rt_priority import check_rt_priority
+
+        check_rt_priority(self.rt_priority)
         if not isinstance(self.port, str) or not self.port:
             raise InputError(f"port {self.port!r} must be 'emulated', 'hil', a device path or "
                              "a pyserial URL")
@@ -755,7 +762,7 @@ class TeleopSession:
                     self.plan.loop, progress=False, supervisor=self.supervisor,
                     live_reference=self.live_reference,
                     realtime=self.config.clock == "wall", plant=self.plan.plant,
-                    controller=self.plan.controller,
+                    controller=self.plan.controller, rt_priority=self.config.rt_priority,
                     observers=[self.tap, *self.extra_observers, *self.hooks.observers])
             except SafetyError as exc:
                 refused = str(exc)

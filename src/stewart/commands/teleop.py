@@ -52,6 +52,7 @@ examples:
   stewart teleop --simulated-clock --inject sensor-dropout@1.5 --seconds 3  # same, unpaced
   stewart teleop --seconds 60 --mcap out/teleop.mcap --mcap-every 10   # MCAP at 100 Hz
   stewart teleop --web                                # + the live view, E-STOP in the page
+  stewart teleop --web --rt-priority 10               # the loop at SCHED_FIFO 10 (root)
 status line: t [s] | link state, frame rate [Hz], frames lost, bad frames (CRC) |
   roll, pitch desired/actual [deg] | max |leg error| [mm] | max |force| [N] (both since
   the last line) | supervisor state | how late the last tick ran [ms]
@@ -106,6 +107,11 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                    help="run on a simulated clock: the loop's ticks drive the session and "
                         "the emulated sensor, unpaced (a dry run of the session's logic that "
                         "no load can make late; needs --port emulated; docs/teleop.md)")
+    p.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                   help="run the control loop at SCHED_FIFO priority N (1-49) while it is "
+                        "paced to the wall clock: no late ticks beside a busy browser or "
+                        "other jobs; needs root or CAP_SYS_NICE, else a warning and the "
+                        "normal scheduler (docs/teleop.md, 'Real-time priority')")
     p.add_argument("--quiet", action="store_true", help="no status line and no event lines")
     add_inject_argument(p)
     from ..view.mcap_cli import add_mcap_arguments
@@ -165,7 +171,8 @@ def _teleop(args: argparse.Namespace) -> int:
                           engage_time_s=args.engage_s, injections=tuple(args.inject),
                           latency_margin_s=args.latency_margin_ms * 1e-3,
                           reader=args.reader,
-                          clock="simulated" if args.simulated_clock else "wall")
+                          clock="simulated" if args.simulated_clock else "wall",
+                          rt_priority=args.rt_priority)
     if args.seconds is None:
         print("stewart teleop: running until Ctrl-C", file=sys.stderr)
     use_stdin = not args.quiet and bool(getattr(sys.stdin, "isatty", lambda: False)())

@@ -1,0 +1,70 @@
+"""Real-time scheduling for a paced control loop (docs/teleop.md, "Real-time
+priority").
+
+A control loop paced to the wall clock competes for the CPU with everything
+else on the machine — on two cores, a browser rendering the live view in
+software takes most of one.  The Linux scheduler's fair share then lets the
+loop wait several milliseconds for a core now and then, which is a late
+tick; ``SCHED_FIFO`` lets the control thread run the moment it wakes.  It
+is opt-in (``rt_priority``), applied to the calling thread only for the
+duration of the loop, and restored afterwards; where the process may not use
+it (no ``CAP_SYS_NICE`` or ``RLIMIT_RTPRIO``), the loop runs at its normal
+priority and says so.  The kernel's own throttling
+(``/proc/sys/kernel/sched_rt_runtime_us``, by default 95 % of each second)
+keeps even a runaway loop from freezing the machine; the loop sleeps between
+ticks anyway.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+from collections.abc import Iterator
+
+from .errors import InputError
+
+__all__ = ["RT_PRIORITY_RANGE", "check_rt_priority", "real_time_priority"]
+
+_log = logging.getLogger(__name__)
+
+#: The SCHED_FIFO priorities accepted (Linux: 1–99; the kernel's own threads
+#: and IRQ handlers run at 50 and above, so stay below).
+RT_PRIORITY_RANGE = (1, 49)
+
+
+def check_rt_priority(value: object) -> int | None:
+    """``value`` as a SCHED_FIFO priority (None: off); InputError if out of range."""
+    if value is None:
+        return None
+    lo, hi = RT_PRIORITY_RANGE
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise InputError(f"rt_priority must be an integer in {lo}..{hi} (SCHED_FIFO; "
+                         f"None for the normal scheduler), got {value!r}")
+    return value
+
+
+@contextlib.contextmanager
+def real_time_priority(priority: int | None) -> Iterator[str]:
+    """Run the block with the calling thread at SCHED_FIFO ``priority``;
+    yields what was done (for the run's metadata): ``"off"``, ``"SCHED_FIFO
+    <n>"`` or ``"refused: <why>"``."""
+    prio = check_rt_priority(priority)
+    if prio is None:
+        yield "off"
+        return
+    if not hasattr(os, "sched_setscheduler"):  # pragma: no cover - not Linux
+        yield "refused: this system has no SCHED_FIFO"
+        return
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+    except OSError as exc:
+        why = f"refused: {exc.strerror or exc} (needs CAP_SYS_NICE or RLIMIT_RTPRIO)"
+        _log.warning("the control loop runs at normal priority: SCHED_FIFO %d %s", prio, why)
+        yield why
+        return
+    try:
+        yield f"SCHED_FIFO {prio}"
+    finally:
+        os.sched_setscheduler(0, policy, param)
