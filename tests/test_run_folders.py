@@ -135,5 +135,7 @@ def test_ctrl_c_during_a_run_saves_it_marked_interrupted_exit_130(
     assert "interrupted at t =" in err
     doc = _manifest(out)
     assert doc["status"] == "interrupted"
+    # the figure is drawn by a child the terminal's Ctrl-C does not reach: it is saved
+    assert {"figure7.png", "timeseries.csv"} <= {f["path"] for f in doc["files"]}
     summary = json.loads((out / "summary.json").read_text())
     assert summary["metadata"]["interrupted"] is True and 0.0 < summary["simulated_s"] < 60.0

@@ -416,24 +416,33 @@ def _run(args: argparse.Namespace) -> int:
     from ..view.mcap_cli import check_mcap_target
 
     check_mcap_target(args.mcap, force=args.force, run_dir=args.out)
-    config = build_config(args)
-    if args.inject and not args.supervise:
-        raise InputError("--inject needs the supervisor (faults are injected to show what it "
-                         "does); drop --no-supervise")
-    if args.web and not args.supervise:
-        raise InputError("--web needs the supervisor (its E-STOP is the supervisor's); drop "
-                         "--no-supervise")
-    from .view import open_live_view
+    from ..plots.process import FigureProcess
 
-    with folder as run, open_live_view(args, config.design, config.controller) as view:
-        args.live_view = view
-        return _run_into(args, config, run)
+    # matplotlib loads in a child beside the simulation (docs/performance.md);
+    # the child is reaped on every way out of these blocks, before the folder
+    # is swapped in or discarded
+    with FigureProcess() as figure:
+        config = build_config(args)
+        if args.inject and not args.supervise:
+            raise InputError("--inject needs the supervisor (faults are injected to show what "
+                             "it does); drop --no-supervise")
+        if args.web and not args.supervise:
+            raise InputError("--web needs the supervisor (its E-STOP is the supervisor's); "
+                             "drop --no-supervise")
+        from .view import open_live_view
+
+        with folder as run, contextlib.closing(figure), \
+                open_live_view(args, config.design, config.controller) as view:
+            args.live_view = view
+            return _run_into(args, config, run, figure)
 
 
-def _run_into(args: argparse.Namespace, config: Any, run: Any) -> int:
-    """Simulate, then write every output into ``run.path`` (a RunFolder's)."""
+def _run_into(args: argparse.Namespace, config: Any, run: Any, figure: Any) -> int:
+    """Simulate, then write every output into ``run.path`` (a RunFolder's); Fig. 7
+    is drawn by ``figure`` (a :class:`~stewart.plots.process.FigureProcess`)
+    while the time series and the summary are written."""
     from ..loop import make_plant, run_closed_loop
-    from ..plots.figure7 import plot_figure7
+    from ..plots.figure7 import Figure7Data
 
     out: Path = run.path
     sup = None
@@ -456,9 +465,10 @@ def _run_into(args: argparse.Namespace, config: Any, run: Any) -> int:
     interrupted = bool(result.metadata.get("interrupted"))
     if sup is not None:
         extra["supervisor"] = sup.summary()
-    paths = result.save(out, extra=extra or None)
-    plot_figure7(result, out / "figure7.png")
     summary = result.summary()
+    figure.submit(Figure7Data.from_result(result, summary=summary), out / "figure7.png")
+    paths = result.save(out, extra=extra or None)
+    figure.wait()  # raises if the figure was not drawn: the folder is then discarded
     print(f"stewart run: {config.controller.name} on the {config.plant} plant, "
           f"design '{config.design.name}'")
     print(format_summary(summary))

@@ -9,17 +9,19 @@ forces in N, gains in the controller's units (labelled).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..errors import InputError
 from . import new_figure, save_figure
 
 if TYPE_CHECKING:
     from ..loop import SimulationResult
 
-__all__ = ["plot_figure7"]
+__all__ = ["Figure7Data", "draw_figure7", "plot_figure7"]
 
 _LEG_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
 _GAIN_STYLES = ("-", "--", ":")
@@ -46,10 +48,10 @@ def _envelope(t: Any, y: Any, points: int = _DRAW_POINTS) -> tuple[Any, Any]:
     return t[order], y[order]
 
 
-def _gain_axis_label(result: SimulationResult) -> str:
-    params = result.metadata.get("controller_params", {})
+def _gain_axis_label(metadata: dict[str, Any]) -> str:
+    params = metadata.get("controller_params", {})
     units = params.get("units", "si")
-    if result.metadata.get("controller") in ("paper-adaptive", "robust-adaptive"):
+    if metadata.get("controller") in ("paper-adaptive", "robust-adaptive"):
         if units == "mm":
             return "gain  kP [N/mm] —, kD [N·s/mm] --, kI [N/(mm·s)] ··"
         return "gain  kP [N/m] —, kD [N·s/m] --, kI [N/(m·s)] ··"
@@ -58,25 +60,111 @@ def _gain_axis_label(result: SimulationResult) -> str:
     return "P entries [N/m, N·s/m]"
 
 
+@dataclass(frozen=True)
+class Figure7Data:
+    """What Fig. 7 draws, and nothing else: plain arrays and strings, so it can
+    be handed to another process (:meth:`save`, :meth:`load`;
+    :mod:`stewart.plots.process`) without the loop's modules.
+
+    Arrays are SI, one row per logged tick: ``time`` [s] (n,); leg lengths
+    desired and actual, tracking errors [m] and applied forces [N] (n, 6);
+    ``gains`` (n, 6·k) adaptive gains or ``integrators`` (n, m) of a
+    fixed-gain controller (either may have no columns).  ``gain_label`` and
+    ``integrator_label`` are panel (c)'s axis labels, ``force_limit`` [N] the
+    actuator limit (inf: none), ``title`` the figure's title.
+    """
+
+    time: Any
+    lengths_desired: Any
+    lengths: Any
+    errors: Any
+    forces: Any
+    gains: Any
+    integrators: Any
+    gain_label: str
+    integrator_label: str
+    force_limit: float
+    title: str
+
+    def __post_init__(self) -> None:
+        n = np.shape(self.time)[0]
+        for name in ("lengths_desired", "lengths", "errors", "forces", "gains",
+                     "integrators"):
+            shape = np.shape(getattr(self, name))
+            if len(shape) != 2 or shape[0] != n:
+                raise InputError(f"Figure7Data.{name} must have {n} rows (one per time "
+                                 f"sample) and 2 dimensions, got shape {shape}")
+
+    @classmethod
+    def from_result(cls, result: SimulationResult, *, title: str | None = None,
+                    summary: dict[str, Any] | None = None) -> Figure7Data:
+        """The figure's data from a run (``summary``: ``result.summary()`` if
+        already computed, for the default title)."""
+        md = result.metadata
+        if title is None:
+            s = summary if summary is not None else result.summary()
+            title = (f"{md.get('controller')} on {md.get('plant')} — leg RMS error "
+                     f"{1e3 * (s['leg_rms_error_m'] or 0):.2f} mm, last 5 s "
+                     f"{1e3 * (s['leg_rms_error_last_5s_m'] or 0):.2f} mm"
+                     + ("  [DIVERGED]" if s["diverged"] else ""))
+        n = result.time.shape[0]
+        gains = result.gains
+        integ = result.controller_state.get("integrators")
+        labels = result.controller_state_labels.get("integrators", [])
+        unit = labels[0].rsplit("_", 2)[-2:] if labels else ["", ""]
+        return cls(time=result.time, lengths_desired=result.leg_lengths_desired,
+                   lengths=result.leg_lengths, errors=result.leg_errors,
+                   forces=result.forces_applied,
+                   gains=gains if gains is not None else np.zeros((n, 0)),
+                   integrators=integ if integ is not None else np.zeros((n, 0)),
+                   gain_label=_gain_axis_label(md),
+                   integrator_label=f"integrator state [{' '.join(unit)}]",
+                   force_limit=float(md.get("force_limit_n", np.inf)), title=title)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the data to ``path`` (an uncompressed ``.npz``: fast to hand over)."""
+        out = Path(path)
+        arrays: dict[str, Any] = {f.name: np.asarray(getattr(self, f.name))
+                                  for f in fields(self)}
+        with out.open("wb") as fh:
+            np.savez(fh, **arrays)
+        return out
+
+    @classmethod
+    def load(cls, path: str | Path) -> Figure7Data:
+        """Read what :meth:`save` wrote (no pickles)."""
+        with np.load(Path(path), allow_pickle=False) as z:
+            values: dict[str, Any] = {f.name: z[f.name] for f in fields(cls)}
+        for name in ("gain_label", "integrator_label", "title"):
+            values[name] = str(values[name])
+        values["force_limit"] = float(values["force_limit"])
+        return cls(**values)
+
+
 def plot_figure7(result: SimulationResult, path: str | Path | None = None, *,
                  title: str | None = None) -> Any:
     """Draw the four panels of the paper's Fig. 7; save to ``path`` if given.
 
     Returns the matplotlib ``Figure``.
     """
-    t = result.time
+    return draw_figure7(Figure7Data.from_result(result, title=title), path)
+
+
+def draw_figure7(data: Figure7Data, path: str | Path | None = None) -> Any:
+    """Draw Fig. 7 from ``data``; save to ``path`` if given.  Returns the ``Figure``."""
+    t = data.time
     fig = new_figure(12.0, 8.5)
     axes = fig.subplots(2, 2, sharex=True)
     (ax_a, ax_b), (ax_c, ax_d) = axes
 
     for i in range(6):
         c = _LEG_COLOURS[i]
-        ax_a.plot(*_envelope(t, result.leg_lengths_desired[:, i] * 1e3), "--", color=c, lw=1.0)
-        ax_a.plot(*_envelope(t, result.leg_lengths[:, i] * 1e3), "-", color=c, lw=0.9,
+        ax_a.plot(*_envelope(t, data.lengths_desired[:, i] * 1e3), "--", color=c, lw=1.0)
+        ax_a.plot(*_envelope(t, data.lengths[:, i] * 1e3), "-", color=c, lw=0.9,
                   label=f"leg {i}")
-        ax_b.plot(*_envelope(t, result.leg_errors[:, i] * 1e3), color=c, lw=0.8,
+        ax_b.plot(*_envelope(t, data.errors[:, i] * 1e3), color=c, lw=0.8,
                   label=f"leg {i}")
-        ax_d.plot(*_envelope(t, result.forces_applied[:, i]), color=c, lw=0.8,
+        ax_d.plot(*_envelope(t, data.forces[:, i]), color=c, lw=0.8,
                   label=f"leg {i}")
     ax_a.set_ylabel("leg length [mm]")
     ax_a.set_title("(a) leg lengths (desired dashed, actual solid)")
@@ -86,8 +174,8 @@ def plot_figure7(result: SimulationResult, path: str | Path | None = None, *,
     ax_b.axhline(2.0, color="0.6", lw=0.6, ls=":")
     ax_b.axhline(-2.0, color="0.6", lw=0.6, ls=":")
 
-    gains = result.gains
-    if gains is not None and gains.size:
+    gains = data.gains
+    if gains.size:
         n_legs = 6
         per_leg = gains.shape[1] // n_legs
         for i in range(n_legs):
@@ -95,21 +183,19 @@ def plot_figure7(result: SimulationResult, path: str | Path | None = None, *,
                 style = _GAIN_STYLES[j] if per_leg == 3 else "-"
                 ax_c.plot(*_envelope(t, gains[:, i * per_leg + j]), style,
                           color=_LEG_COLOURS[i], lw=0.8 if per_leg == 3 else 0.4)
-        ax_c.set_ylabel(_gain_axis_label(result))
+        ax_c.set_ylabel(data.gain_label)
         ax_c.set_title("(c) controller parameters")
     else:
-        integ = result.controller_state.get("integrators")
-        if integ is not None and integ.size:
-            labels = result.controller_state_labels.get("integrators", [])
-            unit = labels[0].rsplit("_", 2)[-2:] if labels else ["", ""]
+        integ = data.integrators
+        if integ.size:
             for j in range(integ.shape[1]):
                 ax_c.plot(*_envelope(t, integ[:, j]), color=_LEG_COLOURS[j % 6], lw=0.8)
-            ax_c.set_ylabel(f"integrator state [{' '.join(unit)}]")
+            ax_c.set_ylabel(data.integrator_label)
         ax_c.set_title("(c) controller state (fixed gains: no adaptive parameters)")
     ax_c.set_xlabel("time [s]")
 
-    limit = float(result.metadata.get("force_limit_n", np.inf))
-    peak = float(np.max(np.abs(result.forces_applied))) if result.forces_applied.size else 0.0
+    limit = data.force_limit
+    peak = float(np.max(np.abs(data.forces))) if data.forces.size else 0.0
     if np.isfinite(limit) and peak > 0.8 * limit:
         ax_d.axhline(limit, color="k", lw=0.6, ls="--")
         ax_d.axhline(-limit, color="k", lw=0.6, ls="--")
@@ -118,13 +204,7 @@ def plot_figure7(result: SimulationResult, path: str | Path | None = None, *,
     ax_d.set_title("(d) leg forces applied by the actuators")
     for ax in axes.ravel():
         ax.grid(True, lw=0.3, alpha=0.6)
-    md = result.metadata
-    summary = result.summary()
-    head = title or (f"{md.get('controller')} on {md.get('plant')} — leg RMS error "
-                     f"{1e3 * (summary['leg_rms_error_m'] or 0):.2f} mm, last 5 s "
-                     f"{1e3 * (summary['leg_rms_error_last_5s_m'] or 0):.2f} mm"
-                     + ("  [DIVERGED]" if summary["diverged"] else ""))
-    fig.suptitle(head)
+    fig.suptitle(data.title)
     # fixed margins: tight_layout draws the whole figure once more to measure it
     fig.subplots_adjust(left=0.07, right=0.985, bottom=0.065, top=0.92, wspace=0.2,
                         hspace=0.16)

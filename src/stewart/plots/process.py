@@ -1,0 +1,220 @@
+"""Fig. 7 drawn in a child process, beside the simulation (docs/performance.md).
+
+Importing matplotlib and drawing Fig. 7 take about as long as the default
+run's loop, and the machines have two cores or more.  ``stewart run`` starts a
+:class:`FigureProcess` first: the child (``python -m stewart.plots.process``)
+imports matplotlib and draws a small throw-away Fig. 7 (fonts, text layout
+and tick caches warm) while the parent imports MuJoCo, builds the plant and
+runs the loop.  After the loop the parent writes the figure's arrays
+(:class:`~stewart.plots.figure7.Figure7Data`) to a file in the run's
+temporary folder and sends the child one request line; the child draws the
+real figure into that folder while the parent writes ``timeseries.csv`` and
+``summary.json``; :meth:`FigureProcess.wait` then reaps the child and removes
+the hand-over file before the run folder's manifest is written.  The PNG is
+byte for byte the one :func:`~stewart.plots.figure7.plot_figure7` writes in
+the parent.
+
+Failure is never silent: a child that fails to import matplotlib, to read
+the data or to draw makes :meth:`~FigureProcess.wait` raise (a
+:class:`FigureProcessError` with the child's message for a stewart error such
+as a missing matplotlib; a ``RuntimeError`` with the child's traceback for a
+bug), so the run folder is discarded exactly as when the figure fails in the
+parent.  The child is always reaped: :meth:`~FigureProcess.close` (also on
+leaving the ``with`` block, on any exception or Ctrl-C) kills and waits for a
+child that is still running; a parent killed outright closes the child's
+stdin, and the child exits on end of file.  The child runs in its own process
+group, so a Ctrl-C at the terminal reaches only the parent, which saves the
+partial run — figure included — marked interrupted.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import traceback
+from pathlib import Path
+from typing import IO, Any
+
+from ..errors import StewartError
+
+__all__ = ["FigureProcess", "FigureProcessError", "HAND_OVER", "main"]
+
+#: The hand-over file's name in the run's temporary folder (removed by
+#: :meth:`FigureProcess.wait`).
+HAND_OVER = ".figure7-data.npz"
+#: Longest wait [s] for the child to draw once asked (it takes well under 1 s).
+WAIT_TIMEOUT_S = 300.0
+
+
+class FigureProcessError(StewartError, RuntimeError):
+    """The figure process could not draw the figure (says why: the child's message)."""
+
+
+class FigureProcess:
+    """A child process that draws Fig. 7 of one run (see the module doc).
+
+    ``with FigureProcess() as figure:`` starts it; ``figure.submit(data,
+    png)`` hands the figure over (returns at once), ``figure.wait()`` waits
+    for the PNG and raises if the child failed.  Where no child can be
+    started (no ``sys.executable``, an ``OSError``), :meth:`submit` draws in
+    this process instead.
+    """
+
+    def __init__(self) -> None:
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._result: IO[bytes] | None = None
+        self._hand_over: Path | None = None
+        self._png: Path | None = None
+        if not sys.executable:
+            return
+        self._result = tempfile.TemporaryFile()
+        env = dict(os.environ)
+        # the child imports the same stewart as this process, wherever it came from
+        root = str(Path(__file__).resolve().parents[2])
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "stewart.plots.process"], stdin=subprocess.PIPE,
+                stdout=self._result, env=env, close_fds=True, process_group=0)
+        except OSError:
+            self._result.close()
+            self._result = None
+
+    def __enter__(self) -> FigureProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def pid(self) -> int | None:
+        """The child's process id (None: drawing in this process)."""
+        return None if self._proc is None else self._proc.pid
+
+    def submit(self, data: Any, png: str | Path) -> None:
+        """Hand ``data`` (a :class:`~stewart.plots.figure7.Figure7Data`) over to be
+        drawn into ``png``; the hand-over file goes next to ``png``."""
+        png = Path(png)
+        if self._proc is None or self._proc.stdin is None:
+            from .figure7 import draw_figure7
+
+            draw_figure7(data, png)
+            return
+        self._png = png
+        self._hand_over = data.save(png.parent / HAND_OVER)
+        request = json.dumps({"data": str(self._hand_over), "png": str(png)}) + "\n"
+        with contextlib.suppress(BrokenPipeError):  # a child that died: wait() says why
+            self._proc.stdin.write(request.encode())
+            self._proc.stdin.flush()
+        with contextlib.suppress(BrokenPipeError):
+            self._proc.stdin.close()
+
+    def wait(self, timeout: float = WAIT_TIMEOUT_S) -> None:
+        """Wait for the figure asked by :meth:`submit`; raise if the child failed.
+
+        Removes the hand-over file either way; the child is reaped on return.
+        """
+        proc = self._proc
+        if proc is None:
+            return
+        try:
+            try:
+                code = proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.close()
+                raise RuntimeError(f"the figure process (pid {proc.pid}) drew nothing in "
+                                   f"{timeout:g} s; it was stopped") from None
+            self._check(code)
+        finally:
+            if self._hand_over is not None:
+                self._hand_over.unlink(missing_ok=True)
+            self.close()
+
+    def _check(self, code: int) -> None:
+        """Raise unless the child reported the figure written."""
+        doc: dict[str, Any] = {}
+        if self._result is not None:
+            self._result.seek(0)
+            text = self._result.read().decode("utf-8", "replace").strip()
+            with contextlib.suppress(ValueError):
+                doc = json.loads(text.splitlines()[-1]) if text else {}
+        if code == 0 and doc.get("ok") and self._png is not None and self._png.is_file():
+            return
+        if doc.get("stewart_error"):
+            raise FigureProcessError(f"Fig. 7 was not drawn: {doc.get('message')}")
+        if doc.get("error"):
+            raise RuntimeError(f"the figure process failed drawing Fig. 7 ({doc['error']}: "
+                               f"{doc.get('message')}); its traceback:\n"
+                               f"{doc.get('traceback', '')}")
+        raise RuntimeError(f"the figure process exited with code {code} without drawing "
+                           "Fig. 7")
+
+    def close(self) -> None:
+        """Stop (if still running) and reap the child; idempotent."""
+        proc = self._proc
+        if proc is not None:
+            if proc.stdin is not None:
+                with contextlib.suppress(OSError):
+                    proc.stdin.close()
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+            self._proc = None
+        if self._result is not None:
+            self._result.close()
+            self._result = None
+
+
+def _warm_up() -> None:
+    """Draw a tiny throw-away Fig. 7 (fonts, text layout, tick caches)."""
+    import numpy as np
+
+    from .figure7 import Figure7Data, draw_figure7
+
+    t = np.array([0.0, 10.0])
+    six = np.full((2, 6), 0.3)
+    fake = Figure7Data(time=t, lengths_desired=six, lengths=six, errors=six * 0.0,
+                       forces=six * 10.0, gains=np.ones((2, 18)),
+                       integrators=np.zeros((2, 0)),
+                       gain_label="gain  kP [N/mm] —, kD [N·s/mm] --, kI [N/(mm·s)] ··",
+                       integrator_label="", force_limit=float("inf"),
+                       title="paper-adaptive on mujoco — leg RMS error 0.00 mm")
+    draw_figure7(fake).canvas.draw()
+
+
+def _serve(request: str) -> None:
+    from .figure7 import Figure7Data, draw_figure7
+
+    req = json.loads(request)
+    draw_figure7(Figure7Data.load(req["data"]), req["png"])
+
+
+def main() -> int:
+    """The child: warm up, then draw the one figure asked on stdin (see the module
+    doc); reports one JSON line on stdout."""
+    # the terminal's Ctrl-C is the parent's to handle (it still needs the figure)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        _warm_up()
+        request = sys.stdin.readline()
+        if not request:
+            return 0  # the parent went away or needs no figure
+        _serve(request)
+    except StewartError as exc:
+        print(json.dumps({"stewart_error": type(exc).__name__, "message": str(exc)}))
+        return 1
+    except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises
+        print(json.dumps({"error": type(exc).__name__, "message": str(exc),
+                          "traceback": traceback.format_exc()}))
+        return 1
+    print(json.dumps({"ok": True}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,161 @@
+"""Fig. 7 drawn in a child process (stewart.plots.process): the same PNG as in
+the parent, failures surface as errors that discard the run, and the child is
+reaped on every path."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from stewart.cli import main
+from stewart.errors import InputError
+from stewart.plots import process as fp
+from stewart.plots.figure7 import Figure7Data, draw_figure7
+from stewart.runs import MANIFEST
+
+RUN = ["run", "--duration", "0.3", "--no-progress"]
+
+
+def _data(n: int = 300, *, gains: int = 18) -> Figure7Data:
+    t = np.arange(n) * 1e-3
+    wave = np.sin(2 * np.pi * t[:, None] * np.arange(1, 7))
+    return Figure7Data(time=t, lengths_desired=0.3 + 0.01 * wave,
+                       lengths=0.3 + 0.011 * wave, errors=0.001 * wave, forces=20.0 * wave,
+                       gains=np.cos(t[:, None] * np.arange(gains)),
+                       integrators=np.zeros((n, 0)), gain_label="gain [N/mm]",
+                       integrator_label="", force_limit=21.0, title="a test run")
+
+
+def _gone(pid: int) -> bool:
+    """True if no process ``pid`` exists (it was reaped)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.fixture
+def children(monkeypatch: pytest.MonkeyPatch) -> list[fp.FigureProcess]:
+    """Every FigureProcess the code under test starts."""
+    made: list[fp.FigureProcess] = []
+    init = fp.FigureProcess.__init__
+
+    def record(self: fp.FigureProcess) -> None:
+        init(self)
+        made.append(self)
+        self.started_pid = self.pid  # type: ignore[attr-defined]
+
+    monkeypatch.setattr(fp.FigureProcess, "__init__", record)
+    return made
+
+
+def test_figure7_data_round_trips_through_its_file(tmp_path: Path) -> None:
+    data = _data()
+    back = Figure7Data.load(data.save(tmp_path / "d.npz"))
+    for name in ("time", "lengths_desired", "lengths", "errors", "forces", "gains",
+                 "integrators"):
+        assert np.array_equal(getattr(back, name), getattr(data, name)), name
+    assert (back.title, back.gain_label, back.force_limit) == ("a test run", "gain [N/mm]",
+                                                                21.0)
+
+
+def test_figure7_data_refuses_arrays_of_other_lengths() -> None:
+    with pytest.raises(InputError, match="forces must have 300 rows"):
+        Figure7Data(**{**_data().__dict__, "forces": np.zeros((299, 6))})
+
+
+def test_the_child_draws_the_same_png_as_the_parent(tmp_path: Path) -> None:
+    data = _data()
+    draw_figure7(data, tmp_path / "parent.png")
+    with fp.FigureProcess() as figure:
+        assert figure.pid is not None
+        pid = figure.pid
+        figure.submit(data, tmp_path / "child.png")
+        figure.wait()
+    assert _gone(pid)
+    assert (tmp_path / "child.png").read_bytes() == (tmp_path / "parent.png").read_bytes()
+    assert not (tmp_path / fp.HAND_OVER).exists()  # the hand-over file is removed
+
+
+def test_a_child_that_cannot_draw_raises_with_its_traceback(tmp_path: Path) -> None:
+    with fp.FigureProcess() as figure:
+        pid = figure.pid
+        assert pid is not None
+        (tmp_path / "figure7.png").mkdir()  # savefig cannot write a folder
+        figure.submit(_data(), tmp_path / "figure7.png")
+        with pytest.raises(RuntimeError,
+                           match="(?s)figure process failed.*IsADirectoryError.*Traceback"):
+            figure.wait()
+    assert _gone(pid) and not (tmp_path / fp.HAND_OVER).exists()
+
+
+def test_a_stewart_error_in_the_child_is_a_figure_process_error(tmp_path: Path,
+                                                                monkeypatch: pytest.MonkeyPatch
+                                                                ) -> None:
+    data = _data()
+
+    def bad_save(self: Figure7Data, path: str | Path) -> Path:
+        # arrays of other lengths: the child's Figure7Data refuses them (InputError)
+        np.savez(path, **{**{k: np.asarray(v) for k, v in self.__dict__.items()},
+                          "forces": np.zeros((3, 6))})
+        return Path(path)
+
+    monkeypatch.setattr(Figure7Data, "save", bad_save)
+    with fp.FigureProcess() as figure, pytest.raises(fp.FigureProcessError,
+                                                     match="forces must have"):
+        figure.submit(data, tmp_path / "figure7.png")
+        figure.wait()
+
+
+def test_without_a_child_the_figure_is_drawn_in_this_process(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(fp.sys, "executable", "")
+    with fp.FigureProcess() as figure:
+        assert figure.pid is None
+        figure.submit(_data(), tmp_path / "figure7.png")
+        figure.wait()
+    assert (tmp_path / "figure7.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_figure_that_fails_in_the_child_fails_the_run_and_keeps_the_old_folder(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        children: list[Any]) -> None:
+    out = tmp_path / "run"
+    assert main([*RUN, "--out", str(out)]) == 0
+    before = json.loads((out / MANIFEST).read_text())
+
+    def corrupt(self: Figure7Data, path: str | Path) -> Path:
+        Path(path).write_bytes(b"not an npz")
+        return Path(path)
+
+    monkeypatch.setattr(Figure7Data, "save", corrupt)
+    assert main([*RUN, "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "internal error" in err and "figure process failed" in Path(
+        err.split("the traceback is in ")[1].split(" — ")[0]).read_text()
+    assert json.loads((out / MANIFEST).read_text()) == before  # the previous run stays
+    assert not list(tmp_path.glob(".run.tmp-*"))
+    assert len(children) == 2 and all(_gone(c.started_pid) for c in children)
+
+
+def test_the_child_is_reaped_when_the_run_fails_before_motion(
+        tmp_path: Path, children: list[Any]) -> None:
+    assert main([*RUN, "--noise-length-mm", "-1", "--out", str(tmp_path / "r")]) == 1
+    assert len(children) == 1 and _gone(children[0].started_pid)
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_run_writes_the_figure_and_leaves_no_hand_over_file(
+        tmp_path: Path, children: list[Any]) -> None:
+    out = tmp_path / "run"
+    assert main([*RUN, "--no-supervise", "--out", str(out)]) == 0
+    files = {f["path"] for f in json.loads((out / MANIFEST).read_text())["files"]}
+    assert files == {"figure7.png", "timeseries.csv", "summary.json"}
+    assert (out / "figure7.png").read_bytes()[:4] == b"\x89PNG"
+    assert len(children) == 1 and _gone(children[0].started_pid)
