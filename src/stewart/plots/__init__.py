@@ -37,9 +37,16 @@ def new_figure(width: float = 8.0, height: float = 6.0, **kwargs: Any) -> Any:
     return fig
 
 
+#: zlib level of the PNGs written: 1 instead of PIL's 6 writes Fig. 7 in
+#: ≈ 0.1 s less for a file ≈ 7 % larger, the same pixels (docs/performance.md).
+PNG_COMPRESS_LEVEL = 1
+
+
 def save_figure(fig: Any, path: str | Path, dpi: int = 120) -> Path:
     """Write ``fig`` to ``path`` (PNG unless the suffix says otherwise); returns the path."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
+    png = out.suffix.lower() in (".png", "")
+    fig.savefig(out, dpi=dpi,
+                **({"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if png else {}))
     return out
