@@ -14,9 +14,9 @@ medians of:
   (target ratio ≥ 0.35);
 * ``stewart --help`` minus ``python -c pass`` (target ≤ 0.3 s).
 
-``--baseline DIR``: also run the same cases with another checkout's
-``DIR/src`` first on ``PYTHONPATH`` (e.g. ``git archive`` of the commit
-before a change), interleaved round by round, and print both.
+``--baseline DIR`` (repeatable): also run the same cases with another
+checkout's ``DIR/src`` first on ``PYTHONPATH`` (e.g. ``git archive`` of the
+commit before a change), interleaved round by round, and print each.
 
 Exits non-zero if a target is missed (by this checkout).
 """
@@ -140,8 +140,8 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("rounds", type=int, nargs="?", default=3)
-    p.add_argument("--baseline", type=Path, default=None,
-                   help="another checkout, run interleaved with this one")
+    p.add_argument("--baseline", type=Path, action="append", default=[],
+                   help="another checkout, run interleaved with this one (repeatable)")
     args = p.parse_args()
     print(f"machine: {machine_info()}; MuJoCo {mujoco.__version__}")
     design = paper_design()
@@ -149,9 +149,8 @@ def main() -> int:
     z = np.zeros(6)
     hold = np.ascontiguousarray(inverse_dynamics(design, design.home_pose, z, z))
     _bare_step_s(plant, hold)  # warm
-    trees: dict[str, Path | None] = {"this checkout": None}
-    if args.baseline is not None:
-        trees = {"baseline": args.baseline / "src", **trees}
+    trees: dict[str, Path | None] = {str(b): b / "src" for b in args.baseline}
+    trees["this checkout"] = None
     runs, bare = _measure(trees, args.rounds, plant, hold)
     report("\nbare mj_step (this process, between rounds)", bare)
     ok = True

@@ -16,11 +16,11 @@ from typing import Any
 
 from ..errors import DependencyError
 
-__all__ = ["new_figure", "save_figure"]
+__all__ = ["PNG_COMPRESS_LEVEL", "matplotlib_classes", "new_figure", "save_figure"]
 
 
-def new_figure(width: float = 8.0, height: float = 6.0, **kwargs: Any) -> Any:
-    """A matplotlib ``Figure`` [inches] attached to an Agg canvas.
+def matplotlib_classes() -> tuple[Any, Any]:
+    """``(Figure, FigureCanvasAgg)``, importing matplotlib (≈ 0.4 s the first time).
 
     Raises :class:`DependencyError` if matplotlib is not installed
     (``pip install 'stewart[plots]'``).
@@ -32,8 +32,18 @@ def new_figure(width: float = 8.0, height: float = 6.0, **kwargs: Any) -> Any:
         raise DependencyError(
             "figures need matplotlib: pip install 'stewart[plots]'"
         ) from exc
-    fig = Figure(figsize=(width, height), **kwargs)
-    FigureCanvasAgg(fig)
+    return Figure, FigureCanvasAgg
+
+
+def new_figure(width: float = 8.0, height: float = 6.0, **kwargs: Any) -> Any:
+    """A matplotlib ``Figure`` [inches] attached to an Agg canvas.
+
+    Raises :class:`DependencyError` if matplotlib is not installed
+    (``pip install 'stewart[plots]'``).
+    """
+    figure, canvas = matplotlib_classes()
+    fig = figure(figsize=(width, height), **kwargs)
+    canvas(fig)
     return fig
 
 

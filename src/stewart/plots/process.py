@@ -3,12 +3,13 @@
 Importing matplotlib and drawing Fig. 7 take about as long as the default
 run's loop, and the machines have two cores or more.  ``stewart run`` starts a
 :class:`FigureProcess` first: the child (``python -m stewart.plots.process``)
-imports matplotlib and draws a small throw-away Fig. 7 (fonts, text layout
-and tick caches warm) while the parent imports MuJoCo, builds the plant and
-runs the loop.  After the loop the parent writes the figure's arrays
+imports matplotlib while the parent imports MuJoCo, builds the plant and
+runs the loop (a throw-away drawing to warm matplotlib's caches as well saved
+no measurable time and cost ≈ 0.3 s of CPU: docs/performance.md).  After
+the loop the parent writes the figure's arrays
 (:class:`~stewart.plots.figure7.Figure7Data`) to a file in the run's
 temporary folder and sends the child one request line; the child draws the
-real figure into that folder while the parent writes ``timeseries.csv`` and
+figure into that folder while the parent writes ``timeseries.csv`` and
 ``summary.json``; :meth:`FigureProcess.wait` then reaps the child and removes
 the hand-over file before the run folder's manifest is written.  The PNG is
 byte for byte the one :func:`~stewart.plots.figure7.plot_figure7` writes in
@@ -170,23 +171,6 @@ class FigureProcess:
             self._result = None
 
 
-def _warm_up() -> None:
-    """Draw a tiny throw-away Fig. 7 (fonts, text layout, tick caches)."""
-    import numpy as np
-
-    from .figure7 import Figure7Data, draw_figure7
-
-    t = np.array([0.0, 10.0])
-    six = np.full((2, 6), 0.3)
-    fake = Figure7Data(time=t, lengths_desired=six, lengths=six, errors=six * 0.0,
-                       forces=six * 10.0, gains=np.ones((2, 18)),
-                       integrators=np.zeros((2, 0)),
-                       gain_label="gain  kP [N/mm] —, kD [N·s/mm] --, kI [N/(mm·s)] ··",
-                       integrator_label="", force_limit=float("inf"),
-                       title="paper-adaptive on mujoco — leg RMS error 0.00 mm")
-    draw_figure7(fake).canvas.draw()
-
-
 def _serve(request: str) -> None:
     from .figure7 import Figure7Data, draw_figure7
 
@@ -195,12 +179,14 @@ def _serve(request: str) -> None:
 
 
 def main() -> int:
-    """The child: warm up, then draw the one figure asked on stdin (see the module
-    doc); reports one JSON line on stdout."""
+    """The child: import matplotlib, then draw the one figure asked on stdin (see
+    the module doc); reports one JSON line on stdout."""
     # the terminal's Ctrl-C is the parent's to handle (it still needs the figure)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        _warm_up()
+        from . import matplotlib_classes
+
+        matplotlib_classes()  # loaded now, while the parent simulates
         request = sys.stdin.readline()
         if not request:
             return 0  # the parent went away or needs no figure
