@@ -116,8 +116,10 @@ def _report(tree: str, cases: dict[str, list[tuple[float, float]]], bare: float
         med[name] = statistics.median(w for w, _ in pairs)
         loop = statistics.median(lp for _, lp in pairs)
         ratio = statistics.median(w / lp for w, lp in pairs)
-        print(f"  {'stewart run ' + name:<40s} {fmt(med[name]):>9s}  loop {fmt(loop):>9s}  "
-              f"ratio {ratio:5.2f}")
+        # the least loaded round too: the machines are shared
+        least = min(pairs)
+        print(f"  {'stewart run ' + name:<30s} {fmt(med[name]):>9s}  loop {fmt(loop):>9s}  "
+              f"ratio {ratio:5.2f}   (fastest: {fmt(least[0])}, loop {fmt(least[1])})")
     ratio10 = statistics.median(w / lp for w, lp in cases["10 s"])
     print(f"  {'10 s run: end to end / its loop':<52s} {ratio10:>10.2f}   target ≤ "
           f"{E2E_LOOP_TARGET:g}   {'ok' if ratio10 <= E2E_LOOP_TARGET else 'MISSED'}")

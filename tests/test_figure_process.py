@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 from pathlib import Path
 from typing import Any
 
@@ -93,6 +94,18 @@ def test_a_child_that_cannot_draw_raises_with_its_traceback(tmp_path: Path) -> N
                            match="(?s)figure process failed.*IsADirectoryError.*Traceback"):
             figure.wait()
     assert _gone(pid) and not (tmp_path / fp.HAND_OVER).exists()
+
+
+def test_a_child_that_died_before_the_request_is_an_error(tmp_path: Path) -> None:
+    with fp.FigureProcess() as figure:
+        pid = figure.pid
+        assert pid is not None
+        os.kill(pid, signal.SIGKILL)
+        os.waitid(os.P_PID, pid, os.WEXITED | os.WNOWAIT)  # dead, not yet reaped
+        figure.submit(_data(), tmp_path / "figure7.png")  # its stdin is closed: no error yet
+        with pytest.raises(RuntimeError, match="exited with code -9 without drawing"):
+            figure.wait()
+    assert _gone(pid) and not (tmp_path / "figure7.png").exists()
 
 
 def test_a_stewart_error_in_the_child_is_a_figure_process_error(tmp_path: Path,
