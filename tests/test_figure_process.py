@@ -108,6 +108,14 @@ def test_a_child_that_died_before_the_request_is_an_error(tmp_path: Path) -> Non
     assert _gone(pid) and not (tmp_path / "figure7.png").exists()
 
 
+def test_waiting_without_a_request_reaps_the_child_at_once() -> None:
+    figure = fp.FigureProcess()
+    pid = figure.pid
+    assert pid is not None
+    figure.wait()  # nothing asked: no figure, no error, no child left
+    assert figure.pid is None and _gone(pid)
+
+
 def test_a_stewart_error_in_the_child_is_a_figure_process_error(tmp_path: Path,
                                                                 monkeypatch: pytest.MonkeyPatch
                                                                 ) -> None:

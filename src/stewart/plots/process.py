@@ -2,11 +2,11 @@
 
 Importing matplotlib and drawing Fig. 7 take about as long as the default
 run's loop, and the machines have two cores or more.  ``stewart run`` starts a
-:class:`FigureProcess` first: the child (``python -m stewart.plots.process``)
-imports matplotlib while the parent imports MuJoCo, builds the plant and
-runs the loop (a throw-away drawing to warm matplotlib's caches as well saved
-no measurable time and cost ≈ 0.3 s of CPU: docs/performance.md).  After
-the loop the parent writes the figure's arrays
+:class:`FigureProcess` first: the child (:func:`main`, also
+``python -m stewart.plots.process``) imports matplotlib while the parent
+imports MuJoCo, builds the plant and runs the loop (a throw-away drawing to
+warm matplotlib's caches as well saved no measurable time and cost ≈ 0.3 s
+of CPU: docs/performance.md).  After the loop the parent writes the figure's arrays
 (:class:`~stewart.plots.figure7.Figure7Data`) to a file in the run's
 temporary folder and sends the child one request line; the child draws the
 figure into that folder while the parent writes ``timeseries.csv`` and
@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -50,6 +49,13 @@ __all__ = ["FigureProcess", "FigureProcessError", "HAND_OVER", "main"]
 HAND_OVER = ".figure7-data.npz"
 #: Longest wait [s] for the child to draw once asked (it takes well under 1 s).
 WAIT_TIMEOUT_S = 300.0
+
+
+#: The child's command: this stewart's folder first on its path unless it is on
+#: it already (a site-packages folder is never moved ahead of the standard library).
+_CHILD = ("import sys; root = sys.argv[1]; "
+          "root in sys.path or sys.path.insert(0, root); "
+          "from stewart.plots.process import main; sys.exit(main())")
 
 
 class FigureProcessError(StewartError, RuntimeError):
@@ -74,14 +80,12 @@ class FigureProcess:
         if not sys.executable:
             return
         self._result = tempfile.TemporaryFile()
-        env = dict(os.environ)
         # the child imports the same stewart as this process, wherever it came from
         root = str(Path(__file__).resolve().parents[2])
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "stewart.plots.process"], stdin=subprocess.PIPE,
-                stdout=self._result, env=env, close_fds=True, process_group=0)
+                [sys.executable, "-c", _CHILD, root], stdin=subprocess.PIPE,
+                stdout=self._result, close_fds=True, process_group=0)
         except OSError:
             self._result.close()
             self._result = None
@@ -122,6 +126,9 @@ class FigureProcess:
         """
         proc = self._proc
         if proc is None:
+            return
+        if self._png is None:  # nothing was asked: the child is not needed
+            self.close()
             return
         try:
             try:
