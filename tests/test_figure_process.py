@@ -134,14 +134,19 @@ def test_a_stewart_error_in_the_child_is_a_figure_process_error(tmp_path: Path,
         figure.wait()
 
 
+@pytest.mark.parametrize("why", ["no interpreter", "one core"])
 def test_without_a_child_the_figure_is_drawn_in_this_process(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(fp.sys, "executable", "")
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, why: str) -> None:
+    if why == "no interpreter":
+        monkeypatch.setattr(fp.sys, "executable", "")
+    else:
+        monkeypatch.setattr(fp.os, "sched_getaffinity", lambda pid: {0})
     with fp.FigureProcess() as figure:
         assert figure.pid is None
         figure.submit(_data(), tmp_path / "figure7.png")
         figure.wait()
-    assert (tmp_path / "figure7.png").read_bytes()[:4] == b"\x89PNG"
+    draw_figure7(_data(), tmp_path / "parent.png")
+    assert (tmp_path / "figure7.png").read_bytes() == (tmp_path / "parent.png").read_bytes()
 
 
 def test_a_figure_that_fails_in_the_child_fails_the_run_and_keeps_the_old_folder(

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -58,6 +59,14 @@ _CHILD = ("import sys; root = sys.argv[1]; "
           "from stewart.plots.process import main; sys.exit(main())")
 
 
+def _usable_cores() -> int:
+    """The CPUs this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        return os.cpu_count() or 1
+
+
 class FigureProcessError(StewartError, RuntimeError):
     """The figure process could not draw the figure (says why: the child's message)."""
 
@@ -68,8 +77,8 @@ class FigureProcess:
     ``with FigureProcess() as figure:`` starts it; ``figure.submit(data,
     png)`` hands the figure over (returns at once), ``figure.wait()`` waits
     for the PNG and raises if the child failed.  Where no child can be
-    started (no ``sys.executable``, an ``OSError``), :meth:`submit` draws in
-    this process instead.
+    started (no ``sys.executable``, an ``OSError``) or would not help (one
+    usable CPU), :meth:`submit` draws in this process instead.
     """
 
     def __init__(self) -> None:
@@ -77,8 +86,8 @@ class FigureProcess:
         self._result: IO[bytes] | None = None
         self._hand_over: Path | None = None
         self._png: Path | None = None
-        if not sys.executable:
-            return
+        if not sys.executable or _usable_cores() < 2:
+            return  # no second core: a child would only add its start-up (≈ 0.3 s CPU)
         self._result = tempfile.TemporaryFile()
         # the child imports the same stewart as this process, wherever it came from
         root = str(Path(__file__).resolve().parents[2])
