@@ -47,8 +47,8 @@ def children(monkeypatch: pytest.MonkeyPatch) -> list[fp.FigureProcess]:
     made: list[fp.FigureProcess] = []
     init = fp.FigureProcess.__init__
 
-    def record(self: fp.FigureProcess) -> None:
-        init(self)
+    def record(self: fp.FigureProcess, *, child: bool | None = None) -> None:
+        init(self, child=True if child is None else child)  # whatever the machine's load
         made.append(self)
         self.started_pid = self.pid  # type: ignore[attr-defined]
 
@@ -74,7 +74,7 @@ def test_figure7_data_refuses_arrays_of_other_lengths() -> None:
 def test_the_child_draws_the_same_png_as_the_parent(tmp_path: Path) -> None:
     data = _data()
     draw_figure7(data, tmp_path / "parent.png")
-    with fp.FigureProcess() as figure:
+    with fp.FigureProcess(child=True) as figure:
         assert figure.pid is not None
         pid = figure.pid
         figure.submit(data, tmp_path / "child.png")
@@ -85,7 +85,7 @@ def test_the_child_draws_the_same_png_as_the_parent(tmp_path: Path) -> None:
 
 
 def test_a_child_that_cannot_draw_raises_with_its_traceback(tmp_path: Path) -> None:
-    with fp.FigureProcess() as figure:
+    with fp.FigureProcess(child=True) as figure:
         pid = figure.pid
         assert pid is not None
         (tmp_path / "figure7.png").mkdir()  # savefig cannot write a folder
@@ -97,7 +97,7 @@ def test_a_child_that_cannot_draw_raises_with_its_traceback(tmp_path: Path) -> N
 
 
 def test_a_child_that_died_before_the_request_is_an_error(tmp_path: Path) -> None:
-    with fp.FigureProcess() as figure:
+    with fp.FigureProcess(child=True) as figure:
         pid = figure.pid
         assert pid is not None
         os.kill(pid, signal.SIGKILL)
@@ -109,7 +109,7 @@ def test_a_child_that_died_before_the_request_is_an_error(tmp_path: Path) -> Non
 
 
 def test_waiting_without_a_request_reaps_the_child_at_once() -> None:
-    figure = fp.FigureProcess()
+    figure = fp.FigureProcess(child=True)
     pid = figure.pid
     assert pid is not None
     figure.wait()  # nothing asked: no figure, no error, no child left
@@ -128,20 +128,33 @@ def test_a_stewart_error_in_the_child_is_a_figure_process_error(tmp_path: Path,
         return Path(path)
 
     monkeypatch.setattr(Figure7Data, "save", bad_save)
-    with fp.FigureProcess() as figure, pytest.raises(fp.FigureProcessError,
+    with fp.FigureProcess(child=True) as figure, pytest.raises(fp.FigureProcessError,
                                                      match="forces must have"):
         figure.submit(data, tmp_path / "figure7.png")
         figure.wait()
 
 
-@pytest.mark.parametrize("why", ["no interpreter", "one core"])
+def test_a_child_only_where_a_second_core_is_free(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(fp.os, "sched_getaffinity", lambda pid: {0, 1})
+    monkeypatch.setattr(fp.os, "getloadavg", lambda: (0.9, 0.0, 0.0))
+    assert fp.second_core_free()
+    monkeypatch.setattr(fp.os, "getloadavg", lambda: (1.6, 0.0, 0.0))
+    assert not fp.second_core_free()  # both cores busy: a child would not draw sooner
+    monkeypatch.setattr(fp.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    monkeypatch.setattr(fp.os, "sched_getaffinity", lambda pid: {0})
+    assert not fp.second_core_free()  # one core
+    with fp.FigureProcess() as figure:
+        assert figure.pid is None
+
+
+@pytest.mark.parametrize("why", ["no interpreter", "no free core"])
 def test_without_a_child_the_figure_is_drawn_in_this_process(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, why: str) -> None:
     if why == "no interpreter":
         monkeypatch.setattr(fp.sys, "executable", "")
     else:
-        monkeypatch.setattr(fp.os, "sched_getaffinity", lambda pid: {0})
-    with fp.FigureProcess() as figure:
+        monkeypatch.setattr(fp, "second_core_free", lambda: False)
+    with fp.FigureProcess(child=True if why == "no interpreter" else None) as figure:
         assert figure.pid is None
         figure.submit(_data(), tmp_path / "figure7.png")
         figure.wait()

@@ -1,7 +1,8 @@
 """Fig. 7 drawn in a child process, beside the simulation (docs/performance.md).
 
 Importing matplotlib and drawing Fig. 7 take about as long as the default
-run's loop, and the machines have two cores or more.  ``stewart run`` starts a
+run's loop, and the machines have two cores or more.  Where a second core is
+free (:func:`second_core_free`), ``stewart run`` starts a
 :class:`FigureProcess` first: the child (:func:`main`, also
 ``python -m stewart.plots.process``) imports matplotlib while the parent
 imports MuJoCo, builds the plant and runs the loop (a throw-away drawing to
@@ -43,7 +44,7 @@ from typing import IO, Any
 
 from ..errors import StewartError
 
-__all__ = ["FigureProcess", "FigureProcessError", "HAND_OVER", "main"]
+__all__ = ["FigureProcess", "FigureProcessError", "HAND_OVER", "main", "second_core_free"]
 
 #: The hand-over file's name in the run's temporary folder (removed by
 #: :meth:`FigureProcess.wait`).
@@ -59,12 +60,25 @@ _CHILD = ("import sys; root = sys.argv[1]; "
           "from stewart.plots.process import main; sys.exit(main())")
 
 
-def _usable_cores() -> int:
-    """The CPUs this process may run on."""
+def second_core_free() -> bool:
+    """True if this process may use two CPUs or more and the 1-minute load
+    average leaves one of them free (load < CPUs − 0.5).
+
+    Without a free core the child only adds its own start-up (≈ 0.3 s of CPU)
+    and draws no sooner: measured at load 5 on 2 cores, the run took 0.4–0.7 s
+    longer with the child (docs/performance.md).
+    """
     try:
-        return len(os.sched_getaffinity(0))
+        cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):  # not on Linux
-        return os.cpu_count() or 1
+        cores = os.cpu_count() or 1
+    if cores < 2:
+        return False
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return True
+    return load < cores - 0.5
 
 
 class FigureProcessError(StewartError, RuntimeError):
@@ -77,17 +91,21 @@ class FigureProcess:
     ``with FigureProcess() as figure:`` starts it; ``figure.submit(data,
     png)`` hands the figure over (returns at once), ``figure.wait()`` waits
     for the PNG and raises if the child failed.  Where no child can be
-    started (no ``sys.executable``, an ``OSError``) or would not help (one
-    usable CPU), :meth:`submit` draws in this process instead.
+    started (no ``sys.executable``, an ``OSError``) or would not help
+    (``child=None``, the default, asks :func:`second_core_free`; ``child``
+    True or False decides), :meth:`submit` draws in this process instead —
+    the same PNG either way.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, *, child: bool | None = None) -> None:
         self._proc: subprocess.Popen[bytes] | None = None
         self._result: IO[bytes] | None = None
         self._hand_over: Path | None = None
         self._png: Path | None = None
-        if not sys.executable or _usable_cores() < 2:
-            return  # no second core: a child would only add its start-up (≈ 0.3 s CPU)
+        if child is None:
+            child = second_core_free()
+        if not sys.executable or not child:
+            return
         self._result = tempfile.TemporaryFile()
         # the child imports the same stewart as this process, wherever it came from
         root = str(Path(__file__).resolve().parents[2])
