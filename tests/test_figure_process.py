@@ -134,12 +134,20 @@ def test_a_stewart_error_in_the_child_is_a_figure_process_error(tmp_path: Path,
         figure.wait()
 
 
-def test_a_child_only_where_a_second_core_is_free(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_child_only_where_a_second_core_is_free(tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    loadavg = tmp_path / "loadavg"
+    monkeypatch.setattr(fp, "LOADAVG", loadavg)
     monkeypatch.setattr(fp.os, "sched_getaffinity", lambda pid: {0, 1})
+    loadavg.write_text("1.90 1.20 0.80 1/321 4567\n")  # only this process runnable
+    assert fp.second_core_free()
+    loadavg.write_text("0.10 0.20 0.30 2/321 4567\n")  # another task runs now
+    assert not fp.second_core_free()  # both cores busy: a child would not draw sooner
+    loadavg.unlink()  # no /proc: the 1-minute average decides
     monkeypatch.setattr(fp.os, "getloadavg", lambda: (0.9, 0.0, 0.0))
     assert fp.second_core_free()
     monkeypatch.setattr(fp.os, "getloadavg", lambda: (1.6, 0.0, 0.0))
-    assert not fp.second_core_free()  # both cores busy: a child would not draw sooner
+    assert not fp.second_core_free()
     monkeypatch.setattr(fp.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
     monkeypatch.setattr(fp.os, "sched_getaffinity", lambda pid: {0})
     assert not fp.second_core_free()  # one core

@@ -44,7 +44,8 @@ from typing import IO, Any
 
 from ..errors import StewartError
 
-__all__ = ["FigureProcess", "FigureProcessError", "HAND_OVER", "main", "second_core_free"]
+__all__ = ["FigureProcess", "FigureProcessError", "HAND_OVER", "LOADAVG", "main",
+           "second_core_free"]
 
 #: The hand-over file's name in the run's temporary folder (removed by
 #: :meth:`FigureProcess.wait`).
@@ -60,13 +61,20 @@ _CHILD = ("import sys; root = sys.argv[1]; "
           "from stewart.plots.process import main; sys.exit(main())")
 
 
+#: Linux's load figures; its fourth field is "runnable tasks now/all tasks".
+LOADAVG = Path("/proc/loadavg")
+
+
 def second_core_free() -> bool:
-    """True if this process may use two CPUs or more and the 1-minute load
-    average leaves one of them free (load < CPUs − 0.5).
+    """True if this process may use two CPUs or more and, right now, the other
+    runnable tasks leave one of them free.
 
     Without a free core the child only adds its own start-up (≈ 0.3 s of CPU)
-    and draws no sooner: measured at load 5 on 2 cores, the run took 0.4–0.7 s
-    longer with the child (docs/performance.md).
+    and takes CPU from the parent while it starts: measured at load 1–5 on 2
+    cores, the run took 0.1–0.7 s longer with the child (docs/performance.md).
+    The count of runnable tasks is read at this instant (``/proc/loadavg``),
+    not the 1-minute average, which also counts this user's previous runs;
+    elsewhere the 1-minute average is used.
     """
     try:
         cores = len(os.sched_getaffinity(0))
@@ -75,10 +83,13 @@ def second_core_free() -> bool:
     if cores < 2:
         return False
     try:
-        load = os.getloadavg()[0]
-    except (AttributeError, OSError):
-        return True
-    return load < cores - 0.5
+        runnable = int(LOADAVG.read_text().split()[3].split("/")[0])
+    except (OSError, ValueError, IndexError):
+        try:
+            return os.getloadavg()[0] < cores - 0.5
+        except (AttributeError, OSError):
+            return True
+    return runnable - 1 < cores - 1  # this process is one of the runnable
 
 
 class FigureProcessError(StewartError, RuntimeError):
