@@ -90,8 +90,17 @@ class Bench:
         # a frame that was half sent when the last advance stopped (otherwise
         # this wait ran into its 5 s deadline on such chunks).
         total = FRAME_LEN * want
+        # ... and stop waiting once nothing more arrives for 50 ms: the byte count
+        # is a hint (a decoder that resynchronised counts differently), the frame
+        # count below is the check
+        last, still = -1, time.monotonic()
         while (self.link.status.decoder.bytes_in + self.link.bytes_waiting < total
                and time.monotonic() < deadline):
+            now_waiting = self.link.bytes_waiting
+            if now_waiting != last:
+                last, still = now_waiting, time.monotonic()
+            elif time.monotonic() - still > 0.05:
+                break
             time.sleep(0.0001)
         while self.link.status.decoder.frames < want and time.monotonic() < deadline:
             res = self.link.poll()
@@ -429,3 +438,16 @@ def test_realtime_mode_is_paced_to_the_wall_clock(artifacts: HilArtifacts) -> No
     span = got[-1].t_arrival_s - first[-1].t_arrival_s
     assert span > 0.9, span  # paced to the wall clock, not 60x faster
     assert [s.seq for s in got] == list(range(first[-1].seq + 1, first[-1].seq + 101))
+
+
+def test_advance_always_moves_the_emulated_clock(artifacts: HilArtifacts) -> None:
+    # a time between two CPU cycles rounded to zero cycles: callers that
+    # advance "up to" such a time looped forever (seen in CI)
+    h = HilHarness(HilConfig(model=Adxl335Model(), seed=None), artifacts=artifacts)
+    h.start()
+    try:
+        t0 = h.emulated_time_s
+        h.advance(1e-9)  # a sixteenth of a cycle at 16 MHz
+        assert h.emulated_time_s > t0
+    finally:
+        h.stop()

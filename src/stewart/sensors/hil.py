@@ -431,7 +431,10 @@ class HilHarness:
 
     # ---- fast mode ----
     def advance(self, duration_s: float) -> list[TimedFrame]:
-        """Emulate ``duration_s`` [s] more; return the frames completed in it.
+        """Emulate ``duration_s`` [s] more (rounded to whole CPU cycles, at
+        least one: a caller that advances "up to" a time that falls between two
+        cycles must not be left in place, looping); return the frames completed
+        in it.
 
         Works in sub-chunks of at most 2000 voltage updates, so neither pipe to
         the harness ever holds much (no deadlock, no queue overflow).
@@ -440,7 +443,7 @@ class HilHarness:
             raise InputError("advance() is for fast mode; this harness runs in realtime")
         if not duration_s > 0 or not math.isfinite(duration_s):
             raise InputError(f"duration_s {duration_s} must be a finite time > 0 s")
-        end = self._cycle + int(round(duration_s * self._freq))
+        end = self._cycle + max(1, int(round(duration_s * self._freq)))
         step = max(1, int(round(self.config.voltage_step_s * self._freq)))
         new: list[TimedFrame] = []
         while self._cycle < end:
