@@ -5,7 +5,9 @@ the Python tick wherever a run needs it."""
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from dataclasses import replace
+from typing import TypeVar
 
 import numpy as np
 import pytest
@@ -18,14 +20,15 @@ from stewart.loop import Disturbance, LoopConfig, SimulationResult, run_closed_l
 from stewart.plants.base import MeasurementNoise
 from stewart.safety import SafetyLimits, SafetyState, Supervisor
 
+T = TypeVar("T")
+
 _FIELDS = ("time", "pose", "pose_desired", "twist", "leg_lengths", "leg_lengths_desired",
            "leg_rates", "leg_errors", "forces_commanded", "forces_applied")
 
 
-def _both(config: LoopConfig, monkeypatch: pytest.MonkeyPatch
-          ) -> tuple[SimulationResult, SimulationResult, list[bool]]:
-    """The run with compiled ticks and with the Python tick, and whether each
-    used the compiled ticks."""
+def _twice(run: Callable[[], T], monkeypatch: pytest.MonkeyPatch) -> tuple[T, T, list[bool]]:
+    """``run()`` with compiled ticks allowed and with the Python tick only, and
+    whether each run used the compiled ticks."""
     used: list[bool] = []
     build = loop_ticks.CompiledTicks.for_run
 
@@ -35,11 +38,15 @@ def _both(config: LoopConfig, monkeypatch: pytest.MonkeyPatch
         return made
 
     monkeypatch.setattr(loop_ticks.CompiledTicks, "for_run", spy)
-    fast = run_closed_loop(config, progress=False)
+    fast = run()
     monkeypatch.setattr(loop_ticks.CompiledTicks, "for_run",
                         lambda *a, **k: used.append(False))
-    slow = run_closed_loop(config, progress=False)
-    return fast, slow, used
+    return fast, run(), used
+
+
+def _both(config: LoopConfig, monkeypatch: pytest.MonkeyPatch
+          ) -> tuple[SimulationResult, SimulationResult, list[bool]]:
+    return _twice(lambda: run_closed_loop(config, progress=False), monkeypatch)
 
 
 def _assert_bitwise(a: SimulationResult, b: SimulationResult) -> None:
@@ -120,20 +127,7 @@ def test_runs_that_need_python_keep_the_python_tick(monkeypatch: pytest.MonkeyPa
 def _both_supervised(config: LoopConfig, monkeypatch: pytest.MonkeyPatch
                      ) -> tuple[tuple[SimulationResult, Supervisor],
                                 tuple[SimulationResult, Supervisor], list[bool]]:
-    used: list[bool] = []
-    build = loop_ticks.CompiledTicks.for_run
-
-    def spy(*args: object, **kwargs: object) -> object:
-        made = build(*args, **kwargs)  # type: ignore[arg-type]
-        used.append(made is not None)
-        return made
-
-    monkeypatch.setattr(loop_ticks.CompiledTicks, "for_run", spy)
-    fast = supervised_run(config)
-    monkeypatch.setattr(loop_ticks.CompiledTicks, "for_run",
-                        lambda *a, **k: used.append(False))
-    slow = supervised_run(config)
-    return fast, slow, used
+    return _twice(lambda: supervised_run(config), monkeypatch)
 
 
 @pytest.mark.parametrize("case", ["nothing-trips", "trips-to-safe-stop"])

@@ -28,7 +28,7 @@ import numpy as np
 
 from ._jit import kernel
 from ._types import Array
-from .kernels import jacobian_rows_into, legs_into, solve6
+from .kernels import jacobian_rows_into, legs_into, pivot_row, solve6, swap_rows
 
 __all__ = [
     "TRACK_CONVERGED",
@@ -93,20 +93,13 @@ def det6(M: Array) -> float:
     (``M`` is overwritten: no allocation on the FK fast path)."""
     det = 1.0
     for c in range(6):
-        piv = c
-        best = abs(M[c, c])
-        for rr in range(c + 1, 6):
-            if abs(M[rr, c]) > best:
-                best = abs(M[rr, c])
-                piv = rr
+        piv = pivot_row(M, c)
+        best = abs(M[piv, c])
         if best == 0.0:
             return 0.0
         if piv != c:
             det = -det
-            for j in range(6):
-                t = M[c, j]
-                M[c, j] = M[piv, j]
-                M[piv, j] = t
+            swap_rows(M, c, piv)
         det *= M[c, c]
         for rr in range(c + 1, 6):
             f = M[rr, c] / M[c, c]

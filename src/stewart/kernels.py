@@ -15,6 +15,8 @@ from ._jit import kernel
 from ._types import Array
 
 __all__ = [
+    "pivot_row",
+    "swap_rows",
     "all_finite",
     "rotation_into",
     "euler_into",
@@ -121,6 +123,29 @@ def solve6(A: Array, rhs: Array, x: Array) -> bool:
 
 
 @kernel
+def swap_rows(M: Array, a: int, b: int) -> None:
+    """Exchange rows ``a`` and ``b`` of ``M`` in place (the LU's row pivoting)."""
+    for j in range(M.shape[1]):
+        t = M[a, j]
+        M[a, j] = M[b, j]
+        M[b, j] = t
+
+
+@kernel
+def pivot_row(M: Array, c: int) -> int:
+    """Partial pivoting of a 6×6 LU: the row ``≥ c`` with the largest
+    ``|M[row, c]|`` (the first of equals), shared by the solve and the
+    determinant of :mod:`stewart.fk_tracking`."""
+    piv = c
+    best = abs(M[c, c])
+    for rr in range(c + 1, 6):
+        if abs(M[rr, c]) > best:
+            best = abs(M[rr, c])
+            piv = rr
+    return piv
+
+
+@kernel
 def solve6_sign(A: Array, rhs: Array, x: Array) -> int:
     """:func:`solve6`, also giving the sign of ``det A`` from its LU factors
     (1 or −1; 0 if singular, ``x`` then unset): forward kinematics compares
@@ -135,20 +160,13 @@ def solve6_sign(A: Array, rhs: Array, x: Array) -> int:
     if scale == 0.0:
         return 0
     for c in range(6):
-        piv = c
-        best = abs(M[c, c])
-        for rr in range(c + 1, 6):
-            if abs(M[rr, c]) > best:
-                best = abs(M[rr, c])
-                piv = rr
+        piv = pivot_row(M, c)
+        best = abs(M[piv, c])
         if best <= 1e-13 * scale:
             return 0
         if piv != c:
             sign = -sign
-            for j in range(6):
-                t = M[c, j]
-                M[c, j] = M[piv, j]
-                M[piv, j] = t
+            swap_rows(M, c, piv)
             t = y[c]
             y[c] = y[piv]
             y[piv] = t
