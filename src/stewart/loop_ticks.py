@@ -54,9 +54,9 @@ _DONE, _CONTROLLER_NON_FINITE, _HOOKS = 0, -1, -2
 #: Slots of the chunk's carried state: ``ints`` = [tick reached, log rows,
 #: outcome, oldest slot of the latency ring, ring filled, last tick that passed
 #: the supervisor's passes (−1: none)]; ``floats`` = [plant time, start time of
-#: the last (or failing) model step].
+#: the last (or failing) model step, time of the measurement that tick saw].
 _K, _ROWS, _OUTCOME, _HEAD, _FILLED, _PASSED = range(6)
-_TP, _TSTEP = range(2)
+_TP, _TSTEP, _TSEEN = range(3)
 
 
 @kernel
@@ -176,6 +176,7 @@ def _ticks_kernel(k1: int, t0: float, dt: float, every: int, substeps: int, n_su
             seen[0, :] = ctrl_meas[0]
             seen[1, :] = ctrl_meas[1]
             seen[2:, :] = meas[2:]
+            floats[_TSEEN] = tp
             ints[_PASSED] = k
         logged = k % every == 0
         if logged:
@@ -225,7 +226,7 @@ class CompiledTicks:
                                     "the MuJoCo timestep"), plant.timestep)
         self.t0 = t0
         self._ints = np.zeros(6, dtype=np.int64)
-        self._floats = np.array([plant.time, plant.time])
+        self._floats = np.zeros(3)
         empty = np.zeros((0, 6))
         lat = config.latency_ticks
         self._meas = np.empty((5, 6))
@@ -305,7 +306,7 @@ class CompiledTicks:
                 seen = self._seen.copy()
                 s, b = self.batch.sample, self.batch
                 port.settle(self.t0 + passed * self._consts[0],
-                            Measurement(time=self.plant.time, leg_lengths=seen[0],
+                            Measurement(time=float(self._floats[_TSEEN]), leg_lengths=seen[0],
                                         leg_rates=seen[1], actuator_forces=seen[2],
                                         pose=seen[3], twist=seen[4]),
                             LegReference.of(b.lengths[passed], b.rates[passed],
@@ -318,7 +319,9 @@ class CompiledTicks:
         dt, every, substeps, n_sub, timestep = self._consts
         ints, floats = self._ints, self._floats
         ints[_K] = k
-        ints[_ROWS] = self._logs.rows  # the Python tick may have logged rows meanwhile
+        # the Python tick may have stepped and logged meanwhile: its clock and rows
+        ints[_ROWS] = self._logs.rows
+        floats[_TP] = floats[_TSTEP] = self.plant.time
         _ticks_kernel(stop, self.t0, dt, every, substeps, n_sub, timestep, ints, floats,
                       *self._head, *sup)
         reached, outcome = int(ints[_K]), int(ints[_OUTCOME])
