@@ -134,8 +134,9 @@ def swap_rows(M: Array, a: int, b: int) -> None:
 @kernel
 def pivot_row(M: Array, c: int) -> int:
     """Partial pivoting of a 6×6 LU: the row ``≥ c`` with the largest
-    ``|M[row, c]|`` (the first of equals), shared by the solve and the
-    determinant of :mod:`stewart.fk_tracking`."""
+    ``|M[row, c]|`` (the first of equals), shared by the solve, the
+    determinant of :mod:`stewart.fk_tracking` and the condition number of
+    :mod:`stewart.workspace`."""
     piv = c
     best = abs(M[c, c])
     for rr in range(c + 1, 6):

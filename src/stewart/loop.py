@@ -896,9 +896,9 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
     logs = _Logs(n_ticks, config.log_every, ctrl, supervisor is not None or batch is None)
     run = _Run(config, the_plant, ctrl, supervisor, live_reference, batch, logs,
                _Observers(observers), realtime, t0, times)
-    from .rt_priority import check_rt_priority, real_time_priority
+    from .rt_priority import real_time_priority
 
-    with real_time_priority(check_rt_priority(rt_priority) if realtime else None) as sched:
+    with real_time_priority(rt_priority if realtime else None) as sched:
         wall = run.go(meas, progress)
     result = run.result(wall)
     if realtime:

@@ -39,6 +39,7 @@ from ._types import Array
 from .control.adaptive import PaperAdaptivePID, adaptive_pid_kernel
 from .control.base import LegReference
 from .plants.base import Measurement, whole_steps
+from .plants.mjstep import measurement_of_rows
 from .plants.mujoco import MujocoPlant, plant_step_kernel
 from .safety.fused import running_forces, running_reference
 
@@ -284,9 +285,7 @@ class CompiledTicks:
 
     def measurement(self) -> Measurement:
         """The plant's current measurement (for a tick of the Python tick)."""
-        m = self._meas.copy()
-        return Measurement(time=self.plant.time, leg_lengths=m[0], leg_rates=m[1],
-                           actuator_forces=m[2], pose=m[3], twist=m[4])
+        return measurement_of_rows(self.plant.time, self._meas.copy())
 
     def advance(self, k: int, stop: int) -> tuple[int, BaseException | None]:
         """Run ticks ``k`` … ``stop − 1`` as far as they can be compiled; the
@@ -303,12 +302,9 @@ class CompiledTicks:
             reached, failure = self._advance(k, stop, sup)
             passed = int(self._ints[_PASSED])
             if passed >= 0:  # the hooks' bookkeeping, as of the last tick that passed
-                seen = self._seen.copy()
                 s, b = self.batch.sample, self.batch
                 port.settle(self.t0 + passed * self._consts[0],
-                            Measurement(time=float(self._floats[_TSEEN]), leg_lengths=seen[0],
-                                        leg_rates=seen[1], actuator_forces=seen[2],
-                                        pose=seen[3], twist=seen[4]),
+                            measurement_of_rows(float(self._floats[_TSEEN]), self._seen.copy()),
                             LegReference.of(b.lengths[passed], b.rates[passed],
                                             b.accelerations[passed], s.pose[passed],
                                             s.twist[passed], s.twist_dot[passed]))

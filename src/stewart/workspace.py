@@ -65,7 +65,7 @@ from ._types import Array
 from .checks import as_batch, check_finite
 from .design import PlatformDesign
 from .errors import InputError, UnreachablePoseError
-from .kernels import jacobian_rows_into, legs_into, solve6
+from .kernels import jacobian_rows_into, legs_into, pivot_row, solve6
 from .kinematics import as_pose_array
 from .rotations import matrix_from_euler
 
@@ -401,12 +401,8 @@ def _inverse_condition(A: Array, work: Array) -> float:
         return 0.0
     scale = math.sqrt(fro)
     for c in range(6):
-        piv = c
-        best = abs(work[c, c])
-        for r in range(c + 1, 6):
-            if abs(work[r, c]) > best:
-                best = abs(work[r, c])
-                piv = r
+        piv = pivot_row(work, c)
+        best = abs(work[piv, c])
         if not best > 1e-14 * scale:
             return 0.0
         if piv != c:

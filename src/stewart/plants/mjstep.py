@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._types import Array
+from . import mjcall  # numba's linker learns libmujoco here, once
 from .base import Measurement, Plant, SeededNoise, check_forces
 from .divergence import DivergenceMonitor
 
@@ -124,8 +125,6 @@ class SteppedMujocoPlant(Plant):
         self._compiled = False
         self.stepping_reason = "compiled=False was asked for"
         if compiled:
-            from . import mjcall  # numba's linker learns libmujoco here, once
-
             why = mjcall.UNAVAILABLE_REASON or mjcall.arena_is_ample(self.model, self.data)
             self._compiled = why is None
             self.stepping_reason = why or "one compiled call per step"
