@@ -12,7 +12,9 @@ medians of:
 * end to end per simulated second (22 s minus 2 s) against 1000 bare
   ``mj_step`` of the same model measured in this process between the rounds
   (target ratio ≥ 0.35);
-* ``stewart --help`` minus ``python -c pass`` (target ≤ 0.3 s).
+* ``stewart --help`` minus ``python -c pass`` (target ≤ 0.3 s);
+* the CPU time [s] of each run (the process and its figure child, user +
+  system), the figure to compare on a shared machine, where wall times swing.
 
 ``--baseline DIR`` (repeatable): also run the same cases with another
 checkout's ``DIR/src`` first on ``PYTHONPATH`` (e.g. ``git archive`` of the
@@ -26,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -55,14 +58,24 @@ def _env(src: Path | None) -> dict[str, str] | None:
     return env
 
 
-def _run(args: list[str], out: Path, src: Path | None = None) -> tuple[float, float]:
-    """(end-to-end wall time [s], the loop's wall_time_s) of one ``stewart run``."""
+def _children_cpu() -> float:
+    """CPU time [s] (user + system) of this process's waited-for children so far."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def _run(args: list[str], out: Path, src: Path | None = None
+         ) -> tuple[float, float, float]:
+    """(end-to-end wall time [s], the loop's wall_time_s, CPU time [s] of the
+    process and its figure child) of one ``stewart run``."""
     cmd = [sys.executable, "-m", "stewart", "run", "--no-progress", "--out", str(out), *args]
+    cpu0 = _children_cpu()
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, capture_output=True, env=_env(src))
     wall = time.perf_counter() - t0
+    cpu = _children_cpu() - cpu0
     loop = json.loads((out / "summary.json").read_text())["wall_time_s"]
-    return wall, float(loop)
+    return wall, float(loop), cpu
 
 
 def _bare_step_s(plant: MujocoPlant, forces: np.ndarray, steps: int = 10000) -> float:
@@ -87,11 +100,11 @@ CASES = {"2 s": ["--duration", "2"], "10 s": [], "22 s": ["--duration", "22"],
 
 
 def _measure(trees: dict[str, Path | None], rounds: int, plant: MujocoPlant,
-             hold: np.ndarray) -> tuple[dict[str, dict[str, list[tuple[float, float]]]],
+             hold: np.ndarray) -> tuple[dict[str, dict[str, list[tuple[float, float, float]]]],
                                         float]:
-    """{tree: {case: [(end to end, loop), ...]}} over ``rounds`` interleaved
+    """{tree: {case: [(end to end, loop, CPU), ...]}} over ``rounds`` interleaved
     rounds, and the median bare ``mj_step`` [s] measured between them."""
-    runs: dict[str, dict[str, list[tuple[float, float]]]] = {
+    runs: dict[str, dict[str, list[tuple[float, float, float]]]] = {
         t: {c: [] for c in CASES} for t in trees}
     bares: list[float] = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -106,21 +119,24 @@ def _measure(trees: dict[str, Path | None], rounds: int, plant: MujocoPlant,
     return runs, statistics.median(bares)
 
 
-def _report(tree: str, cases: dict[str, list[tuple[float, float]]], bare: float
+def _report(tree: str, cases: dict[str, list[tuple[float, float, float]]], bare: float
             ) -> tuple[float, float]:
     """Print one tree's figures; returns (10 s end to end / loop, e2e ratio)."""
     print(f"\n{tree}: stewart run, fresh processes, medians (end to end, the run's own "
-          "loop from summary.json wall_time_s, their ratio)")
+          "loop from summary.json wall_time_s, their ratio, CPU of the run and its figure "
+          "child)")
     med = {}
-    for name, pairs in cases.items():
-        med[name] = statistics.median(w for w, _ in pairs)
-        loop = statistics.median(lp for _, lp in pairs)
-        ratio = statistics.median(w / lp for w, lp in pairs)
+    for name, runs in cases.items():
+        med[name] = statistics.median(w for w, _, _ in runs)
+        loop = statistics.median(lp for _, lp, _ in runs)
+        ratio = statistics.median(w / lp for w, lp, _ in runs)
+        cpu = statistics.median(c for _, _, c in runs)
         # the least loaded round too: the machines are shared
-        least = min(pairs)
+        least = min(runs)
         print(f"  {'stewart run ' + name:<30s} {fmt(med[name]):>9s}  loop {fmt(loop):>9s}  "
-              f"ratio {ratio:5.2f}   (fastest: {fmt(least[0])}, loop {fmt(least[1])})")
-    ratio10 = statistics.median(w / lp for w, lp in cases["10 s"])
+              f"ratio {ratio:5.2f}  CPU {fmt(cpu):>9s}   (fastest: {fmt(least[0])}, "
+              f"loop {fmt(least[1])})")
+    ratio10 = statistics.median(w / lp for w, lp, _ in cases["10 s"])
     print(f"  {'10 s run: end to end / its loop':<52s} {ratio10:>10.2f}   target ≤ "
           f"{E2E_LOOP_TARGET:g}   {'ok' if ratio10 <= E2E_LOOP_TARGET else 'MISSED'}")
     per_s = (med["22 s"] - med["2 s"]) / 20.0

@@ -144,7 +144,7 @@ def test_an_unexpected_error_is_an_internal_error_with_a_log_not_a_traceback(
     def boom(args: object) -> int:
         raise RuntimeError("kaboom")
 
-    monkeypatch.setattr(cli, "build_parser", lambda: _parser_with(boom))
+    monkeypatch.setattr(cli, "build_parser", lambda only=None: _parser_with(boom))
     assert cli.main(["boom"]) == 1
     err = capsys.readouterr().err
     assert "stewart boom: internal error (RuntimeError: kaboom)" in err
@@ -161,7 +161,7 @@ def test_a_closed_stdout_is_not_an_error(monkeypatch: pytest.MonkeyPatch) -> Non
     def head_closed(args: object) -> int:
         raise BrokenPipeError(32, "Broken pipe")
 
-    monkeypatch.setattr(cli, "build_parser", lambda: _parser_with(head_closed))
+    monkeypatch.setattr(cli, "build_parser", lambda only=None: _parser_with(head_closed))
     monkeypatch.setattr(cli, "_detach_stdout", lambda: None)  # keep pytest's stdout
     assert cli.main(["boom"]) == 0
 
@@ -177,3 +177,64 @@ def test_dump_into_a_closed_pipe_exits_0(spawn: Callable[..., subprocess.Popen])
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
     assert b"Traceback" not in err and b"BrokenPipe" not in err
+
+
+# ---------------------------------------------------------------- start-up (docs/performance.md)
+
+
+def _subcommands(parser: object) -> dict[str, object]:
+    import argparse
+
+    for action in parser._actions:  # type: ignore[attr-defined]
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    return {}
+
+
+def test_the_command_given_first_is_the_only_one_registered() -> None:
+    import stewart.cli as cli
+
+    full = _subcommands(cli.build_parser())
+    assert len(full) >= 10
+    for module in cli.COMMAND_MODULES:
+        name = module.replace("_", "-")
+        assert name in full, name  # each module registers its command under that name
+        assert cli._command_named([name, "--help"]) == module
+        one = _subcommands(cli.build_parser(module))
+        assert name in one and set(one) < set(full)  # (sensor also registers record, ...)
+        for command, sub in one.items():
+            # the same arguments, help and usage as in the full parser
+            assert sub.format_help() == full[command].format_help(), command  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("argv", [[], ["--help"], ["--version", "run"], ["export_mjcf"],
+                                  ["nonsense"], ["-h", "run"]])
+def test_without_a_command_first_every_command_is_registered(argv: list[str]) -> None:
+    import stewart.cli as cli
+
+    assert cli._command_named(argv) is None
+
+
+def test_a_misspelt_command_still_lists_every_command(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["rnu"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "invalid choice: 'rnu'" in err and "'run'" in err and "'teleop'" in err
+
+
+def test_the_interpreter_exit_skips_the_collection_of_what_a_command_left() -> None:
+    """main() freezes the garbage collector's objects at exit, after the exit
+    handlers registered before it (they run last in, first out)."""
+    code = ("import atexit, gc\n"
+            "atexit.register(lambda: print('frozen at exit:', gc.get_freeze_count() > 0))\n"
+            "from stewart.cli import main\n"
+            "print('frozen before exit:', gc.get_freeze_count() > 0)\n"
+            "main(['design', 'show'])\n"
+            "main(['design', 'show'])\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert "frozen before exit: False" in proc.stdout
+    assert proc.stdout.rstrip().endswith("frozen at exit: True")

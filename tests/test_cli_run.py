@@ -238,3 +238,24 @@ def test_a_reference_shorter_than_the_run_is_an_error_naming_both_times(tmp_path
     assert main(["run", "--reference", str(ref), "--duration", "3", "--out",
                  str(tmp_path / "o"), "--no-progress"]) == 1
     assert "spans 0–1 s but the run's --duration is 3 s" in capsys.readouterr().err
+
+
+def test_run_imports_mujoco_without_its_opengl_back_end(tmp_path):
+    """`stewart run` never renders with MuJoCo: its import skips the OpenGL back
+    end (glfw, which starts a Python process to find its library), and the
+    environment is left as the user gave it."""
+    import os
+    import subprocess
+    import sys
+
+    out = str(tmp_path / "r")
+    code = ("import os, sys\n"
+            "from stewart.cli import main\n"
+            f"code = main(['run', '--duration', '0.05', '--no-progress', '--out', {out!r}])\n"
+            "print('glfw' in sys.modules, 'MUJOCO_GL' in os.environ, code)\n")
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, check=False, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[-1] == "False False 0"
+    assert (tmp_path / "r" / "timeseries.csv").is_file()

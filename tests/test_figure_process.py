@@ -16,7 +16,7 @@ import pytest
 from stewart.cli import main
 from stewart.errors import InputError
 from stewart.plots import process as fp
-from stewart.plots.figure7 import Figure7Data, draw_figure7
+from stewart.plots.figure7 import Figure7Data, draw_figure7, figure7_frame, warm_frame
 from stewart.runs import MANIFEST
 
 RUN = ["run", "--duration", "0.3", "--no-progress"]
@@ -206,3 +206,22 @@ def test_a_run_writes_the_figure_and_leaves_no_hand_over_file(
     assert files == {"figure7.png", "timeseries.csv", "summary.json"}
     assert (out / "figure7.png").read_bytes()[:4] == b"\x89PNG"
     assert len(children) == 1 and _gone(children[0].started_pid)
+
+
+@pytest.mark.parametrize("gains", [18, 0])
+def test_a_warmed_frame_draws_the_same_png_as_a_fresh_one(tmp_path: Path, gains: int) -> None:
+    """The child draws into a frame it drew once empty (warm_frame): the same
+    bytes as a figure drawn from scratch, for adaptive gains and for a
+    fixed-gain controller's integrators (panel (c) labelled after the data)."""
+    data = _data(gains=gains)
+    if not gains:
+        data = Figure7Data(**{**data.__dict__, "integrators": np.ones((300, 3)),
+                              "integrator_label": "integrator state [N s]"})
+    draw_figure7(data, tmp_path / "fresh.png")
+    frame = figure7_frame()
+    warm_frame(frame)
+    fig = draw_figure7(data, tmp_path / "warm.png", frame=frame)
+    assert fig is frame[0]
+    fresh = (tmp_path / "fresh.png").read_bytes()
+    assert fresh[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "warm.png").read_bytes() == fresh

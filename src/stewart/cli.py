@@ -9,6 +9,8 @@ dependencies (MuJoCo, pyserial, matplotlib) only when they run.
 from __future__ import annotations
 
 import argparse
+import atexit
+import gc
 import importlib
 import os
 import sys
@@ -39,8 +41,12 @@ class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaults
     pass
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser with every available command registered."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser with every available command registered, or with
+    just the command ``only`` (a module name of :data:`COMMAND_MODULES`): that
+    command's arguments, help and errors are the same, and the others' modules
+    are not imported (≈ 40 ms of ``stewart run``'s start-up;
+    docs/performance.md "Start-up, round 4")."""
     parser = argparse.ArgumentParser(
         prog="stewart",
         description="Design, control and validate a 6-DOF Stewart platform surgical robot.",
@@ -50,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version="stewart 0.1.0")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
+    registered = 0
+    for name in COMMAND_MODULES if only is None else (only,):
         try:
             module = importlib.import_module(f"stewart.commands.{name}")
         except ModuleNotFoundError as exc:
@@ -58,12 +65,31 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # command not built in this version
             raise
         module.register(sub, _Formatter)
+        registered += 1
+    if only is not None and not registered:
+        return build_parser()  # the error then lists the commands there are
     return parser
+
+
+def _freeze_at_exit() -> None:
+    """Have the interpreter's shutdown skip the cyclic garbage collection of
+    what a command left (registered by :func:`main`, runs at exit only).
+
+    With numba's type system, MuJoCo and the run's arrays loaded, the
+    collections of the interpreter's shutdown took 0.25–0.9 s after ``stewart
+    run`` had written everything (docs/performance.md "Start-up, round 4");
+    :func:`gc.freeze` moves every object to the generation no collection
+    scans.  The other exit handlers have run by then (they run last in, first
+    out), and the standard streams are still flushed by the interpreter.
+    """
+    gc.freeze()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit code."""
-    parser = build_parser()
+    atexit.unregister(_freeze_at_exit)  # once, however often main runs (tests)
+    atexit.register(_freeze_at_exit)
+    parser = build_parser(_command_named(sys.argv[1:] if argv is None else argv))
     args = parser.parse_args(argv)
     # the command line as given (a run folder's manifest records it)
     args.argv = ["stewart", *(sys.argv[1:] if argv is None else argv)]
@@ -88,6 +114,16 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"the traceback is in {log} — please report it with the command you ran",
               file=sys.stderr)
         return 1
+
+
+def _command_named(argv: Sequence[str]) -> str | None:
+    """The module of the command that ``argv`` starts with (``export-mjcf`` ->
+    ``export_mjcf``), or None (no command first: an option such as ``--help``,
+    a misspelt command): then every command is registered, for the list."""
+    if not argv or "_" in argv[0]:
+        return None
+    name = argv[0].replace("-", "_")
+    return name if name in COMMAND_MODULES else None
 
 
 def _detach_stdout() -> None:

@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -422,6 +423,8 @@ def _run(args: argparse.Namespace) -> int:
     # the child is reaped on every way out of these blocks, before the folder
     # is swapped in or discarded
     with FigureProcess() as figure:
+        if args.plant != "model":
+            _import_mujoco_without_gl()
         config = build_config(args)
         if args.inject and not args.supervise:
             raise InputError("--inject needs the supervisor (faults are injected to show what "
@@ -435,6 +438,27 @@ def _run(args: argparse.Namespace) -> int:
                 open_live_view(args, config.design, config.controller) as view:
             args.live_view = view
             return _run_into(args, config, run, figure)
+
+
+def _import_mujoco_without_gl() -> None:
+    """Import MuJoCo without its OpenGL back end, which a run never uses.
+
+    MuJoCo's import otherwise imports ``glfw``, and that finds its library by
+    starting a Python process per candidate to ask its version (≈ 30 ms of
+    the run's start-up, 20 ms of CPU in the child: docs/performance.md
+    "Start-up, round 4").  ``MUJOCO_GL`` is set only for the import and only
+    if the user did not set it, so child processes see the environment as it
+    was.  An ImportError is left to the plant, which says what to install.
+    """
+    if "mujoco" in sys.modules or "MUJOCO_GL" in os.environ:
+        return
+    os.environ["MUJOCO_GL"] = "disable"
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        pass
+    finally:
+        del os.environ["MUJOCO_GL"]
 
 
 def _run_into(args: argparse.Namespace, config: Any, run: Any, figure: Any) -> int:
@@ -542,15 +566,21 @@ def _run_supervised(config: Any, args: argparse.Namespace, out: Path, plant: Any
     """
     from ..errors import SafetyError
     from ..experiments import supervised_run
-    from ..faults import apply_injections
     from ..safety import SafetyLimits, Supervisor, event_printer
 
     design = config.design
     controller = config.controller.build(design, dt=config.dt)
-    injected = apply_injections(args.inject, dt=config.dt, plant=plant, controller=controller,
-                                reference=config.resolved_reference())
-    for line in injected.describe():
-        print(f"stewart run: {line}", file=sys.stderr)
+    reference = config.resolved_reference()
+    if args.inject:  # the fault module and its frame codec only for faults (≈ 10 ms)
+        from ..faults import apply_injections
+
+        injected = apply_injections(args.inject, dt=config.dt, plant=plant,
+                                    controller=controller, reference=reference)
+        for line in injected.describe():
+            print(f"stewart run: {line}", file=sys.stderr)
+        plant, reference = injected.plant, injected.reference
+        if injected.controller is not None:
+            controller = injected.controller
     sup = Supervisor(design, SafetyLimits(loop_period=config.dt),
                      on_event=event_printer(sys.stderr, only_faults=False))
     view = getattr(args, "live_view", None)
@@ -559,9 +589,8 @@ def _run_supervised(config: Any, args: argparse.Namespace, out: Path, plant: Any
     try:
         with attached:
             result, _ = supervised_run(
-                config, supervisor=sup, plant=injected.plant,
-                controller=injected.controller if injected.controller is not None
-                else controller, reference=injected.reference,
+                config, supervisor=sup, plant=plant, controller=controller,
+                reference=reference,
                 progress=not args.no_progress and view is None, realtime=view is not None,
                 observers=() if view is None else (view.tap,))
     except SafetyError as exc:

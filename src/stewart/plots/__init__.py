@@ -16,7 +16,7 @@ from typing import Any
 
 from ..errors import DependencyError
 
-__all__ = ["PNG_COMPRESS_LEVEL", "matplotlib_classes", "new_figure", "save_figure"]
+__all__ = ["PNG_COMPRESS_LEVEL", "SAVE_DPI", "matplotlib_classes", "new_figure", "save_figure"]
 
 
 def matplotlib_classes() -> tuple[Any, Any]:
@@ -50,9 +50,11 @@ def new_figure(width: float = 8.0, height: float = 6.0, **kwargs: Any) -> Any:
 #: zlib level of the PNGs written: 1 instead of PIL's 6 writes Fig. 7 in
 #: ≈ 0.1 s less for a file ≈ 7 % larger, the same pixels (docs/performance.md).
 PNG_COMPRESS_LEVEL = 1
+#: Resolution [dots per inch] of the figures written.
+SAVE_DPI = 120
 
 
-def save_figure(fig: Any, path: str | Path, dpi: int = 120) -> Path:
+def save_figure(fig: Any, path: str | Path, dpi: int = SAVE_DPI) -> Path:
     """Write ``fig`` to ``path`` (PNG unless the suffix says otherwise); returns the path."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -16,12 +16,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import InputError
-from . import new_figure, save_figure
+from . import SAVE_DPI, new_figure, save_figure
 
 if TYPE_CHECKING:
     from ..loop import SimulationResult
 
-__all__ = ["Figure7Data", "draw_figure7", "plot_figure7"]
+__all__ = ["Figure7Data", "draw_figure7", "figure7_frame", "plot_figure7", "warm_frame"]
 
 _LEG_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
 _GAIN_STYLES = ("-", "--", ":")
@@ -150,11 +150,54 @@ def plot_figure7(result: SimulationResult, path: str | Path | None = None, *,
     return draw_figure7(Figure7Data.from_result(result, title=title), path)
 
 
-def draw_figure7(data: Figure7Data, path: str | Path | None = None) -> Any:
-    """Draw Fig. 7 from ``data``; save to ``path`` if given.  Returns the ``Figure``."""
-    t = data.time
+def figure7_frame() -> tuple[Any, Any]:
+    """``(figure, axes)``: Fig. 7's figure with what does not depend on the run
+    (the four panels, their fixed titles and labels, the grid, the margins).
+
+    :func:`draw_figure7` draws the run into it; the figure process builds and
+    draws it once while the parent simulates (:func:`warm_frame`), so the
+    figure is ready when the data come (docs/performance.md "Start-up, round 4").
+    """
     fig = new_figure(12.0, 8.5)
     axes = fig.subplots(2, 2, sharex=True)
+    (ax_a, ax_b), (ax_c, ax_d) = axes
+    ax_a.set_ylabel("leg length [mm]")
+    ax_a.set_title("(a) leg lengths (desired dashed, actual solid)")
+    ax_b.set_ylabel("tracking error l − l_d [mm]")
+    ax_b.set_title("(b) tracking error")
+    ax_c.set_xlabel("time [s]")
+    ax_d.set_ylabel("applied leg force [N]")
+    ax_d.set_xlabel("time [s]")
+    ax_d.set_title("(d) leg forces applied by the actuators")
+    for ax in axes.ravel():
+        ax.grid(True, lw=0.3, alpha=0.6)
+    # fixed margins: tight_layout draws the whole figure once more to measure it
+    fig.subplots_adjust(left=0.07, right=0.985, bottom=0.065, top=0.92, wspace=0.2,
+                        hspace=0.16)
+    return fig, axes
+
+
+def warm_frame(frame: tuple[Any, Any]) -> None:
+    """Draw the empty ``frame`` (:func:`figure7_frame`) once at the PNG's
+    resolution: matplotlib loads its fonts and keeps the renderer and the fixed
+    texts' layouts for the real drawing (≈ 0.08 s less CPU after the data come;
+    the PNG is the same bytes, tests/test_figure_process.py)."""
+    fig = frame[0]
+    dpi = fig.get_dpi()
+    fig.set_dpi(SAVE_DPI)
+    try:
+        fig.canvas.draw()
+    finally:
+        fig.set_dpi(dpi)
+
+
+def draw_figure7(data: Figure7Data, path: str | Path | None = None, *,
+                 frame: tuple[Any, Any] | None = None) -> Any:
+    """Draw Fig. 7 from ``data`` into ``frame`` (a fresh :func:`figure7_frame`
+    unless given; each frame takes one run); save to ``path`` if given.
+    Returns the ``Figure``."""
+    t = data.time
+    fig, axes = frame if frame is not None else figure7_frame()
     (ax_a, ax_b), (ax_c, ax_d) = axes
 
     for i in range(6):
@@ -166,11 +209,7 @@ def draw_figure7(data: Figure7Data, path: str | Path | None = None) -> Any:
                   label=f"leg {i}")
         ax_d.plot(*_envelope(t, data.forces[:, i]), color=c, lw=0.8,
                   label=f"leg {i}")
-    ax_a.set_ylabel("leg length [mm]")
-    ax_a.set_title("(a) leg lengths (desired dashed, actual solid)")
     ax_a.legend(loc="upper right", fontsize=7, ncol=3)
-    ax_b.set_ylabel("tracking error l − l_d [mm]")
-    ax_b.set_title("(b) tracking error")
     ax_b.axhline(2.0, color="0.6", lw=0.6, ls=":")
     ax_b.axhline(-2.0, color="0.6", lw=0.6, ls=":")
 
@@ -192,22 +231,13 @@ def draw_figure7(data: Figure7Data, path: str | Path | None = None) -> Any:
                 ax_c.plot(*_envelope(t, integ[:, j]), color=_LEG_COLOURS[j % 6], lw=0.8)
             ax_c.set_ylabel(data.integrator_label)
         ax_c.set_title("(c) controller state (fixed gains: no adaptive parameters)")
-    ax_c.set_xlabel("time [s]")
 
     limit = data.force_limit
     peak = float(np.max(np.abs(data.forces))) if data.forces.size else 0.0
     if np.isfinite(limit) and peak > 0.8 * limit:
         ax_d.axhline(limit, color="k", lw=0.6, ls="--")
         ax_d.axhline(-limit, color="k", lw=0.6, ls="--")
-    ax_d.set_ylabel("applied leg force [N]")
-    ax_d.set_xlabel("time [s]")
-    ax_d.set_title("(d) leg forces applied by the actuators")
-    for ax in axes.ravel():
-        ax.grid(True, lw=0.3, alpha=0.6)
     fig.suptitle(data.title)
-    # fixed margins: tight_layout draws the whole figure once more to measure it
-    fig.subplots_adjust(left=0.07, right=0.985, bottom=0.065, top=0.92, wspace=0.2,
-                        hspace=0.16)
     if path is not None:
-        save_figure(fig, path)
+        save_figure(fig, path, dpi=SAVE_DPI)
     return fig

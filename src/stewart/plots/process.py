@@ -4,15 +4,18 @@ Importing matplotlib and drawing Fig. 7 take about as long as the default
 run's loop, and the machines have two cores or more.  Where a second core is
 free (:func:`second_core_free`), ``stewart run`` starts a
 :class:`FigureProcess` first: the child (:func:`main`, also
-``python -m stewart.plots.process``) imports matplotlib while the parent
-imports MuJoCo, builds the plant and runs the loop (a throw-away drawing to
-warm matplotlib's caches as well saved no measurable time and cost ≈ 0.3 s
-of CPU: docs/performance.md).  After the loop the parent writes the figure's arrays
-(:class:`~stewart.plots.figure7.Figure7Data`) to a file in the run's
-temporary folder and sends the child one request line; the child draws the
-figure into that folder while the parent writes ``timeseries.csv`` and
-``summary.json``; :meth:`FigureProcess.wait` then reaps the child and removes
-the hand-over file before the run folder's manifest is written.  The PNG is
+``python -m stewart.plots.process``) imports matplotlib, builds Fig. 7's
+empty frame and draws it once at the PNG's resolution
+(:func:`~stewart.plots.figure7.warm_frame`: fonts, renderer and the fixed
+texts ready) while the parent imports MuJoCo, builds the plant and runs the
+loop (docs/performance.md "Start-up, round 4").  After the loop the parent
+writes the figure's arrays (:class:`~stewart.plots.figure7.Figure7Data`) to a
+file in the run's temporary folder and sends the child one request line; the
+child draws the figure into that frame and folder while the parent writes
+``timeseries.csv`` and ``summary.json``; :meth:`FigureProcess.wait` then
+reaps the child and removes the hand-over file before the run folder's
+manifest is written.  The child ends with ``os._exit`` once it has reported
+(its interpreter's shutdown took ≈ 0.2 s, which the parent waited for).  The PNG is
 byte for byte the one :func:`~stewart.plots.figure7.plot_figure7` writes in
 the parent.
 
@@ -56,9 +59,13 @@ WAIT_TIMEOUT_S = 300.0
 
 #: The child's command: this stewart's folder first on its path unless it is on
 #: it already (a site-packages folder is never moved ahead of the standard library).
-_CHILD = ("import sys; root = sys.argv[1]; "
+#: It ends with ``os._exit`` once its report is flushed: the PNG is closed by
+#: then, and the interpreter's own shutdown with matplotlib loaded (≈ 0.2 s,
+#: docs/performance.md "Start-up, round 4") is what the parent would wait for.
+_CHILD = ("import os, sys; root = sys.argv[1]; "
           "root in sys.path or sys.path.insert(0, root); "
-          "from stewart.plots.process import main; sys.exit(main())")
+          "from stewart.plots.process import main; code = main(); "
+          "sys.stdout.flush(); sys.stderr.flush(); os._exit(code)")
 
 
 #: Linux's load figures; its fourth field is "runnable tasks now/all tasks".
@@ -216,26 +223,29 @@ class FigureProcess:
             self._result = None
 
 
-def _serve(request: str) -> None:
+def _serve(request: str, frame: tuple[Any, Any]) -> None:
     from .figure7 import Figure7Data, draw_figure7
 
     req = json.loads(request)
-    draw_figure7(Figure7Data.load(req["data"]), req["png"])
+    draw_figure7(Figure7Data.load(req["data"]), req["png"], frame=frame)
 
 
 def main() -> int:
-    """The child: import matplotlib, then draw the one figure asked on stdin (see
-    the module doc); reports one JSON line on stdout."""
+    """The child: import matplotlib and draw Fig. 7's empty frame once, then draw
+    the one figure asked on stdin into it (see the module doc); reports one JSON
+    line on stdout."""
     # the terminal's Ctrl-C is the parent's to handle (it still needs the figure)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        from . import matplotlib_classes
+        from .figure7 import figure7_frame, warm_frame
 
-        matplotlib_classes()  # loaded now, while the parent simulates
+        # matplotlib loaded and the fixed part drawn now, while the parent simulates
+        frame = figure7_frame()
+        warm_frame(frame)
         request = sys.stdin.readline()
         if not request:
             return 0  # the parent went away or needs no figure
-        _serve(request)
+        _serve(request, frame)
     except StewartError as exc:
         print(json.dumps({"stewart_error": type(exc).__name__, "message": str(exc)}))
         return 1
