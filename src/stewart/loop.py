@@ -32,6 +32,7 @@ the loop to the wall clock.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -350,6 +351,26 @@ class TickSnapshot:
     forces_applied: Array
     gains: Array | None
     state: str
+
+    @classmethod
+    def of(cls, t_s: float, pose: Array, pose_desired: Array, leg_lengths: Array,
+           leg_lengths_desired: Array, forces_commanded: Array, forces_applied: Array,
+           gains: Array | None, state: str) -> TickSnapshot:
+        """The same object as ``TickSnapshot(t_s=..., ...)``, through the slots'
+        own setters (the loop makes one per tick; as ``LegReference.of``)."""
+        snap = _new_object(cls)
+        for setter, value in zip(_SNAPSHOT_SETTERS, (t_s, pose, pose_desired, leg_lengths,
+                                                     leg_lengths_desired, forces_commanded,
+                                                     forces_applied, gains, state),
+                                 strict=True):
+            setter(snap, value)
+        return snap
+
+
+_new_object = object.__new__
+#: the slot setters of TickSnapshot's fields, in order (see TickSnapshot.of)
+_SNAPSHOT_SETTERS = tuple(TickSnapshot.__dict__[f.name].__set__
+                          for f in dataclasses.fields(TickSnapshot))
 
 
 class Observer(Protocol):
@@ -694,6 +715,41 @@ def _leg_reference_from_sample(design: PlatformDesign, s: ReferenceSample) -> Le
                         pose=pose, twist=twist, twist_dot=twist_dot)
 
 
+def _is_row(a: Any) -> bool:
+    """``a`` is a C-contiguous float64 (6,) ndarray (what the kernels take as it is)."""
+    return type(a) is np.ndarray and a.dtype is _F64 and a.shape == (6,) \
+        and a.flags.c_contiguous
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _live_leg_reference(design: PlatformDesign, s: ReferenceSample) -> LegReference | None:
+    """The live tick's common case: a finite sample of (6,) float64 rows, which
+    screening passes as it is (``Supervisor.screen_reference``), to its leg
+    reference in one compiled call — the same arrays and values as
+    :func:`_leg_reference_from_sample` after the screen.  None for anything
+    else (a non-finite or malformed sample): the general path screens it and
+    names what is wrong (docs/teleop.md, "The live tick")."""
+    pose, twist, twist_dot = s.pose, s.twist, s.twist_dot
+    if not (_is_row(pose) and _is_row(twist) and _is_row(twist_dot)):
+        return None
+    try:
+        lengths, rates, accelerations = leg_reference(design, pose, twist, twist_dot)
+    except InputError:  # not finite: the screen's (FAULT and the held pose) or the error
+        return None
+    return LegReference.of(lengths, rates, accelerations, pose, twist, twist_dot)
+
+
+def _stock_screen(supervisor: Supervisor) -> bool:
+    """True if ``supervisor`` screens live samples as :class:`stewart.safety.Supervisor`
+    does (a finite sample passes as the same object, with nothing recorded)."""
+    from .safety import Supervisor as StockSupervisor
+
+    return getattr(type(supervisor), "screen_reference", None) is \
+        StockSupervisor.screen_reference
+
+
 _DIVERGENCE_ERRORS = (PlantDivergenceError, InputError, SingularityError, ConvergenceError)
 
 
@@ -785,18 +841,27 @@ class _Observers:
         self.active = list(observers)
         self.stats = [_ObserverStats(type(o).__name__) for o in self.active]
         self._index = {id(o): k for k, o in enumerate(self.active)}
+        self._state: object = None  # the supervisor's last state, and its name
+        self._name = "UNSUPERVISED"
+
+    def _state_name(self, supervisor: Supervisor | None) -> str:
+        """The snapshot's state name (the string made again only when the state changes)."""
+        if supervisor is None:
+            return "UNSUPERVISED"
+        state = supervisor.state
+        if state is not self._state:
+            self._state, self._name = state, str(state)
+        return self._name
 
     def publish(self, t: float, meas: Measurement, ref: LegReference, forces: Array,
                 st: dict[str, Array], supervisor: Supervisor | None) -> None:
-        snap = TickSnapshot(t_s=t, pose=meas.pose, pose_desired=ref.pose,
-                            leg_lengths=meas.leg_lengths, leg_lengths_desired=ref.lengths,
-                            forces_commanded=np.array(forces, dtype=np.float64),
-                            forces_applied=meas.actuator_forces, gains=st.get("gains"),
-                            state="UNSUPERVISED" if supervisor is None else
-                            str(supervisor.state))
+        snap = TickSnapshot.of(t, meas.pose, ref.pose, meas.leg_lengths, ref.lengths,
+                               np.array(forces, dtype=np.float64), meas.actuator_forces,
+                               st.get("gains"), self._state_name(supervisor))
+        clock = _time.perf_counter
         for obs in list(self.active):
             stat = self.stats[self._index[id(obs)]]
-            t0 = _time.perf_counter()
+            t0 = clock()
             try:
                 obs.on_tick(snap)
             except Exception as exc:  # noqa: BLE001 - an observer never stops the loop
@@ -805,7 +870,7 @@ class _Observers:
                 stat.detached = f"{type(exc).__name__} at t = {t:.4f} s: {exc}"
                 self.active.remove(obs)
                 continue
-            took = _time.perf_counter() - t0
+            took = clock() - t0
             stat.calls += 1
             if took > OBSERVER_BUDGET_S:
                 stat.over_budget += 1
@@ -951,6 +1016,10 @@ class _Run:
         self.diverged_reason: str | None = None
         self.interrupted = False
         self.idle = np.zeros(6)
+        # the live sample's screen is a no-op for a finite sample with the stock
+        # supervisor (or none): the live tick then skips it (_live_leg_reference)
+        self.plain_screen = live is not None and (
+            supervisor is None or _stock_screen(supervisor))
 
     def _reference(self, t: float) -> LegReference:
         batch, k = self.batch, self.k
@@ -960,6 +1029,10 @@ class _Run:
                                    s.pose[k], s.twist[k], s.twist_dot[k])
         assert self.live is not None
         sample = self.live.sample(t)
+        if self.plain_screen:
+            ref = _live_leg_reference(self.config.design, sample)
+            if ref is not None:
+                return ref
         if self.supervisor is not None:
             sample = self.supervisor.screen_reference(t, sample)
         return _leg_reference_from_sample(self.config.design, sample)

@@ -231,6 +231,7 @@ class SensorReference:
         self._hold_knots = 0
         self.counts = {"accepted": 0, "rate-limited": 0, "clamped": 0, "held": 0}
         self.last_info: ReferenceInfo | None = None
+        self._delay_s = self.config.delay_s
 
     # ---- input ----
     def _is_valid(self, pose: Array) -> bool:
@@ -316,12 +317,18 @@ class SensorReference:
     # ---- output ----
     def sample(self, t: ArrayLike) -> ReferenceSample:
         """Pose, twist and twist derivative at host time ``t`` [s] (scalar)."""
-        tt = np.asarray(t, dtype=np.float64)
-        if tt.ndim != 0 or not math.isfinite(float(tt)):
+        if type(t) is float:  # the loop's tick time: no array to make (a few µs a tick)
+            tf = t
+        else:
+            tt = np.asarray(t, dtype=np.float64)
+            if tt.ndim != 0:
+                raise InputError(f"SensorReference.sample takes one finite time [s], got {t!r}")
+            tf = float(tt)
+        if not math.isfinite(tf):
             raise InputError(f"SensorReference.sample takes one finite time [s], got {t!r}")
-        tau = float(tt) - self.config.delay_s
+        tau = tf - self._delay_s
         pose, twist, twist_dot = self._evaluate(tau)
-        self.last_info = ReferenceInfo(t_s=float(tt), tau_s=tau,
+        self.last_info = ReferenceInfo(t_s=tf, tau_s=tau,
                                        stale=tau > self._last_real_t,
                                        age_s=tau - self._last_real_t,
                                        hold_knots=self._hold_knots)
