@@ -359,18 +359,23 @@ class TickSnapshot:
         """The same object as ``TickSnapshot(t_s=..., ...)``, through the slots'
         own setters (the loop makes one per tick; as ``LegReference.of``)."""
         snap = _new_object(cls)
-        for setter, value in zip(_SNAPSHOT_SETTERS, (t_s, pose, pose_desired, leg_lengths,
-                                                     leg_lengths_desired, forces_commanded,
-                                                     forces_applied, gains, state),
-                                 strict=True):
-            setter(snap, value)
+        _SET_T(snap, t_s)
+        _SET_POSE(snap, pose)
+        _SET_POSE_DESIRED(snap, pose_desired)
+        _SET_LENGTHS(snap, leg_lengths)
+        _SET_LENGTHS_DESIRED(snap, leg_lengths_desired)
+        _SET_COMMANDED(snap, forces_commanded)
+        _SET_APPLIED(snap, forces_applied)
+        _SET_GAINS(snap, gains)
+        _SET_STATE(snap, state)
         return snap
 
 
 _new_object = object.__new__
 #: the slot setters of TickSnapshot's fields, in order (see TickSnapshot.of)
-_SNAPSHOT_SETTERS = tuple(TickSnapshot.__dict__[f.name].__set__
-                          for f in dataclasses.fields(TickSnapshot))
+(_SET_T, _SET_POSE, _SET_POSE_DESIRED, _SET_LENGTHS, _SET_LENGTHS_DESIRED, _SET_COMMANDED,
+ _SET_APPLIED, _SET_GAINS, _SET_STATE) = (TickSnapshot.__dict__[f.name].__set__
+                                          for f in dataclasses.fields(TickSnapshot))
 
 
 class Observer(Protocol):

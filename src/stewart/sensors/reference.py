@@ -47,6 +47,7 @@ from numpy.typing import ArrayLike
 from .._jit import kernel
 from .._types import Array
 from ..errors import InputError
+from ..kernels import all_finite
 from ..trajectory import ReferenceSample
 from .calibration import Calibration, nominal_calibration
 from .tilt import HOME_POSE, TiltToPose
@@ -232,10 +233,11 @@ class SensorReference:
         self.counts = {"accepted": 0, "rate-limited": 0, "clamped": 0, "held": 0}
         self.last_info: ReferenceInfo | None = None
         self._delay_s = self.config.delay_s
+        self._max_rate = np.asarray(self.config.max_rate, dtype=np.float64)
 
     # ---- input ----
     def _is_valid(self, pose: Array) -> bool:
-        if not np.all(np.isfinite(pose)):
+        if not all_finite(pose):
             return False
         return True if self._validate is None else bool(self._validate(pose))
 
@@ -258,12 +260,12 @@ class SensorReference:
         prev = self._last_valid
         action: Literal["accepted", "rate-limited", "clamped", "held"] = "accepted"
         target = req
-        if not np.all(np.isfinite(req)):
+        if not all_finite(req):
             target = prev.copy()
             action = "held"
         else:
             dt = t - self._t[-1]
-            step_max = np.asarray(self.config.max_rate) * dt
+            step_max = self._max_rate * dt
             step = np.clip(req - prev, -step_max, step_max)
             if np.any(np.abs(step - (req - prev)) > 1e-15):
                 action = "rate-limited"
