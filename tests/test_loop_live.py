@@ -1,9 +1,12 @@
-"""The live tick's shortcut (docs/teleop.md, "The live tick"): with the stock
-supervisor a finite live sample goes to its leg reference in one compiled call
-without the screen (which passes it as it is).  A run through the shortcut
-must be bitwise the run through the general path — forced here by a
-supervisor whose ``screen_reference`` is its own — including refused poses,
-a non-finite sample (FAULT) and an e-stop from another thread."""
+"""The live tick's compiled calls (docs/architecture.md, "The live tick"):
+with the stock supervisor a finite live sample goes to its leg reference in
+one compiled call without the screen (which passes it as it is), and with the
+compiled MuJoCo plant the tick's log row and plant step are one compiled call
+(``stewart.loop_ticks.LiveTail``).  A run through them must be bitwise the
+run through the Python tick — forced here by a supervisor whose
+``screen_reference`` is its own and a plant that does not lend its compiled
+step — including refused poses, a non-finite sample (FAULT) and an e-stop
+from another thread."""
 
 from __future__ import annotations
 
@@ -14,6 +17,8 @@ import pytest
 
 from stewart.design import paper_design
 from stewart.loop import LoopConfig, SimulationResult, TickSnapshot, run_closed_loop
+from stewart.loop_ticks import LiveTail
+from stewart.plants.mujoco import MujocoPlant
 from stewart.safety import Supervisor
 from stewart.trajectory import ReferenceSample
 
@@ -26,6 +31,14 @@ class ScreeningSupervisor(Supervisor):
 
     def screen_reference(self, t, sample):  # type: ignore[no-untyped-def]
         return super().screen_reference(t, sample)
+
+
+class OwnStepPlant(MujocoPlant):
+    """The MuJoCo plant, stepped only through its own ``step`` (the same
+    compiled step inside): the loop cannot fuse the tick's tail with it."""
+
+    def compiled_step(self):  # type: ignore[no-untyped-def]
+        return None
 
 
 class ScriptedReference:
@@ -67,14 +80,16 @@ class States:
 
 
 def _live(kind: type[Supervisor], live: ScriptedReference, *, duration: float = 0.3,
-          realtime: bool = False, policy_clamp: bool = False
-          ) -> tuple[SimulationResult, Supervisor, States]:
+          realtime: bool = False) -> tuple[SimulationResult, Supervisor, States]:
+    """A supervised live run: through the compiled calls with the stock
+    ``Supervisor``, through the Python tick with ``ScreeningSupervisor``."""
     sup = kind(DESIGN, stream=live.last_time)
     sup.arm()
     cfg = LoopConfig(design=DESIGN, duration=duration, plant="mujoco")
+    plant = MujocoPlant(DESIGN) if kind is Supervisor else OwnStepPlant(DESIGN)
     states = States()
     r = run_closed_loop(cfg, progress=False, supervisor=sup, live_reference=live,
-                        realtime=realtime, observers=[states])
+                        realtime=realtime, observers=[states], plant=plant)
     return r, sup, states
 
 
@@ -132,12 +147,49 @@ def test_estop_from_another_thread_lands_on_the_tick_it_was_seen() -> None:
         holder["sup"] = sup
         sup.arm()
         states = States()
+        plant = MujocoPlant(DESIGN) if kind is Supervisor else OwnStepPlant(DESIGN)
         r = run_closed_loop(LoopConfig(design=DESIGN, duration=0.25, plant="mujoco"),
                             progress=False, supervisor=sup, live_reference=live,
-                            observers=[states])
+                            observers=[states], plant=plant)
         k = int(round(at / 1e-3))
         assert states.states[k - 1] == "RUNNING"
         assert states.states[k] != "RUNNING"
         assert sup.estopped
         holder[kind.__name__] = r  # type: ignore[assignment]
     _assert_same(holder["Supervisor"], holder["ScreeningSupervisor"])  # type: ignore[arg-type]
+
+
+def test_the_tail_is_taken_only_where_it_is_the_same() -> None:
+    cfg = LoopConfig(design=DESIGN, duration=0.01, plant="mujoco")
+
+    class Logs:  # what for_run reads of the loop's logs
+        state_keys = ["gains", "integrators"]
+        reference: dict[str, object] | None = {}
+
+    assert LiveTail.for_run(cfg, OwnStepPlant(DESIGN), Logs()) is None
+    assert LiveTail.for_run(LoopConfig(design=DESIGN, duration=0.01, plant="mujoco",
+                                       substeps=2), MujocoPlant(DESIGN), Logs()) is None
+    Logs.state_keys = ["gains"]
+    assert LiveTail.for_run(cfg, MujocoPlant(DESIGN), Logs()) is None
+
+
+def test_a_refused_force_ends_an_unsupervised_live_run_as_the_python_tick_does() -> None:
+    """Unsupervised, a non-finite force reaches the plant: its step refuses it
+    in the tail as in its own ``step`` — the same error, the same rows."""
+    results = []
+    for plant in (MujocoPlant(DESIGN), OwnStepPlant(DESIGN)):
+        cfg = LoopConfig(design=DESIGN, duration=0.1, plant="mujoco")
+        ctrl = cfg.controller.build(DESIGN, dt=cfg.dt)
+        update = ctrl.update
+
+        def failing(t, meas, ref, update=update):  # type: ignore[no-untyped-def]
+            forces = update(t, meas, ref)
+            return forces * np.nan if t >= 0.05 else forces
+
+        ctrl.update = failing  # type: ignore[method-assign]
+        results.append(run_closed_loop(cfg, progress=False, live_reference=ScriptedReference(),
+                                       plant=plant, controller=ctrl))
+    fast, slow = results
+    assert fast.diverged_reason is not None and "t = 0.0500 s" in fast.diverged_reason
+    assert fast.time.size == 50
+    _assert_same(fast, slow)

@@ -1025,6 +1025,13 @@ class _Run:
         # supervisor (or none): the live tick then skips it (_live_leg_reference)
         self.plain_screen = live is not None and (
             supervisor is None or _stock_screen(supervisor))
+        # a live tick's log row and plant step in one compiled call, where the
+        # plant and the controller allow it (stewart.loop_ticks.LiveTail)
+        self.tail: Any = None
+        if live is not None:
+            from .loop_ticks import LiveTail
+
+            self.tail = LiveTail.for_run(config, plant, logs)
 
     def _reference(self, t: float) -> LegReference:
         batch, k = self.batch, self.k
@@ -1071,14 +1078,19 @@ class _Run:
             forces = sup.filter_forces(t, m_ctrl, forces, st)
         elif logged or self.observers.active:
             st = self.ctrl.state()
-        if logged:
-            # the precomputed row itself need not be logged (result() has it)
-            logs.record(t, meas, forces, st, ref, ref is not given or self.batch is None)
         u = forces if self.dist is None else forces + self.dist[k]
-        for _ in range(self.config.substeps):
-            meas = self.plant.step(u, h)
-        if logged:
-            logs.complete(meas.actuator_forces)
+        tail = self.tail
+        stepped = None if tail is None else tail.step(t, meas, forces, u, st, ref, logged)
+        if stepped is not None:  # the same row and step in one compiled call
+            meas = stepped
+        else:
+            if logged:
+                # the precomputed row itself need not be logged (result() has it)
+                logs.record(t, meas, forces, st, ref, ref is not given or self.batch is None)
+            for _ in range(self.config.substeps):
+                meas = self.plant.step(u, h)
+            if logged:
+                logs.complete(meas.actuator_forces)
         if self.observers.active:
             self.observers.publish(t, meas, ref, forces, st, sup)
         return meas

@@ -43,7 +43,7 @@ from .plants.mjstep import measurement_of_rows
 from .plants.mujoco import MujocoPlant, plant_step_kernel
 from .safety.fused import running_forces, running_reference
 
-__all__ = ["CompiledTicks"]
+__all__ = ["CompiledTicks", "LiveTail"]
 
 IntArray = NDArray[np.int64]
 
@@ -330,3 +330,111 @@ class CompiledTicks:
         if outcome == _CONTROLLER_NON_FINITE:
             return reached, self.ctrl.non_finite_error(self.t0 + reached * dt)
         return reached, None
+
+
+# ------------------------------------------------------------ the live tick's tail
+
+
+@kernel
+def _live_tail_kernel(row: int, t: float, logged: bool, pose: Array, twist: Array,
+                      lengths: Array, rates: Array, forces: Array, gains: Array, integ: Array,
+                      ref_pose: Array, ref_twist: Array, ref_len: Array, ref_rate: Array,
+                      u: Array, n_sub: int, out: Array, log_t: Array, log_pose: Array,
+                      log_twist: Array, log_len: Array, log_rate: Array, log_cmd: Array,
+                      log_app: Array, log_gains: Array, log_integ: Array, lr_pose: Array,
+                      lr_twist: Array, lr_len: Array, lr_rate: Array, own: Array,
+                      p_ints: IntArray, p_floats: Array, p_buf: Array, p_warn: Array) -> int:
+    """The end of one Python tick of ``stewart.loop._Run._tick`` (a live run):
+    the log row of the tick's state before the step (``_Logs.record``, its
+    reference included) when ``logged``, the plant's step with ``u`` [N]
+    (:func:`~stewart.plants.mujoco.plant_step_kernel`, ``n_sub`` model steps,
+    the measurement into ``out`` (5, 6)) and the row's applied forces.  Returns
+    the step's status (the caller settles it with the plant, which raises as
+    its ``step`` would; a row counts only if that passes)."""
+    if logged:
+        log_t[row] = t
+        for i in range(6):
+            log_pose[row, i] = pose[i]
+            log_twist[row, i] = twist[i]
+            log_len[row, i] = lengths[i]
+            log_rate[row, i] = rates[i]
+            log_cmd[row, i] = forces[i]
+            log_integ[row, i] = integ[i]
+            lr_pose[row, i] = ref_pose[i]
+            lr_twist[row, i] = ref_twist[i]
+            lr_len[row, i] = ref_len[i]
+            lr_rate[row, i] = ref_rate[i]
+        for j in range(gains.size):
+            log_gains[row, j] = gains.flat[j]
+        own[row] = True
+    status = plant_step_kernel(p_ints, p_floats, p_buf, p_warn, u, n_sub, out)
+    if logged:
+        for i in range(6):
+            log_app[row, i] = out[2, i]
+    return status
+
+
+def _is_f64(a: Any, shape: tuple[int, ...]) -> bool:
+    return type(a) is np.ndarray and a.dtype == np.float64 and a.shape == shape \
+        and a.flags.c_contiguous
+
+
+class LiveTail:
+    """The end of a live run's Python tick — log row, plant step, applied
+    forces — in one compiled call (docs/architecture.md, "The live tick").
+
+    For the generated MuJoCo plant stepping compiled without noise, one plant
+    step per tick, and a controller whose state is ``gains`` (6, k) and
+    ``integrators`` (6,); :meth:`for_run` returns None otherwise.  The row and
+    the step are those of ``_Logs.record``, ``MujocoPlant.step`` and
+    ``_Logs.complete``, value for value (tests/test_loop_live.py)."""
+
+    def __init__(self, plant: MujocoPlant, logs: Any, step_args: tuple[Any, ...],
+                 n_sub: int) -> None:
+        self.plant, self.logs = plant, logs
+        ref = logs.reference
+        self._logs: tuple[Any, ...] = (
+            logs.t, logs.pose, logs.twist, logs.lengths, logs.rates, logs.commanded,
+            logs.applied, logs.state["gains"], logs.state["integrators"], ref["pose"],
+            ref["twist"], ref["lengths"], ref["rates"], logs.own_reference)
+        self._step: tuple[Any, ...] = step_args
+        self._n_sub = n_sub
+
+    @classmethod
+    def for_run(cls, config: Any, plant: Any, logs: Any) -> LiveTail | None:
+        """The tail of a live run's ticks, or None if they need the Python one."""
+        if not isinstance(plant, MujocoPlant) or config.substeps != 1:
+            return None
+        step = plant.compiled_step()
+        if step is None or step[0] is not plant_step_kernel:
+            return None
+        if logs.state_keys != ["gains", "integrators"] or logs.reference is None:
+            return None
+        return cls(plant, logs, step[1], whole_steps(config.dt, plant.timestep,
+                                                     "the MuJoCo timestep"))
+
+    def step(self, t: float, meas: Measurement, forces: Array, u: Array,
+             st: dict[str, Any], ref: LegReference, logged: bool) -> Measurement | None:
+        """Log (if ``logged``) and step as the Python tick would; the plant's
+        next measurement, or None (nothing done) when the arguments are not the
+        plain arrays the kernel takes — the Python tick's tail then runs.  The
+        measurement's and the reference's arrays are the plant's, the loop's or
+        the supervisor's own float64 (6,) rows (typed by the kernel's call)."""
+        gains, integ = st.get("gains"), st.get("integrators")
+        if gains is None or integ is None or not (
+                _is_f64(u, (6,)) and _is_f64(forces, (6,)) and _is_f64(integ, (6,))
+                and type(gains) is np.ndarray and gains.dtype == np.float64
+                and gains.ndim == 2 and gains.shape[0] == 6 and gains.flags.c_contiguous):
+            return None
+        logs = self.logs
+        row = logs.rows
+        out = np.empty((5, 6))
+        t0 = self.plant.time
+        status = _live_tail_kernel(row, t, logged, meas.pose, meas.twist, meas.leg_lengths,
+                                   meas.leg_rates, forces, gains, integ, ref.pose, ref.twist,
+                                   ref.lengths, ref.rates, u, self._n_sub, out, *self._logs,
+                                   *self._step)
+        self.plant.settle(t0, status, u)  # raises as the plant's step would
+        if logged:
+            logs.rows = row + 1
+        return measurement_of_rows(self.plant.time, out)
