@@ -114,10 +114,16 @@ class StageTimers:
                   (session.supervisor, "filter_forces", "supervisor force pass"),
                   (session.plan.controller, "update", "controller update"),
                   (session.plan.controller, "state", "controller state"),
-                  (session.plan.plant, "step", "plant step"),
+                  (session.plan.plant, "step", "plant step (its own step)"),
                   (session.tap, "on_tick", "status tap")]
         if ref.reference is not None:
             stages.append((ref.reference, "sample", "  curve sample (in the sample)"))
+        try:  # the live tick's log row and plant step in one call, where the tree has it
+            from stewart.loop_ticks import LiveTail
+        except ImportError:
+            pass
+        else:
+            stages.append((LiveTail, "step", "log row + plant step (LiveTail)"))
         # what each instance had of its own (a fetch callable, say), to put back
         own = [(obj, name, vars(obj)[name]) if name in vars(obj) else (obj, name, None)
                for obj, name, _ in stages]
