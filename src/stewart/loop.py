@@ -735,7 +735,7 @@ def _live_leg_reference(design: PlatformDesign, s: ReferenceSample) -> LegRefere
     reference in one compiled call — the same arrays and values as
     :func:`_leg_reference_from_sample` after the screen.  None for anything
     else (a non-finite or malformed sample): the general path screens it and
-    names what is wrong (docs/teleop.md, "The live tick")."""
+    names what is wrong (docs/architecture.md, "The live tick")."""
     pose, twist, twist_dot = s.pose, s.twist, s.twist_dot
     if not (_is_row(pose) and _is_row(twist) and _is_row(twist_dot)):
         return None
