@@ -32,6 +32,7 @@ the loop to the wall clock.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -350,6 +351,31 @@ class TickSnapshot:
     forces_applied: Array
     gains: Array | None
     state: str
+
+    @classmethod
+    def of(cls, t_s: float, pose: Array, pose_desired: Array, leg_lengths: Array,
+           leg_lengths_desired: Array, forces_commanded: Array, forces_applied: Array,
+           gains: Array | None, state: str) -> TickSnapshot:
+        """The same object as ``TickSnapshot(t_s=..., ...)``, through the slots'
+        own setters (the loop makes one per tick; as ``LegReference.of``)."""
+        snap = _new_object(cls)
+        _SET_T(snap, t_s)
+        _SET_POSE(snap, pose)
+        _SET_POSE_DESIRED(snap, pose_desired)
+        _SET_LENGTHS(snap, leg_lengths)
+        _SET_LENGTHS_DESIRED(snap, leg_lengths_desired)
+        _SET_COMMANDED(snap, forces_commanded)
+        _SET_APPLIED(snap, forces_applied)
+        _SET_GAINS(snap, gains)
+        _SET_STATE(snap, state)
+        return snap
+
+
+_new_object = object.__new__
+#: the slot setters of TickSnapshot's fields, in order (see TickSnapshot.of)
+(_SET_T, _SET_POSE, _SET_POSE_DESIRED, _SET_LENGTHS, _SET_LENGTHS_DESIRED, _SET_COMMANDED,
+ _SET_APPLIED, _SET_GAINS, _SET_STATE) = (TickSnapshot.__dict__[f.name].__set__
+                                          for f in dataclasses.fields(TickSnapshot))
 
 
 class Observer(Protocol):
@@ -694,6 +720,41 @@ def _leg_reference_from_sample(design: PlatformDesign, s: ReferenceSample) -> Le
                         pose=pose, twist=twist, twist_dot=twist_dot)
 
 
+def _is_row(a: Any) -> bool:
+    """``a`` is a C-contiguous float64 (6,) ndarray (what the kernels take as it is)."""
+    return type(a) is np.ndarray and a.dtype is _F64 and a.shape == (6,) \
+        and a.flags.c_contiguous
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _live_leg_reference(design: PlatformDesign, s: ReferenceSample) -> LegReference | None:
+    """The live tick's common case: a finite sample of (6,) float64 rows, which
+    screening passes as it is (``Supervisor.screen_reference``), to its leg
+    reference in one compiled call — the same arrays and values as
+    :func:`_leg_reference_from_sample` after the screen.  None for anything
+    else (a non-finite or malformed sample): the general path screens it and
+    names what is wrong (docs/architecture.md, "The live tick")."""
+    pose, twist, twist_dot = s.pose, s.twist, s.twist_dot
+    if not (_is_row(pose) and _is_row(twist) and _is_row(twist_dot)):
+        return None
+    try:
+        lengths, rates, accelerations = leg_reference(design, pose, twist, twist_dot)
+    except InputError:  # not finite: the screen's (FAULT and the held pose) or the error
+        return None
+    return LegReference.of(lengths, rates, accelerations, pose, twist, twist_dot)
+
+
+def _stock_screen(supervisor: Supervisor) -> bool:
+    """True if ``supervisor`` screens live samples as :class:`stewart.safety.Supervisor`
+    does (a finite sample passes as the same object, with nothing recorded)."""
+    from .safety import Supervisor as StockSupervisor
+
+    return getattr(type(supervisor), "screen_reference", None) is \
+        StockSupervisor.screen_reference
+
+
 _DIVERGENCE_ERRORS = (PlantDivergenceError, InputError, SingularityError, ConvergenceError)
 
 
@@ -785,18 +846,27 @@ class _Observers:
         self.active = list(observers)
         self.stats = [_ObserverStats(type(o).__name__) for o in self.active]
         self._index = {id(o): k for k, o in enumerate(self.active)}
+        self._state: object = None  # the supervisor's last state, and its name
+        self._name = "UNSUPERVISED"
+
+    def _state_name(self, supervisor: Supervisor | None) -> str:
+        """The snapshot's state name (the string made again only when the state changes)."""
+        if supervisor is None:
+            return "UNSUPERVISED"
+        state = supervisor.state
+        if state is not self._state:
+            self._state, self._name = state, str(state)
+        return self._name
 
     def publish(self, t: float, meas: Measurement, ref: LegReference, forces: Array,
                 st: dict[str, Array], supervisor: Supervisor | None) -> None:
-        snap = TickSnapshot(t_s=t, pose=meas.pose, pose_desired=ref.pose,
-                            leg_lengths=meas.leg_lengths, leg_lengths_desired=ref.lengths,
-                            forces_commanded=np.array(forces, dtype=np.float64),
-                            forces_applied=meas.actuator_forces, gains=st.get("gains"),
-                            state="UNSUPERVISED" if supervisor is None else
-                            str(supervisor.state))
+        snap = TickSnapshot.of(t, meas.pose, ref.pose, meas.leg_lengths, ref.lengths,
+                               np.array(forces, dtype=np.float64), meas.actuator_forces,
+                               st.get("gains"), self._state_name(supervisor))
+        clock = _time.perf_counter
         for obs in list(self.active):
             stat = self.stats[self._index[id(obs)]]
-            t0 = _time.perf_counter()
+            t0 = clock()
             try:
                 obs.on_tick(snap)
             except Exception as exc:  # noqa: BLE001 - an observer never stops the loop
@@ -805,7 +875,7 @@ class _Observers:
                 stat.detached = f"{type(exc).__name__} at t = {t:.4f} s: {exc}"
                 self.active.remove(obs)
                 continue
-            took = _time.perf_counter() - t0
+            took = clock() - t0
             stat.calls += 1
             if took > OBSERVER_BUDGET_S:
                 stat.over_budget += 1
@@ -951,6 +1021,17 @@ class _Run:
         self.diverged_reason: str | None = None
         self.interrupted = False
         self.idle = np.zeros(6)
+        # the live sample's screen is a no-op for a finite sample with the stock
+        # supervisor (or none): the live tick then skips it (_live_leg_reference)
+        self.plain_screen = live is not None and (
+            supervisor is None or _stock_screen(supervisor))
+        # a live tick's log row and plant step in one compiled call, where the
+        # plant and the controller allow it (stewart.loop_ticks.LiveTail)
+        self.tail: Any = None
+        if live is not None:
+            from .loop_ticks import LiveTail
+
+            self.tail = LiveTail.for_run(config, plant, logs)
 
     def _reference(self, t: float) -> LegReference:
         batch, k = self.batch, self.k
@@ -960,6 +1041,10 @@ class _Run:
                                    s.pose[k], s.twist[k], s.twist_dot[k])
         assert self.live is not None
         sample = self.live.sample(t)
+        if self.plain_screen:
+            ref = _live_leg_reference(self.config.design, sample)
+            if ref is not None:
+                return ref
         if self.supervisor is not None:
             sample = self.supervisor.screen_reference(t, sample)
         return _leg_reference_from_sample(self.config.design, sample)
@@ -993,14 +1078,19 @@ class _Run:
             forces = sup.filter_forces(t, m_ctrl, forces, st)
         elif logged or self.observers.active:
             st = self.ctrl.state()
-        if logged:
-            # the precomputed row itself need not be logged (result() has it)
-            logs.record(t, meas, forces, st, ref, ref is not given or self.batch is None)
         u = forces if self.dist is None else forces + self.dist[k]
-        for _ in range(self.config.substeps):
-            meas = self.plant.step(u, h)
-        if logged:
-            logs.complete(meas.actuator_forces)
+        tail = self.tail
+        stepped = None if tail is None else tail.step(t, meas, forces, u, st, ref, logged)
+        if stepped is not None:  # the same row and step in one compiled call
+            meas = stepped
+        else:
+            if logged:
+                # the precomputed row itself need not be logged (result() has it)
+                logs.record(t, meas, forces, st, ref, ref is not given or self.batch is None)
+            for _ in range(self.config.substeps):
+                meas = self.plant.step(u, h)
+            if logged:
+                logs.complete(meas.actuator_forces)
         if self.observers.active:
             self.observers.publish(t, meas, ref, forces, st, sup)
         return meas

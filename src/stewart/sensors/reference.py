@@ -47,6 +47,7 @@ from numpy.typing import ArrayLike
 from .._jit import kernel
 from .._types import Array
 from ..errors import InputError
+from ..kernels import all_finite
 from ..trajectory import ReferenceSample
 from .calibration import Calibration, nominal_calibration
 from .tilt import HOME_POSE, TiltToPose
@@ -231,10 +232,12 @@ class SensorReference:
         self._hold_knots = 0
         self.counts = {"accepted": 0, "rate-limited": 0, "clamped": 0, "held": 0}
         self.last_info: ReferenceInfo | None = None
+        self._delay_s = self.config.delay_s
+        self._max_rate = np.asarray(self.config.max_rate, dtype=np.float64)
 
     # ---- input ----
     def _is_valid(self, pose: Array) -> bool:
-        if not np.all(np.isfinite(pose)):
+        if not all_finite(pose):
             return False
         return True if self._validate is None else bool(self._validate(pose))
 
@@ -257,12 +260,12 @@ class SensorReference:
         prev = self._last_valid
         action: Literal["accepted", "rate-limited", "clamped", "held"] = "accepted"
         target = req
-        if not np.all(np.isfinite(req)):
+        if not all_finite(req):
             target = prev.copy()
             action = "held"
         else:
             dt = t - self._t[-1]
-            step_max = np.asarray(self.config.max_rate) * dt
+            step_max = self._max_rate * dt
             step = np.clip(req - prev, -step_max, step_max)
             if np.any(np.abs(step - (req - prev)) > 1e-15):
                 action = "rate-limited"
@@ -316,12 +319,18 @@ class SensorReference:
     # ---- output ----
     def sample(self, t: ArrayLike) -> ReferenceSample:
         """Pose, twist and twist derivative at host time ``t`` [s] (scalar)."""
-        tt = np.asarray(t, dtype=np.float64)
-        if tt.ndim != 0 or not math.isfinite(float(tt)):
+        if type(t) is float:  # the loop's tick time: no array to make (a few µs a tick)
+            tf = t
+        else:
+            tt = np.asarray(t, dtype=np.float64)
+            if tt.ndim != 0:
+                raise InputError(f"SensorReference.sample takes one finite time [s], got {t!r}")
+            tf = float(tt)
+        if not math.isfinite(tf):
             raise InputError(f"SensorReference.sample takes one finite time [s], got {t!r}")
-        tau = float(tt) - self.config.delay_s
+        tau = tf - self._delay_s
         pose, twist, twist_dot = self._evaluate(tau)
-        self.last_info = ReferenceInfo(t_s=float(tt), tau_s=tau,
+        self.last_info = ReferenceInfo(t_s=tf, tau_s=tau,
                                        stale=tau > self._last_real_t,
                                        age_s=tau - self._last_real_t,
                                        hold_knots=self._hold_knots)
