@@ -11,10 +11,11 @@ default limits, 1 kHz) — what ``stewart teleop --port emulated [--web]`` runs
 
 * view closed: the console's hooks only;
 * view open: :class:`stewart.view.live.LiveView` (its server and publisher
-  in their own niced process, docs/operator-view.md "Two processes")
-  publishing at 30 Hz with a page open in Debian's headless Chromium
-  (software WebGL, 880×520, frame rate capped at 30 fps, niced +10) — the
-  tests' browser.
+  in their own process, niced, ``SCHED_BATCH``, a longer slice:
+  docs/operator-view.md "Two processes", "Scheduling") publishing at 30 Hz
+  with a page open in Debian's headless Chromium (software WebGL, 880×520,
+  frame rate capped at 30 fps, nice +10, ``SCHED_BATCH``, the default slice)
+  — the tests' browser.
 
 Per session: tick lateness after the first 100 ticks (median / p99 / max),
 deadline faults, the supervisor's final state; with the view the frames it
@@ -87,6 +88,7 @@ def _open(seconds: float) -> dict[str, Any]:
         out["view_cpu"] = (_cpu_s(view.pid) - c0) / dt
         out["page_fps"] = (page.evaluate("window.__stewartFrames") - f0) / dt
         out["published_fps"] = (view.published - p0) / dt
+        out["view_sched"] = view.scheduling
     view.close()
     return out
 
@@ -96,7 +98,7 @@ def _print(label: str, f: dict[str, Any]) -> None:
     if "page_fps" in f:
         extra = (f"; view published {f['published_fps']:.1f} frames/s, the page drew "
                  f"{f['page_fps']:.1f} frames/s; the view's process used "
-                 f"{f['view_cpu'] * 100:.0f} % of a core")
+                 f"{f['view_cpu'] * 100:.0f} % of a core ({f['view_sched']})")
     print(f"  {label}: tick lateness median {f['median']:.3f} ms, p99 {f['p99']:.3f} ms, "
           f"max {f['max']:.2f} ms; deadline faults {f['deadline']}; final "
           f"{f['state']}{extra}")

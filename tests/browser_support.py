@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import shutil
 import stat
+import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -20,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from stewart.view import sched
 
 CHROMIUM = "/usr/bin/chromium"
 VIEWPORT = {"width": 880, "height": 520}
@@ -92,7 +95,8 @@ def group_nice() -> int:
 
 
 def _niced_wrapper(folder: Path) -> Path:
-    """The browser under ``nice -n NICE``, and kept there: Chromium raises its
+    """The browser at nice NICE and ``SCHED_BATCH`` (``stewart/view/sched.py``
+    run as a script), and kept there: Chromium raises its
     own GPU and browser processes to nice -8 and its visible renderer to 0
     (display-critical threads) wherever it may — as root it may (measured:
     the "niced" page's processes ran at -8 and 0, above the control loop;
@@ -102,7 +106,10 @@ def _niced_wrapper(folder: Path) -> Path:
     value, and every process of the browser stays at +NICE or below.  Its
     autogroup gets :func:`group_nice` (below)."""
     path = folder / "chromium-niced"
-    nice = shutil.which("nice") or "/usr/bin/nice"
+    # nice and SCHED_BATCH (its wakeups never preempt the loop), the default
+    # slice (docs/operator-view.md, "Scheduling"); run as a script: no
+    # import of the package in the browser's start
+    give_way = Path(sched.__file__).resolve()
     setpriv = shutil.which("setpriv")
     keep = f"{setpriv} --bounding-set -sys_nice --inh-caps -sys_nice " \
         if setpriv is not None and os.geteuid() == 0 else ""
@@ -117,7 +124,8 @@ def _niced_wrapper(folder: Path) -> Path:
     group = (f'sid=$(cut -d" " -f6 /proc/$$/stat)\n'
              f'if [ "$sid" = "$$" ] && [ -w /proc/$$/autogroup ]; then\n'
              f'  echo {group_nice()} > /proc/$$/autogroup 2>/dev/null\nfi\n')
-    path.write_text(f'#!/bin/sh\n{group}exec {keep}{nice} -n {NICE} {CHROMIUM} "$@"\n')
+    path.write_text(f'#!/bin/sh\n{group}exec {keep}{sys.executable} {give_way} {NICE} -- '
+                    f'{CHROMIUM} "$@"\n')
     path.chmod(path.stat().st_mode | stat.S_IXUSR)
     return path
 

@@ -528,3 +528,38 @@ def test_binds_loopback_unless_allowed(capsys: pytest.CaptureFixture[str]) -> No
         check_bind("0.0.0.0", False)
     check_bind("0.0.0.0", True)
     assert "reachable from other machines" in capsys.readouterr().err
+
+
+def _sched_of(pid: int, tid: int) -> tuple[int, int, int | None]:
+    """(policy, nice, slice [ns] or None) of thread ``tid`` of ``pid`` (Linux /proc)."""
+    stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text().rsplit(")", 1)[1].split()
+    rows = Path(f"/proc/{pid}/task/{tid}/sched").read_text().splitlines()
+    sl = [int(r.split()[-1]) for r in rows if r.startswith("se.slice")]
+    return int(stat[38]), int(stat[16]), sl[0] if sl else None
+
+
+def test_the_view_process_gives_way_to_the_loop() -> None:
+    """Every thread of the view's process, viser's included, runs
+    SCHED_BATCH at the view's nice and, where the kernel has custom slices,
+    the longer slice (docs/operator-view.md, "Scheduling"); the script form
+    (the tests' browser wrapper) starts a command the same way."""
+    import subprocess
+    import sys
+
+    from stewart.view import sched
+    from stewart.view.live import VIEW_NICE, LiveView
+
+    batch = 3  # SCHED_BATCH
+    with LiveView(paper_design(), port=0) as view:
+        assert view.scheduling.startswith("SCHED_BATCH"), view.scheduling
+        tids = [int(t) for t in os.listdir(f"/proc/{view.pid}/task")]
+        assert len(tids) > 3  # viser's threads and the publisher's, not only the main one
+        for tid in tids:
+            policy, nice, sl = _sched_of(view.pid, tid)
+            assert (policy, nice) == (batch, VIEW_NICE), (tid, policy, nice)
+            if "slice" in view.scheduling.split("(")[0]:
+                assert sl == round(sched.SLICE_S * 1e9), (tid, sl)
+    out = subprocess.run([sys.executable, sched.__file__, "7", "--", "cat", "/proc/self/stat"],
+                         capture_output=True, text=True, check=True).stdout
+    fields = out.rsplit(")", 1)[1].split()
+    assert (int(fields[38]), int(fields[16])) == (batch, 7)

@@ -3,7 +3,8 @@ publisher (docs/operator-view.md, "Two processes").
 
 ``python -m stewart.view.host SOCKET_FD BLOCK_FD`` is started by
 :class:`stewart.view.live.LiveView` (never by hand).  It runs beside the
-control loop's process, niced, the way a sensor device runs in
+control loop's process, giving way to the loop on the CPU (niced, SCHED_BATCH,
+a longer slice: :mod:`stewart.view.sched`), the way a sensor device runs in
 :mod:`stewart.sensors.device`: the server's asyncio thread, its websocket
 work, msgpack encoding of the scene and plots and the publisher would
 otherwise take the interpreter lock from the control thread (up to a 5 ms
@@ -40,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from .app import STATE_CODES, ViewServer, banner_html, decimate, events_html
+from .sched import give_way
 from .shared import Frame, SnapshotBlock
 
 _log = logging.getLogger(__name__)
@@ -409,15 +411,16 @@ def main(argv: list[str]) -> int:
     conn = Connection(int(argv[0]))
     block = SnapshotBlock(int(argv[1]))
     cfg = conn.recv()
-    with contextlib.suppress(OSError):
-        os.nice(int(cfg["nice"]))
+    # before any thread starts: viser's and ours inherit it (docs/operator-view.md,
+    # "Scheduling")
+    scheduling = give_way(int(cfg["nice"]))
     link = _Link(conn)
     try:
         host = LiveHost(cfg, block, link)
     except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises
         link.send("failed", None, (type(exc).__name__, str(exc)))
         return 1
-    link.send("ready", host.view.port, os.getpid())
+    link.send("ready", host.view.port, scheduling)
     try:
         while True:
             try:

@@ -68,7 +68,9 @@ HEARTBEAT_TIMEOUT_S = 3.0
 #: Frames per second the view publishes (the newest tick each time).
 PUBLISH_HZ = 30.0
 #: The view's process runs at this niceness: below the loop, above the
-#: tests' browser (``nice -n 10``), which draws what it publishes.
+#: tests' browser (``nice -n 10``), which draws what it publishes; also
+#: ``SCHED_BATCH`` with a longer slice, so it never delays the loop's
+#: wakeup (stewart.view.sched; docs/operator-view.md, "Scheduling").
 VIEW_NICE = 5
 #: The tap writes every this many ticks into the shared block (and every
 #: change of state or events): 250 Hz at 1 kHz, ≥ 8 writes per frame.
@@ -171,6 +173,8 @@ class LiveView:
         self._lock = threading.RLock()
         self._send_lock = threading.Lock()
         self._closing = False
+        #: how the view's process is scheduled (stewart.view.sched.give_way)
+        self.scheduling = ""
         self.block = SnapshotBlock()
         self.tap = LiveTap(self.block)
         ours, theirs = socket.socketpair()
@@ -213,6 +217,7 @@ class LiveView:
         if kind != "ready":
             name, message = detail
             raise _START_ERRORS.get(name, StewartError)(message)
+        self.scheduling = str(detail)
         return int(port)
 
     @property
