@@ -193,3 +193,23 @@ def test_a_refused_force_ends_an_unsupervised_live_run_as_the_python_tick_does()
     assert fast.diverged_reason is not None and "t = 0.0500 s" in fast.diverged_reason
     assert fast.time.size == 50
     _assert_same(fast, slow)
+
+
+def test_tick_snapshot_of_is_the_constructor() -> None:
+    fields = ["t_s", "pose", "pose_desired", "leg_lengths", "leg_lengths_desired",
+              "forces_commanded", "forces_applied", "gains", "state"]
+    values: list[object] = [0.25, *(np.arange(6.0) + 10 * i for i in range(7)), "RUNNING"]
+    a = TickSnapshot.of(*values)  # type: ignore[arg-type]
+    b = TickSnapshot(**dict(zip(fields, values, strict=True)))  # type: ignore[arg-type]
+    assert type(a) is TickSnapshot
+    assert all(getattr(a, f) is v for f, v in zip(fields, values, strict=True))
+    assert repr(a) == repr(b)
+    with pytest.raises(AttributeError):
+        a.t_s = 1.0  # type: ignore[misc]  # still frozen
+
+
+def test_new_slotted_refuses_a_missing_field() -> None:
+    from stewart._types import new_slotted, slot_setters
+
+    with pytest.raises(ValueError):  # zip(strict=True): every field or nothing
+        new_slotted(TickSnapshot, slot_setters(TickSnapshot), 0.0, np.zeros(6))

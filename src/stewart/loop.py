@@ -32,7 +32,6 @@ the loop to the wall clock.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import math
@@ -46,7 +45,7 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from ._types import Array
+from ._types import Array, new_slotted, slot_setters
 from .control.adaptive import PaperAdaptivePIDParams
 from .control.base import Controller, ControllerParams, LegReference
 from .design import PlatformDesign, paper_design
@@ -356,26 +355,13 @@ class TickSnapshot:
     def of(cls, t_s: float, pose: Array, pose_desired: Array, leg_lengths: Array,
            leg_lengths_desired: Array, forces_commanded: Array, forces_applied: Array,
            gains: Array | None, state: str) -> TickSnapshot:
-        """The same object as ``TickSnapshot(t_s=..., ...)``, through the slots'
-        own setters (the loop makes one per tick; as ``LegReference.of``)."""
-        snap = _new_object(cls)
-        _SET_T(snap, t_s)
-        _SET_POSE(snap, pose)
-        _SET_POSE_DESIRED(snap, pose_desired)
-        _SET_LENGTHS(snap, leg_lengths)
-        _SET_LENGTHS_DESIRED(snap, leg_lengths_desired)
-        _SET_COMMANDED(snap, forces_commanded)
-        _SET_APPLIED(snap, forces_applied)
-        _SET_GAINS(snap, gains)
-        _SET_STATE(snap, state)
-        return snap
+        """The same object as ``TickSnapshot(t_s=..., ...)`` (the loop makes
+        one per tick: :func:`stewart._types.new_slotted`)."""
+        return new_slotted(cls, _SNAPSHOT_SETTERS, t_s, pose, pose_desired, leg_lengths,
+                           leg_lengths_desired, forces_commanded, forces_applied, gains, state)
 
 
-_new_object = object.__new__
-#: the slot setters of TickSnapshot's fields, in order (see TickSnapshot.of)
-(_SET_T, _SET_POSE, _SET_POSE_DESIRED, _SET_LENGTHS, _SET_LENGTHS_DESIRED, _SET_COMMANDED,
- _SET_APPLIED, _SET_GAINS, _SET_STATE) = (TickSnapshot.__dict__[f.name].__set__
-                                          for f in dataclasses.fields(TickSnapshot))
+_SNAPSHOT_SETTERS = slot_setters(TickSnapshot)
 
 
 class Observer(Protocol):

@@ -15,13 +15,12 @@ picklable configuration (docs/architecture.md).
 from __future__ import annotations
 
 import abc
-import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from .._types import Array
+from .._types import Array, new_slotted, slot_setters
 
 if TYPE_CHECKING:
     from ..design import PlatformDesign
@@ -60,24 +59,13 @@ class LegReference:
     @classmethod
     def of(cls, lengths: Array, rates: Array, accelerations: Array, pose: Array,
            twist: Array, twist_dot: Array) -> LegReference:
-        """The same object as ``LegReference(lengths=..., ...)``, built through
-        the slots' own setters: the loop makes one per tick, and the frozen
-        dataclass's keyword ``__init__`` (one ``object.__setattr__`` per field)
-        costs about twice as much."""
-        ref = _new(cls)
-        _SET_LENGTHS(ref, lengths)
-        _SET_RATES(ref, rates)
-        _SET_ACCELERATIONS(ref, accelerations)
-        _SET_POSE(ref, pose)
-        _SET_TWIST(ref, twist)
-        _SET_TWIST_DOT(ref, twist_dot)
-        return ref
+        """The same object as ``LegReference(lengths=..., ...)`` (the loop
+        makes one per tick: :func:`stewart._types.new_slotted`)."""
+        return new_slotted(cls, _REFERENCE_SETTERS, lengths, rates, accelerations, pose, twist,
+                           twist_dot)
 
 
-_new = object.__new__
-#: the slot setters of LegReference's fields, in order (see LegReference.of)
-_SET_LENGTHS, _SET_RATES, _SET_ACCELERATIONS, _SET_POSE, _SET_TWIST, _SET_TWIST_DOT = (
-    LegReference.__dict__[f.name].__set__ for f in dataclasses.fields(LegReference))
+_REFERENCE_SETTERS = slot_setters(LegReference)
 
 
 class Controller(abc.ABC):
