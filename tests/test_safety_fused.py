@@ -138,3 +138,170 @@ def test_deadline_step_counts_overruns_and_names_each_limit() -> None:
     assert deadline_step(v, 0.003, 0.002, True, 10.26) == ts.DEADLINE_WALL  # the third
     assert v[ts.DOUT + 2] == pytest.approx(0.03)
     assert deadline_step(v, 0.004, 0.003, True, 10.261) == 0 and v[ts.WALL_OVERRUNS] == 0
+
+
+# ---------------------------------------------------------------- what the batch proves
+
+def _moving_rows(n: int, step: float) -> tuple[Any, np.ndarray, np.ndarray]:
+    """The paper design and a validated-looking trajectory: poses moving along
+    x by ``step`` [m] per 1 ms tick, and their leg lengths [m]."""
+    from stewart.design import paper_design
+    from stewart.kinematics import inverse_kinematics
+
+    design = paper_design()
+    P = np.tile(np.asarray(design.home_pose, dtype=np.float64), (n, 1))
+    P[:, 0] += step * np.arange(n)
+    return design, P, inverse_kinematics(design, P)
+
+
+def _lengths(design: Any, pose: np.ndarray) -> np.ndarray:
+    from stewart.kinematics import inverse_kinematics
+
+    return inverse_kinematics(design, pose)
+
+
+def _screen_state(design: Any) -> TickState:
+    """A tick state with the default limits' screen (real joints and steps)
+    and monitors that pass anything (no following or deadline trip)."""
+    from stewart.safety.monitors import ReferenceScreen
+    from stewart.workspace import WorkspaceLimits
+
+    st = TickState()
+    ReferenceScreen(design, SafetyLimits(loop_period=1e-3), WorkspaceLimits.from_design(design),
+                    st)
+    v = st.v
+    v[ts.FOLLOW_LIMIT], v[ts.FOLLOW_TIME], v[ts.TAU], v[ts.RATE_LIMIT] = 1.0, 1.0, 0.0, math.nan
+    v[ts.PERIOD], v[ts.DEADLINE_PERIODS], v[ts.MAX_OVERRUNS] = 1e-3, 1.5, 3
+    return st
+
+
+def _tick(st: TickState, k: int, pose: np.ndarray, lengths: np.ndarray,
+          last_pose: np.ndarray, last_lengths: np.ndarray, P: np.ndarray,
+          proof: np.ndarray, since_ok: int = 1) -> int:
+    """One fused reference pass at tick ``k`` (the measurement on the reference)."""
+    from stewart.safety.fused import running_batch_reference
+
+    z = np.zeros(6)
+    t = k * 1e-3
+    return running_batch_reference(st.v, t, t - 1e-3, since_ok, math.nan, 0.0, lengths, z,
+                                   pose, z, z, lengths, z, z, pose, z, z, last_pose,
+                                   last_lengths, P, proof, 0)
+
+
+def test_the_batch_proof_covers_only_the_rows_it_validated() -> None:
+    """The fused pass skips the pose-only checks (consistency, translation and
+    rotation steps) only for the validated row k after row k − 1 with the
+    lengths the validation kept; any other reference gets every check."""
+    design, P, L = _moving_rows(6, 0.5e-3)
+    st = _screen_state(design)
+    k = 3
+    # the validated row after the validated row: passes (with and without the proof)
+    assert _tick(st, k, P[k], L[k], P[k - 1], L[k - 1], P, L) == PASSED
+    assert _tick(st, k, P[k], L[k], P[k - 1], L[k - 1], P, np.zeros((0, 6))) == PASSED
+    # the validated pose with lengths the validation did not see: inconsistent
+    bad = L[k].copy()
+    bad[2] += 1e-3
+    assert _tick(st, k, P[k], bad, P[k - 1], L[k - 1], P, L) == 1
+    # the validated row after a pose that is not row k − 1 (0.6 mm behind it):
+    # the step from there, 1.1 mm, is beyond the 1 mm limit
+    behind = P[k - 1].copy()
+    behind[0] -= 0.6e-3
+    assert _tick(st, k, P[k], L[k], behind, _lengths(design, behind), P, L) == 1
+    # no kept lengths (a live or unvalidated reference): the corrupt lengths trip
+    assert _tick(st, k, P[k], bad, P[k - 1], L[k - 1], P, np.zeros((0, 6))) == 1
+    assert _tick(st, k, P[k], bad, P[k - 1], L[k - 1], np.zeros((0, 6)),
+                 np.zeros((0, 6))) == 1
+    # kept lengths of another trajectory (another row count): nothing is proven
+    assert _tick(st, k, P[k], bad, P[k - 1], L[k - 1], P, L[:-1]) == 1
+    # row 0 has no validated row before it
+    bad0 = L[0].copy()
+    bad0[1] -= 1e-3
+    assert _tick(st, 0, P[0], bad0, P[0], L[0], P, L) == 1
+
+
+def test_the_skip_is_taken_on_a_proven_row() -> None:
+    """The mechanism the test above guards: on a proven row the consistency
+    check is not recomputed, so kept lengths that were never checked against
+    the poses (here: corrupted on purpose) would be believed — which is why
+    only the validator's own lengths are kept (Supervisor.start) and why any
+    limits change drops them."""
+    design, P, L = _moving_rows(6, 0.5e-3)
+    st = _screen_state(design)
+    k = 3
+    lie = L.copy()
+    lie[k, 2] += 1e-4  # within the 1 mm leg step, far beyond the 1 µm consistency tolerance
+    assert _tick(st, k, P[k], lie[k], P[k - 1], lie[k - 1], P, lie) == PASSED
+    # with two ticks' steps allowed (a refused tick before) nothing is skipped
+    assert _tick(st, k, P[k], lie[k], P[k - 1], lie[k - 1], P, lie, since_ok=2) == 1
+
+
+def _refused(sup: Supervisor) -> str:
+    """The check named by the last REFERENCE_REFUSED event."""
+    refused = [ev for ev in sup.events if ev.reason.value == "reference-refused"]
+    assert refused, [ev.reason.value for ev in sup.events]
+    return str(refused[-1].values["check"])
+
+
+def test_a_supervised_trajectory_still_refuses_what_the_batch_did_not_prove() -> None:
+    """Through the public hooks, on a started (validated) trajectory: a tick
+    reference with the validated pose but corrupt lengths, and one with a
+    pose off the trajectory outside the workspace, are refused; so is a live
+    reference's bad pose (nothing is proven for it)."""
+    from safety_support import leg_reference, measurement_at, one_sample
+    from stewart.safety import SafetyState
+    from stewart.trajectory import ReferenceSample
+    from stewart.workspace import WorkspaceLimits
+
+    design, P, _ = _moving_rows(50, 0.5e-3)
+    T = np.zeros_like(P)
+    T[:, 0] = 0.5  # [m/s]: 0.5 mm per 1 ms tick
+    home = np.asarray(design.home_pose, dtype=np.float64)
+    # y within ±0.5 mm of home: the trajectory (along x) is inside
+    box = ((-1.0, 1.0), (home[1] - 5e-4, home[1] + 5e-4), (-1.0, 1.0))
+    limits = SafetyLimits(loop_period=1e-3,
+                          workspace=WorkspaceLimits.from_design(design, position_box=box))
+
+    def started(k_end: int) -> Supervisor:
+        sup = Supervisor(design, limits)
+        sup.arm()
+        sup.start(0.0, measurement_at(design, home),
+                  ReferenceSample(pose=P, twist=T, twist_dot=np.zeros_like(P)))
+        for k in range(k_end):
+            ref = leg_reference(design, P[k], T[k])
+            m = measurement_at(design, P[k], k * 1e-3)
+            assert sup.filter_reference(k * 1e-3, m, ref) is ref
+            sup.filter_forces(k * 1e-3, m, np.zeros(6), {})
+        assert sup.state is SafetyState.RUNNING
+        return sup
+
+    m10 = measurement_at(design, P[10], 10e-3)
+    sup = started(10)
+    ref = leg_reference(design, P[10], T[10])
+    # 0.1 mm: within the leg step, so only the consistency check can catch it
+    corrupt = replace(ref, lengths=ref.lengths + np.array([0, 0, 1e-4, 0, 0, 0]))
+    assert sup.filter_reference(10e-3, m10, corrupt) is not corrupt
+    assert _refused(sup) == "inconsistent"
+
+    sup = started(10)
+    off = P[10].copy()
+    off[1] += 0.8e-3  # within every step limit, outside the box
+    bad = leg_reference(design, off, T[10])
+    assert sup.filter_reference(10e-3, m10, bad) is not bad
+    assert _refused(sup).startswith("workspace:")
+
+    # a live reference creeping out of the box, 0.4 mm per tick
+    live_t = [0.0]
+    sup = Supervisor(design, limits, stream=lambda: live_t[0])
+    sup.arm()
+    sup.start(0.0, measurement_at(design, home), one_sample(home))
+    pose = home.copy()
+    outs = []
+    for k in range(1, 6):
+        live_t[0] = k * 1e-3
+        pose[1] = home[1] + 0.4e-3 * max(k - 2, 0)
+        ref = leg_reference(design, pose)
+        m = measurement_at(design, home, k * 1e-3)
+        outs.append(sup.filter_reference(k * 1e-3, m, ref) is ref)
+        sup.filter_forces(k * 1e-3, m, np.zeros(6), {})
+    assert outs == [True, True, True, False, False]  # 0.8 mm out: refused
+    assert _refused(sup).startswith("workspace:")

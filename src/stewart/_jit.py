@@ -69,7 +69,21 @@ F = TypeVar("F", bound=Callable[..., Any])
 _decorator: Callable[[Any], Any] = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
+_inline_decorator: Callable[[Any], Any] = numba.njit(cache=True, nogil=True,
+                                                    error_model="numpy", inline="always")
+
+
 def kernel(func: F) -> F:
     """Compile ``func`` with numba in nopython mode (cached on disk)."""
     compiled: F = _decorator(func)
+    return compiled
+
+
+def inline_kernel(func: F) -> F:
+    """:func:`kernel`, inlined into every kernel that calls it (numba IR
+    inlining): for small helpers called per sample with many array arguments,
+    whose call costs more than their arithmetic (each array passed is a
+    reference count taken and dropped; docs/performance.md, "Supervisor per
+    tick, round 4").  The arithmetic is unchanged, so are the results."""
+    compiled: F = _inline_decorator(func)
     return compiled

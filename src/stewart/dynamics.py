@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._jit import kernel
+from ._jit import inline_kernel, kernel
 from ._types import Array
 from .checks import as_batch, check_six, raise_non_finite
 from .design import PlatformDesign
@@ -142,15 +142,16 @@ _PARAM_CACHE: dict[int, tuple[PlatformDesign, DynamicsParameters]] = {}
 
 # ====================================================================== kernels
 
-@kernel
+@inline_kernel
 def _leg_motion(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: Array, w: Array,
                 a: Array, wd: Array, r: Array, n: Array, u: Array, nd: Array, acc: Array,
                 wl: Array, wld: Array, a1: Array, a2: Array, Rl: Array, q: Array,
-                qd: Array, qdd: Array, sc: Array) -> bool:
+                qd: Array, qdd: Array, sc: Array, angles: bool) -> bool:
     """Exact kinematics of leg i for one platform state (outputs in place).
 
-    r = R p_i; n, ṅ; tip velocity u and acceleration acc; hinge angles q = (α, β),
-    rates qd, accelerations qdd; hinge axes a1, a2 (base frame); leg frame Rl;
+    r = R p_i; n, ṅ; tip velocity u and acceleration acc; hinge angles q = (α, β)
+    (only if ``angles``: the dynamics need their sines and cosines, not the
+    angles), rates qd, accelerations qdd; hinge axes a1, a2 (base frame); leg frame Rl;
     leg angular velocity wl and acceleration wld; sc = [l, l̇, l̈, cos β].
     Returns False at a universal-joint singularity (cos β ≈ 0) or l = 0.
     """
@@ -196,8 +197,9 @@ def _leg_motion(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: Array, w:
     sb = d0
     ca = d2 / cb
     sa = -d1 / cb
-    q[0] = math.atan2(sa, ca)
-    q[1] = math.atan2(sb, cb)
+    if angles:
+        q[0] = math.atan2(sa, ca)
+        q[1] = math.atan2(sb, cb)
     # rates and accelerations by differentiating d(α, β) (docs/derivations.md A.2)
     bd = e0 / cb
     ad = (-e1 * ca - e2 * sa) / cb
@@ -227,32 +229,43 @@ def _leg_motion(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: Array, w:
     return True
 
 
-@kernel
+@inline_kernel
 def _rotate(Rl: Array, c: Array, out: Array) -> None:
     for k in range(3):
         out[k] = Rl[k, 0] * c[0] + Rl[k, 1] * c[1] + Rl[k, 2] * c[2]
 
 
-@kernel
+@inline_kernel
 def _world_inertia(Rl: Array, inertia: Array, out: Array) -> None:
-    """out = Rl · inertia · Rlᵀ."""
+    """out = Rl · inertia · Rlᵀ, each entry summed as
+    ``Σ_k Σ_m (Rl[i, k] inertia[k, m]) Rl[j, m]`` in that order (the products
+    of row i computed once: the same numbers, fewer multiplications)."""
     for i in range(3):
+        a00, a01, a02 = Rl[i, 0] * inertia[0, 0], Rl[i, 0] * inertia[0, 1], Rl[i, 0] * inertia[0, 2]
+        a10, a11, a12 = Rl[i, 1] * inertia[1, 0], Rl[i, 1] * inertia[1, 1], Rl[i, 1] * inertia[1, 2]
+        a20, a21, a22 = Rl[i, 2] * inertia[2, 0], Rl[i, 2] * inertia[2, 1], Rl[i, 2] * inertia[2, 2]
         for j in range(3):
             s = 0.0
-            for k in range(3):
-                for m in range(3):
-                    s += Rl[i, k] * inertia[k, m] * Rl[j, m]
+            s += a00 * Rl[j, 0]
+            s += a01 * Rl[j, 1]
+            s += a02 * Rl[j, 2]
+            s += a10 * Rl[j, 0]
+            s += a11 * Rl[j, 1]
+            s += a12 * Rl[j, 2]
+            s += a20 * Rl[j, 0]
+            s += a21 * Rl[j, 1]
+            s += a22 * Rl[j, 2]
             out[i, j] = s
 
 
-@kernel
+@inline_kernel
 def _cross_into(a: Array, b: Array, out: Array) -> None:
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@kernel
+@inline_kernel
 def _euler_terms(Ic: Array, w: Array, wd: Array, out: Array) -> None:
     """out += Ic ω̇ + ω × (Ic ω) (Ic in the base frame, about the COM)."""
     h0 = Ic[0, 0] * w[0] + Ic[0, 1] * w[1] + Ic[0, 2] * w[2]
@@ -309,7 +322,7 @@ def _task_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b:
         out[k] = 0.0
     for i in range(6):
         if not _leg_motion(b[i], F[i], p[i], x, R, v, w, a, wd, r, n, u, nd, acc, wl, wld,
-                           a1, a2, Rl, q, qd, qdd, sc):
+                           a1, a2, Rl, q, qd, qdd, sc, False):
             return False
         length = sc[0]
         ld = sc[1]
@@ -542,7 +555,7 @@ def _energy_kernel(pos: Array, Rs: Array, tw: Array, b: Array, p: Array, F: Arra
         P = 0.0
         for i in range(6):
             if not _leg_motion(b[i], F[i], p[i], x, R, v, w, zero3, zero3, r, n, u, nd, acc,
-                               wl, wld, a1, a2, Rl, q, qd, qdd, sc):
+                               wl, wld, a1, a2, Rl, q, qd, qdd, sc, False):
                 return k
             length = sc[0]
             # lower part
@@ -597,7 +610,7 @@ def _leg_motion_kernel(pos: Array, Rs: Array, tw: Array, twd: Array, b: Array, p
             if not _leg_motion(b[i], F[i], p[i], pos[k], Rs[k], tw[k, :3], tw[k, 3:],
                                twd[k, :3], twd[k, 3:], r, n, u, nd, acc, w_out[k, i],
                                wd_out[k, i], a1, a2, frames[k, i], q_out[k, i], qd_out[k, i],
-                               qdd_out[k, i], sc):
+                               qdd_out[k, i], sc, True):
                 return k
             lengths[k, i] = sc[:3]
     return -1

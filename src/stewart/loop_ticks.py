@@ -41,7 +41,7 @@ from .control.base import LegReference
 from .plants.base import Measurement, whole_steps
 from .plants.mjstep import measurement_of_rows
 from .plants.mujoco import MujocoPlant, plant_step_kernel
-from .safety.fused import running_forces, running_reference
+from .safety.fused import running_batch_reference, running_forces
 
 __all__ = ["CompiledTicks"]
 
@@ -92,7 +92,8 @@ def _ticks_kernel(k1: int, t0: float, dt: float, every: int, substeps: int, n_su
                   log_integ: Array,
                   p_ints: IntArray, p_floats: Array, p_buf: Array, p_warn: Array,
                   meas: Array, step_out: Array, ctrl_meas: Array, u_total: Array,
-                  sup_st: Array, sup_save: Array, sup_batch: Array, sup_t0: float,
+                  sup_st: Array, sup_save: Array, sup_batch: Array, sup_proof: Array,
+                  sup_t0: float,
                   sup_scalars: Array, sup_last: Array, sup_sent: Array,
                   sup_interrupt: Array, seen: Array) -> None:
     """Ticks ``ints[_K]`` … ``k1 − 1`` of ``stewart.loop._Run._tick``.
@@ -102,7 +103,9 @@ def _ticks_kernel(k1: int, t0: float, dt: float, every: int, substeps: int, n_su
     measurements the controller has not seen yet (latency L ticks; empty
     when 0); ``noise_len``/``noise_rate``/``dist`` have zero rows when off.
     Supervised (``sup_st`` not empty): each tick first passes
-    :func:`~stewart.safety.fused.running_reference` and, after the controller,
+    :func:`~stewart.safety.fused.running_batch_reference` (``sup_proof``: the
+    validated lengths of ``sup_batch``, what it may take as proven) and, after
+    the controller,
     :func:`~stewart.safety.fused.running_forces` — the hooks' fast paths —
     or the chunk ends before it (``_HOOKS``) with the supervisor's state and
     the controller's as they were; ``seen`` (5, 6) keeps what the controller
@@ -144,11 +147,11 @@ def _ticks_kernel(k1: int, t0: float, dt: float, every: int, substeps: int, n_su
                 ctrl_meas[1, i] = src[1, i]
         if supervised:
             sup_save[:] = sup_st
-            code = running_reference(sup_st, t, sup_scalars[0], int(sup_scalars[1]), math.nan,
-                                     sup_t0, ctrl_meas[0], ctrl_meas[1], meas[3], meas[4],
-                                     meas[2], ref_len[k], ref_rate[k], ref_acc[k],
-                                     ref_pose[k], ref_twist[k], ref_twist_dot[k],
-                                     sup_last[0], sup_last[1], sup_batch, -1)
+            code = running_batch_reference(
+                sup_st, t, sup_scalars[0], int(sup_scalars[1]), math.nan, sup_t0,
+                ctrl_meas[0], ctrl_meas[1], meas[3], meas[4], meas[2], ref_len[k],
+                ref_rate[k], ref_acc[k], ref_pose[k], ref_twist[k], ref_twist_dot[k],
+                sup_last[0], sup_last[1], sup_batch, sup_proof, -1)
             if code != 0:
                 sup_st[:] = sup_save
                 ints[_K], ints[_ROWS], ints[_OUTCOME] = k, rows, _HOOKS
@@ -248,8 +251,9 @@ class CompiledTicks:
             logs.applied, st["gains"], st["integrators"],
             *step[1],
             self._meas, np.empty((5, 6)), np.empty((2, 6)), np.empty(6))
-        self._unsupervised: tuple[Any, ...] = (np.zeros(0), np.zeros(0), empty, 0.0, np.zeros(2),
-                              np.zeros((2, 6)), np.zeros(6), np.zeros(1), self._seen)
+        self._unsupervised: tuple[Any, ...] = (np.zeros(0), np.zeros(0), empty, empty, 0.0,
+                                               np.zeros(2), np.zeros((2, 6)), np.zeros(6),
+                                               np.zeros(1), self._seen)
 
     @classmethod
     def for_run(cls, config: Any, plant: Any, ctrl: Any, logs: Any, batch: Any,
@@ -297,7 +301,8 @@ class CompiledTicks:
             if port is None:
                 return k, None
             self._ints[_PASSED] = -1
-            sup = (port.state, np.empty_like(port.state), port.batch_pose, port.batch_t0,
+            sup = (port.state, np.empty_like(port.state), port.batch_pose, port.batch_lengths,
+                   port.batch_t0,
                    port.scalars, port.last, port.sent, port.interrupt, self._seen)
             reached, failure = self._advance(k, stop, sup)
             passed = int(self._ints[_PASSED])

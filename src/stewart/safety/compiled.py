@@ -20,7 +20,7 @@ import contextlib
 import math
 import threading
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -68,6 +68,9 @@ class RunningPort:
     last: ``[pose; lengths]`` (2, 6) of the last accepted reference.
     sent: the forces sent last [N] (the tick state's own slots).
     interrupt: (1,) nonzero when another thread waits to act: stop at once.
+    batch_lengths: the leg lengths (N, 6) the validation checked ``batch_pose``
+        with ((0, 6): none): what
+        :func:`~stewart.safety.fused.running_batch_reference` takes as proven.
     """
 
     state: Array
@@ -78,6 +81,7 @@ class RunningPort:
     sent: Array
     interrupt: Array
     _run: RunState
+    batch_lengths: Array = field(default_factory=lambda: np.zeros((0, 6)))
 
     def settle(self, t: float, measurement: object, reference: LegReference) -> None:
         """The Python hooks' bookkeeping of the last tick that passed both
@@ -103,7 +107,8 @@ def running_port(run: RunState, state: SafetyState, refs: ReferencePath, forces:
     if not math.isnan(refs.deadline.now()) or interrupt[0] != 0.0:
         return None
     last = run.last_ok
+    proof = run.batch_lengths if run.batch_lengths is not None else refs.no_batch
     return RunningPort(state=refs.store.v, batch_pose=run.batch_pose, batch_t0=run.batch_t0,
                        scalars=np.array([run.t, float(run.since_ok)]),
                        last=np.array([last.pose, last.lengths], dtype=np.float64),
-                       sent=forces.sent, interrupt=interrupt, _run=run)
+                       sent=forces.sent, interrupt=interrupt, _run=run, batch_lengths=proof)

@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
 from .._types import Array
 from . import tickstate as ts
 from .monitors import (
@@ -36,11 +36,13 @@ from .monitors import (
     monitor_kernel,
     rate_step,
     screen_kernel,
+    screen_proven,
     state_kernel,
 )
 from .tickstate import deadline_step, timer_step
 
-__all__ = ["running_reference", "running_forces", "PASSED", "NEEDS_FULL_CHECK"]
+__all__ = ["running_reference", "running_batch_reference", "running_forces", "PASSED",
+           "NEEDS_FULL_CHECK"]
 
 #: What the fused passes return when every check passed.
 PASSED = 0
@@ -68,8 +70,48 @@ def running_reference(st: Array, t: float, prev: float, since_ok: int, now: floa
     and the last accepted reference's pose and lengths as (6,) arrays [SI];
     ``full``: the code of the full ``check_pose`` of ``ref_pose`` (0 valid) or
     -1 if not computed.  Returns :data:`PASSED`, :data:`NEEDS_FULL_CHECK`
-    or 1 (in both, nothing changed).
+    or 1 (in both, nothing changed).  Every check of the screen runs
+    (:func:`running_batch_reference` skips those the batch proved).
     """
+    return running_batch_reference(st, t, prev, since_ok, now, t0, lengths, rates, pose,
+                                   twist, applied, ref_lengths, ref_rates, ref_accs, ref_pose,
+                                   ref_twist, ref_twist_dot, last_pose, last_lengths,
+                                   batch_pose, batch_pose[:0], full)
+
+
+@inline_kernel
+def batch_proven(k: int, batch_pose: Array, batch_lengths: Array, ref_pose: Array,
+                 ref_lengths: Array, last_pose: Array, last_lengths: Array) -> bool:
+    """True if the batch validation proved the pose-only checks of this tick's
+    screen (docs/safety.md, "What the batch proves and what is still checked
+    per tick"): the reference's pose and lengths are the validated row ``k``
+    and the last accepted ones are row ``k − 1`` (value for value; ``k ≥ 1``),
+    of a trajectory whose validated lengths ``batch_lengths`` were kept (same
+    number of rows as ``batch_pose``; (0, 6): nothing proved)."""
+    n = batch_lengths.shape[0]
+    if n != batch_pose.shape[0] or not 1 <= k < n:
+        return False
+    for i in range(6):
+        if ref_pose[i] != batch_pose[k, i] or ref_lengths[i] != batch_lengths[k, i] \
+                or last_pose[i] != batch_pose[k - 1, i] \
+                or last_lengths[i] != batch_lengths[k - 1, i]:
+            return False
+    return True
+
+
+@kernel
+def running_batch_reference(st: Array, t: float, prev: float, since_ok: int, now: float,
+                            t0: float, lengths: Array, rates: Array, pose: Array,
+                            twist: Array, applied: Array, ref_lengths: Array,
+                            ref_rates: Array, ref_accs: Array, ref_pose: Array,
+                            ref_twist: Array, ref_twist_dot: Array, last_pose: Array,
+                            last_lengths: Array, batch_pose: Array, batch_lengths: Array,
+                            full: int) -> int:
+    """:func:`running_reference` on a validated trajectory whose lengths
+    ``batch_lengths`` (N, 6) the validation kept ((0, 6): none): on a tick
+    :func:`batch_proven` holds for, with one tick's steps, the screen skips
+    the checks the batch proved (:func:`~stewart.safety.monitors.screen_proven`);
+    same arguments and results otherwise."""
     if not math.isfinite(t):
         return 1
     mout = st[ts.MOUT:ts.MOUT + 6]
@@ -83,16 +125,22 @@ def running_reference(st: Array, t: float, prev: float, since_ok: int, now: floa
     trusted = st[ts.TRUSTED:ts.TRUSTED + 6]
     trusted[:] = math.nan
     n = batch_pose.shape[0]
+    k = -1
     if n:
         k = int(np.rint((t - t0) / st[ts.PERIOD]))
         if 0 <= k < n:
             for i in range(6):
                 trusted[i] = batch_pose[k, i]
-    code = screen_kernel(ref_lengths, ref_rates, ref_accs, ref_pose, ref_twist,
-                         ref_twist_dot, last_pose, last_lengths, trusted,
-                         st[ts.BASE:ts.BASE + 18].reshape((6, 3)),
-                         st[ts.PLAT:ts.PLAT + 18].reshape((6, 3)), par, sout,
-                         st[ts.WORK:ts.WORK + SCREEN_WORK])
+    if par[SCREEN_STEPS] == 1.0 and batch_proven(k, batch_pose, batch_lengths, ref_pose,
+                                                 ref_lengths, last_pose, last_lengths):
+        code = screen_proven(ref_lengths, ref_rates, ref_accs, ref_pose, ref_twist,
+                             ref_twist_dot, last_lengths, trusted, par, sout)
+    else:
+        code = screen_kernel(ref_lengths, ref_rates, ref_accs, ref_pose, ref_twist,
+                             ref_twist_dot, last_pose, last_lengths, trusted,
+                             st[ts.BASE:ts.BASE + 18].reshape((6, 3)),
+                             st[ts.PLAT:ts.PLAT + 18].reshape((6, 3)), par, sout,
+                             st[ts.WORK:ts.WORK + SCREEN_WORK])
     sout[4] = leg
     if code != 0:
         return 1

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
 from .._types import Array
 from ..control.base import LegReference
 from ..design import PlatformDesign
@@ -52,6 +52,7 @@ __all__ = [
     "SCREEN_SIZE",
     "SCREEN_WORK",
     "screen_kernel",
+    "screen_proven",
     "screen_batch",
     "monitor_kernel",
     "force_kernel",
@@ -100,18 +101,10 @@ SCREEN_WORK = 69
 # ====================================================================== kernels
 
 
-@kernel
-def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist: Array,
-                   twist_dot: Array, last_pose: Array, last_lengths: Array, trusted: Array,
-                   b: Array, p: Array, par: Array, out: Array, work: Array) -> int:
-    """The cheap per-tick checks of one reference; returns a code (``CHECK_NAMES``).
-
-    ``par`` is :meth:`ScreenParams.vector` (indices ``SCREEN_*``; the steps are
-    multiplied by ``par[SCREEN_STEPS]``).  ``out = [value, limit, leg, trusted]``;
-    ``trusted`` is 1 if ``pose`` equals ``trusted`` bit for bit (a row of the
-    validated batch).  ``work``: ``SCREEN_WORK`` scratch floats (no allocation
-    per tick).
-    """
+@inline_kernel
+def _screen_values(lengths: Array, rates: Array, accs: Array, pose: Array, twist: Array,
+                   twist_dot: Array, par: Array, out: Array) -> int:
+    """The screen's first checks (codes 1–3: finite, stroke); resets ``out``."""
     out[0] = 0.0
     out[1] = 0.0
     out[2] = -1.0
@@ -122,7 +115,6 @@ def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist:
                 and math.isfinite(twist[i]) and math.isfinite(twist_dot[i])):
             out[2] = i
             return 1
-    n = par[SCREEN_STEPS]
     for i in range(6):
         if lengths[i] < par[SCREEN_STROKE_MIN]:
             out[0], out[1], out[2] = lengths[i], par[SCREEN_STROKE_MIN], i
@@ -130,16 +122,14 @@ def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist:
         if lengths[i] > par[SCREEN_STROKE_MAX]:
             out[0], out[1], out[2] = lengths[i], par[SCREEN_STROKE_MAX], i
             return 3
-    R = work[0:9].reshape((3, 3))
-    r = work[9:27].reshape((6, 3))
-    nn = work[27:45].reshape((6, 3))
-    ik = work[45:51]
-    legs_into(pose, b, p, R, r, nn, ik)
-    for i in range(6):
-        d = abs(ik[i] - lengths[i])
-        if not d <= par[SCREEN_TOLERANCE]:
-            out[0], out[1], out[2] = d, par[SCREEN_TOLERANCE], i
-            return 4
+    return 0
+
+
+@inline_kernel
+def _screen_legs(lengths: Array, rates: Array, accs: Array, last_lengths: Array, par: Array,
+                 out: Array) -> int:
+    """The screen's leg checks (codes 5–7: speed, acceleration, leg step)."""
+    n = par[SCREEN_STEPS]
     for i in range(6):
         if abs(rates[i]) > par[SCREEN_SPEED]:
             out[0], out[1], out[2] = rates[i], par[SCREEN_SPEED], i
@@ -153,6 +143,48 @@ def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist:
         if d > par[SCREEN_LEG_STEP] * n:
             out[0], out[1], out[2] = d, par[SCREEN_LEG_STEP] * n, i
             return 7
+    return 0
+
+
+@inline_kernel
+def _screen_trusted(pose: Array, trusted: Array, out: Array) -> None:
+    """``out[3]``: 1 if ``pose`` equals ``trusted`` (the validated row) value for value."""
+    same = 1.0
+    for i in range(6):
+        if pose[i] != trusted[i]:
+            same = 0.0
+    out[3] = same
+
+
+@kernel
+def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist: Array,
+                   twist_dot: Array, last_pose: Array, last_lengths: Array, trusted: Array,
+                   b: Array, p: Array, par: Array, out: Array, work: Array) -> int:
+    """The cheap per-tick checks of one reference; returns a code (``CHECK_NAMES``).
+
+    ``par`` is :meth:`ScreenParams.vector` (indices ``SCREEN_*``; the steps are
+    multiplied by ``par[SCREEN_STEPS]``).  ``out = [value, limit, leg, trusted]``;
+    ``trusted`` is 1 if ``pose`` equals ``trusted`` bit for bit (a row of the
+    validated batch).  ``work``: ``SCREEN_WORK`` scratch floats (no allocation
+    per tick).
+    """
+    code = _screen_values(lengths, rates, accs, pose, twist, twist_dot, par, out)
+    if code != 0:
+        return code
+    n = par[SCREEN_STEPS]
+    R = work[0:9].reshape((3, 3))
+    r = work[9:27].reshape((6, 3))
+    nn = work[27:45].reshape((6, 3))
+    ik = work[45:51]
+    legs_into(pose, b, p, R, r, nn, ik)
+    for i in range(6):
+        d = abs(ik[i] - lengths[i])
+        if not d <= par[SCREEN_TOLERANCE]:
+            out[0], out[1], out[2] = d, par[SCREEN_TOLERANCE], i
+            return 4
+    code = _screen_legs(lengths, rates, accs, last_lengths, par, out)
+    if code != 0:
+        return code
     dx = pose[0] - last_pose[0]
     dy = pose[1] - last_pose[1]
     dz = pose[2] - last_pose[2]
@@ -178,11 +210,29 @@ def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist:
     if ang > par[SCREEN_ROTATION_STEP] * n:
         out[0], out[1] = ang, par[SCREEN_ROTATION_STEP] * n
         return 9
-    same = 1.0
-    for i in range(6):
-        if pose[i] != trusted[i]:
-            same = 0.0
-    out[3] = same
+    _screen_trusted(pose, trusted, out)
+    return 0
+
+
+@kernel
+def screen_proven(lengths: Array, rates: Array, accs: Array, pose: Array, twist: Array,
+                  twist_dot: Array, last_lengths: Array, trusted: Array, par: Array,
+                  out: Array) -> int:
+    """:func:`screen_kernel` of a reference whose pose-only checks the batch
+    validation proved (docs/safety.md, "What the batch proves and what is
+    still checked per tick"): the consistency of ``lengths`` with ``pose`` and
+    the translation and rotation steps from the previous pose are not
+    recomputed — the caller has made sure that ``pose``, ``lengths`` and the
+    previous pose and lengths are the validated rows k and k − 1 and that the
+    limits are the validated ones.  Every other check runs, in the same order;
+    the same code and ``out`` as :func:`screen_kernel` on such a reference."""
+    code = _screen_values(lengths, rates, accs, pose, twist, twist_dot, par, out)
+    if code != 0:
+        return code
+    code = _screen_legs(lengths, rates, accs, last_lengths, par, out)
+    if code != 0:
+        return code
+    _screen_trusted(pose, trusted, out)
     return 0
 
 

@@ -23,7 +23,10 @@ class RunState:
     meas / last_finite_meas: the measurement of this tick (None if it was not
     finite) / the last finite one; mode: ``"batch"`` (a validated trajectory),
     ``"live"`` (a stream) or ``"none"``; batch_pose, batch_t0: the validated
-    trajectory's poses (read-only) and its start [s]; need_start: a new
+    trajectory's poses (read-only) and its start [s]; batch_lengths: the leg
+    lengths the validation computed for those poses (read-only; None: none,
+    or the limits changed since: nothing is taken as proven by the batch,
+    docs/safety.md); need_start: a new
     ``start()`` is needed before motion; armed_at: the loop time of the last
     arming [s]; last_ok: the last reference accepted; since_ok: ticks since
     then (≥ 1); out: the reference given to the controller last; sent: the
@@ -33,6 +36,7 @@ class RunState:
     """
 
     __slots__ = ("t", "meas", "last_finite_meas", "mode", "batch_pose", "batch_t0",
+                 "batch_lengths",
                  "need_start", "armed_at", "last_ok", "since_ok", "out", "sent", "nan6",
                  "operator_hold")
 
@@ -43,6 +47,7 @@ class RunState:
         self.mode: Literal["none", "batch", "live"] = "none"
         self.batch_pose: Array | None = None
         self.batch_t0 = 0.0
+        self.batch_lengths: Array | None = None
         self.need_start = True
         self.armed_at = -math.inf
         self.last_ok: LegReference | None = None

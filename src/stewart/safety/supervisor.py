@@ -133,6 +133,8 @@ class SupervisorParts:
                                     limits.force(design), store)
             return limits
         self.screen.configure(limits, ws)
+        # the batch proved the screen under the old limits only (docs/safety.md)
+        self.run.batch_lengths = None
         self.planner.configure(limits, ws)
         self.deadline.params = deadline
         self.refs.configure(limits)
@@ -180,13 +182,15 @@ class SupervisorParts:
         if isinstance(rows, str):
             raise self._refuse(rows)
         P, T, D, live = rows
-        problem = self.validator.check(t0, P, T, D, here_ref, limits)
-        if problem is not None:
-            raise self._refuse(*problem)
-        self.begin(t0, here_ref, P, live)
+        checked = self.validator.check(t0, P, T, D, here_ref, limits)
+        if isinstance(checked, tuple):
+            raise self._refuse(*checked)
+        self.begin(t0, here_ref, P, live, checked)
 
-    def begin(self, t0: float, here: LegReference, P: Array, live: bool) -> None:
-        """The trajectory ``P`` (or a live sample) passed: hold ``here``, then start."""
+    def begin(self, t0: float, here: LegReference, P: Array, live: bool,
+              lengths: Array | None = None) -> None:
+        """The trajectory ``P`` (or a live sample) passed, checked with the leg
+        lengths ``lengths``: hold ``here``, then start."""
         run = self.run
         run.last_ok = here
         run.out = here
@@ -202,6 +206,7 @@ class SupervisorParts:
                     "reference (Supervisor(..., stream=ref) or watch_stream(ref))")
             run.mode = "live"
             run.batch_pose = None
+            run.batch_lengths = None
             run.need_start = False
             self.machine.record(Reason.WAITING, self.machine.state, "live reference checked; "
                                  "waiting for fresh stream samples", force=True)
@@ -209,6 +214,9 @@ class SupervisorParts:
         run.mode = "batch"
         P.setflags(write=False)
         run.batch_pose = P
+        if lengths is not None:
+            lengths.setflags(write=False)
+        run.batch_lengths = lengths
         run.batch_t0 = t0
         run.need_start = False
         self.machine.fire(Trigger.START, Reason.STARTED,

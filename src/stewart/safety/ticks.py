@@ -26,7 +26,7 @@ from ..trajectory import ReferenceSample
 from ..workspace import bisect_to_valid, check_pose
 from . import tickstate as ts
 from .events import EventLog
-from .fused import NEEDS_FULL_CHECK, PASSED, running_forces, running_reference
+from .fused import NEEDS_FULL_CHECK, PASSED, running_batch_reference, running_forces
 from .limits import SafetyLimits
 from .monitors import (
     ControllerStateMonitor,
@@ -153,7 +153,7 @@ class ReferencePath:
 
     def fast(self, t: float, meas: Measurement, ref: LegReference) -> LegReference | None:
         """RUNNING, and every check passes: the general path's outcome with one
-        compiled call (:func:`~stewart.safety.fused.running_reference`).
+        compiled call (:func:`~stewart.safety.fused.running_batch_reference`).
         Returns None — with nothing changed — when something does not pass,
         and the general path then decides (and names it)."""
         run = self.run
@@ -164,11 +164,12 @@ class ReferencePath:
             batch = run.batch_pose
             if batch is None:
                 return None
+            proof = run.batch_lengths if run.batch_lengths is not None else self.no_batch
         elif mode == "live":
             last_t = self.stream.last()
             if last_t is None or t - last_t > self.stream.window:
                 return None
-            batch = self.no_batch
+            batch = proof = self.no_batch
             try:
                 full = self.screen.validator.code(ref.pose)
             except Exception:  # noqa: BLE001 - malformed pose: the general path names it
@@ -183,12 +184,12 @@ class ReferencePath:
                 meas.leg_lengths, meas.leg_rates, meas.pose, meas.twist, meas.actuator_forces,
                 ref.lengths, ref.rates, ref.accelerations, ref.pose, ref.twist, ref.twist_dot,
                 ref.pose if last is None else last.pose,
-                ref.lengths if last is None else last.lengths, batch)
+                ref.lengths if last is None else last.lengths, batch, proof)
         try:
-            code = running_reference(self.store.v, *args, full)
+            code = running_batch_reference(self.store.v, *args, full)
             if code == NEEDS_FULL_CHECK:  # a new pose: the full check, in one compiled call
-                code = running_reference(self.store.v, *args,
-                                         self.screen.validator.code(ref.pose))
+                code = running_batch_reference(self.store.v, *args,
+                                               self.screen.validator.code(ref.pose))
         except Exception:  # noqa: BLE001 - malformed arrays: the general path names them
             return None
         if code != PASSED:

@@ -63,9 +63,11 @@ class BatchValidator:
         return msg, {"sample": k, "t_s": tk, "check": "non_finite"}
 
     def check(self, t0: float, P: Array, T: Array, D: Array, here: LegReference,
-              limits: SafetyLimits) -> Refusal | None:
+              limits: SafetyLimits) -> Refusal | Array:
         """Why the trajectory (rows from ``t0`` [s] at the loop period, starting
-        from the platform at ``here``) is refused, or None if it passes."""
+        from the platform at ``here``) is refused, or, if it passes, the leg
+        lengths (N, 6) [m] it was checked with (what the per-tick screen may
+        take as proven, docs/safety.md)."""
         dt = limits.loop_period
 
         def when(k: int) -> str:
@@ -97,7 +99,8 @@ class BatchValidator:
             return (f"{when(k)}: {res.message}",
                     {"sample": k, "t_s": t0 + k * dt, "check": res.check,
                      "value": res.value, "limit": res.limit, "leg": res.leg})
-        return self._check_forces(t0, P, T, D, limits)
+        problem = self._check_forces(t0, P, T, D, limits)
+        return lengths if problem is None else problem
 
     def _check_forces(self, t0: float, P: Array, T: Array, D: Array,
                       limits: SafetyLimits) -> Refusal | None:
