@@ -11,6 +11,13 @@ following monitors (:func:`following_step`, :func:`rate_step`).
 check (:func:`state_kernel`), the force checks (:func:`force_kernel`) and the
 force monitors' timers.
 
+:func:`running_batch_reference` is :func:`running_reference` on a validated
+trajectory whose leg lengths ``start()`` kept: on a tick that is the
+validated row after the validated row before it (:func:`batch_proven`) the
+screen does not recompute the pose-only checks the batch proved
+(docs/safety.md, "What the batch proves and what is still checked per
+tick"; docs/performance.md, "Supervisor per tick, round 4").
+
 Both work on the :class:`~stewart.safety.tickstate.TickState` array.  They
 return 0 when everything passed — the general path's outcome, with its state
 changes made (timers, counters, the checked pose) — and 1 otherwise, with the
@@ -41,8 +48,8 @@ from .monitors import (
 )
 from .tickstate import deadline_step, timer_step
 
-__all__ = ["running_reference", "running_batch_reference", "running_forces", "PASSED",
-           "NEEDS_FULL_CHECK"]
+__all__ = ["running_reference", "running_batch_reference", "batch_proven", "running_forces",
+           "PASSED", "NEEDS_FULL_CHECK"]
 
 #: What the fused passes return when every check passed.
 PASSED = 0
