@@ -276,7 +276,7 @@ def _euler_terms(Ic: Array, w: Array, wd: Array, out: Array) -> None:
     out[2] += Ic[2, 0] * wd[0] + Ic[2, 1] * wd[1] + Ic[2, 2] * wd[2] + w[0] * h1 - w[1] * h0
 
 
-@inline_kernel
+@kernel
 def _task_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: Array,
                  p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
                  grav: Array, fric: Array, Jinv: Array, out: Array, ws: Array, ws4: Array,
