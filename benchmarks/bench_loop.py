@@ -79,16 +79,22 @@ def _bare_block(plant: MujocoPlant, forces: np.ndarray, steps: int,
     return clock() - t0
 
 
-def _timed_hooks(sup_cls: type, clock: Callable[[], float]) -> dict[str, float]:
+def _timed_hooks(sup_cls: type, clock: Callable[[], float]) -> dict[str, tuple[float, int]]:
     """Seconds per tick inside each supervisor hook during a supervised default
-    run (each hook wrapped by ``clock``; the wrapper's own cost subtracted)."""
+    run, and how often it was called (each hook wrapped by ``clock``; the
+    wrapper's own cost subtracted per call).  The compiled ticks call the
+    Python hooks only on the ticks they hand back (docs/architecture.md,
+    "Compiled ticks"): the rest of the supervisor's work is inside the chunk."""
     spent: dict[str, float] = {}
+    calls: dict[str, int] = {}
     saved = {}
     for name in ("filter_reference", "filter_forces", "start"):
         inner = saved[name] = getattr(sup_cls, name)
         spent[name] = 0.0
+        calls[name] = 0
 
         def timed(self: Any, *args: Any, _inner: Any = inner, _name: str = name) -> Any:
+            calls[_name] += 1
             t0 = clock()
             try:
                 return _inner(self, *args)
@@ -100,6 +106,7 @@ def _timed_hooks(sup_cls: type, clock: Callable[[], float]) -> dict[str, float]:
         supervised_run(cfg)
         for name in spent:
             spent[name] = 0.0
+            calls[name] = 0
         supervised_run(cfg)
     finally:
         for name, inner in saved.items():
@@ -109,7 +116,7 @@ def _timed_hooks(sup_cls: type, clock: Callable[[], float]) -> dict[str, float]:
         clock()
     overhead = (clock() - t0) / 1000
     ticks = cfg.ticks
-    return {name: v / ticks - (overhead if name != "start" else 0.0)
+    return {name: (max(0.0, v - overhead * calls[name]) / ticks, calls[name])
             for name, v in spent.items()}
 
 
@@ -151,8 +158,9 @@ def supervisor_only(clock: Callable[[], float]) -> int:
     print(f"  {'supervisor per tick / bare mj_step':<52s} {100 * sup_tick / bare:>9.0f} %   "
           f"target ≤ {100 * SUP_SHARE_TARGET:g} %")
     print("inside the hooks during one supervised run, per tick")
-    for name, sec in _timed_hooks(Supervisor, clock).items():
-        report(f"  Supervisor.{name}" + (" (amortised)" if name == "start" else ""), sec)
+    for name, (sec, n) in _timed_hooks(Supervisor, clock).items():
+        report(f"  Supervisor.{name} ({n} calls)" + (", amortised" if name == "start" else ""),
+               sec)
     ok = sup_ratio >= SUP_RATIO_TARGET and sup_tick / bare <= SUP_SHARE_TARGET
     return 0 if ok else 1
 
