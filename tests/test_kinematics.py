@@ -7,7 +7,7 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from stewart import (
@@ -244,6 +244,7 @@ def _conditioning(design: PlatformDesign, pose: np.ndarray) -> float:
 
 @settings(max_examples=60, deadline=None)
 @given(pose=large_rotations, seed=st.integers(0, 2 ** 31))
+@example(pose=np.array([0.0, 0.015625, 0.25, 0.875, 1.0, 0.25]), seed=11634)
 def test_fk_with_large_rotations_from_a_warm_start(paper: PlatformDesign,
                                                    general_design: PlatformDesign,
                                                    pose: np.ndarray, seed: int,
@@ -253,14 +254,24 @@ def test_fk_with_large_rotations_from_a_warm_start(paper: PlatformDesign,
         lengths = inverse_kinematics(design, pose)
         guess = pose + np.concatenate([rng.uniform(-0.01, 0.01, 3), rng.uniform(-0.05, 0.05, 3)])
         fk = forward_kinematics(design, lengths, guess=guess)
-        if _conditioning(design, pose) > 0.02:
-            # away from singularities the assembly nearest the guess is the pose
+        side = np.sign(np.linalg.det(inverse_jacobian(design, guess)))
+        if _conditioning(design, pose) > 0.02 and \
+                side == np.sign(np.linalg.det(inverse_jacobian(design, pose))):
+            # away from singularities, from a guess on the pose's side of
+            # det J⁻¹ = 0, the guess's branch is the pose (docs/kinematics.md,
+            # "Which assembly: the policy")
             assert fk.converged
             assert_poses_close(fk.pose, pose, atol_m=1e-9, atol_rad=1e-9)
         else:
-            # near one, assemblies merge: FK may land elsewhere, but must say where
+            # near one, or from a guess across one (a 0.05 rad perturbation can
+            # cross it at a conditioning of 0.03: hypothesis found pose
+            # (0, 0.015625, 0.25, 0.875, 1, 0.25), seed 11634, on the paper
+            # design), FK may land on another assembly, but must say where, and
+            # a status-0 answer is on the guess's side
             if fk.converged:
                 assert np.max(np.abs(inverse_kinematics(design, fk.pose) - lengths)) <= 1e-12
+                if fk.status == 0:
+                    assert np.sign(np.linalg.det(inverse_jacobian(design, fk.pose))) == side
             assert fk.distance_from_guess == pytest.approx(
                 np.linalg.norm(fk.pose[:3] - guess[:3]), abs=1e-12)
 
