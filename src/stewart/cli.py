@@ -17,6 +17,7 @@ import sys
 from collections.abc import Sequence
 
 from .errors import StewartError
+from .interrupts import sigint_outside_compiler
 
 __all__ = ["COMMAND_MODULES", "build_parser", "main"]
 
@@ -97,7 +98,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        with sigint_outside_compiler():  # Ctrl-C never inside numba's compiler
+            return int(args.func(args) or 0)
     except StewartError as exc:
         print(f"stewart {args.command}: error: {exc}", file=sys.stderr)
         return 1
