@@ -16,6 +16,17 @@ T = TypeVar("T")
 
 
 
+_F64 = np.dtype(np.float64)
+
+
+def is_f64_array(a: object, shape: tuple[int, ...]) -> bool:
+    """``a`` is a C-contiguous float64 ndarray of ``shape``: what a compiled
+    kernel takes as it is (a fast path checks this, and anything else goes
+    the general way, which converts or refuses it)."""
+    return type(a) is np.ndarray and a.dtype is _F64 and a.shape == shape \
+        and a.flags.c_contiguous
+
+
 def slot_setters(cls: type) -> tuple[Callable[[object, object], None], ...]:
     """The slot setters of a slotted dataclass's fields, in field order (for
     :func:`new_slotted`)."""

@@ -45,7 +45,7 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from ._types import Array, new_slotted, slot_setters
+from ._types import Array, is_f64_array, new_slotted, slot_setters
 from .control.adaptive import PaperAdaptivePIDParams
 from .control.base import Controller, ControllerParams, LegReference
 from .design import PlatformDesign, paper_design
@@ -706,15 +706,6 @@ def _leg_reference_from_sample(design: PlatformDesign, s: ReferenceSample) -> Le
                         pose=pose, twist=twist, twist_dot=twist_dot)
 
 
-def _is_row(a: Any) -> bool:
-    """``a`` is a C-contiguous float64 (6,) ndarray (what the kernels take as it is)."""
-    return type(a) is np.ndarray and a.dtype is _F64 and a.shape == (6,) \
-        and a.flags.c_contiguous
-
-
-_F64 = np.dtype(np.float64)
-
-
 def _live_leg_reference(design: PlatformDesign, s: ReferenceSample) -> LegReference | None:
     """The live tick's common case: a finite sample of (6,) float64 rows, which
     screening passes as it is (``Supervisor.screen_reference``), to its leg
@@ -723,7 +714,8 @@ def _live_leg_reference(design: PlatformDesign, s: ReferenceSample) -> LegRefere
     else (a non-finite or malformed sample): the general path screens it and
     names what is wrong (docs/architecture.md, "The live tick")."""
     pose, twist, twist_dot = s.pose, s.twist, s.twist_dot
-    if not (_is_row(pose) and _is_row(twist) and _is_row(twist_dot)):
+    if not (is_f64_array(pose, (6,)) and is_f64_array(twist, (6,))
+            and is_f64_array(twist_dot, (6,))):
         return None
     try:
         lengths, rates, accelerations = leg_reference(design, pose, twist, twist_dot)

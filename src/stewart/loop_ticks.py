@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._jit import kernel
-from ._types import Array
+from ._types import Array, is_f64_array
 from .control.adaptive import PaperAdaptivePID, adaptive_pid_kernel
 from .control.base import LegReference
 from .plants.base import Measurement, whole_steps
@@ -379,11 +379,6 @@ def _live_tail_kernel(row: int, t: float, logged: bool, pose: Array, twist: Arra
     return status
 
 
-def _is_f64(a: Any, shape: tuple[int, ...]) -> bool:
-    return type(a) is np.ndarray and a.dtype == np.float64 and a.shape == shape \
-        and a.flags.c_contiguous
-
-
 class LiveTail:
     """The end of a live run's Python tick — log row, plant step, applied
     forces — in one compiled call (docs/architecture.md, "The live tick").
@@ -427,7 +422,7 @@ class LiveTail:
         the supervisor's own float64 (6,) rows (typed by the kernel's call)."""
         gains, integ = st.get("gains"), st.get("integrators")
         if gains is None or integ is None or not (
-                _is_f64(u, (6,)) and _is_f64(forces, (6,)) and _is_f64(integ, (6,))
+                is_f64_array(u, (6,)) and is_f64_array(forces, (6,)) and is_f64_array(integ, (6,))
                 and type(gains) is np.ndarray and gains.dtype == np.float64
                 and gains.ndim == 2 and gains.shape[0] == 6 and gains.flags.c_contiguous):
             return None
