@@ -34,7 +34,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from ._jit import kernel
+from ._jit import inline_kernel, kernel
 from ._types import Array, is_f64_array
 from .control.adaptive import PaperAdaptivePID, adaptive_pid_kernel
 from .control.base import LegReference
@@ -77,6 +77,27 @@ def _keep(gains: Array, integ: Array, xi: Array, u: Array, saved: Array, save: b
         else:
             integ[i] = saved[1, i]
             u[i] = saved[3, i]
+
+
+@inline_kernel
+def _log_row(row: int, t: float, pose: Array, twist: Array, lengths: Array, rates: Array,
+             cmd: Array, gains: Array, integ: Array, log_t: Array, log_pose: Array,
+             log_twist: Array, log_len: Array, log_rate: Array, log_cmd: Array,
+             log_gains: Array, log_integ: Array) -> None:
+    """Row ``row`` of a run's logs (``_Logs.record``): time [s], the measured
+    pose [m, rad] and twist, leg lengths [m] and rates [m/s] before the step,
+    the commanded forces [N] and the controller's state; shared by the batch
+    chunk and the live tail (inlined: copies only, no arithmetic)."""
+    log_t[row] = t
+    for i in range(6):
+        log_pose[row, i] = pose[i]
+        log_twist[row, i] = twist[i]
+        log_len[row, i] = lengths[i]
+        log_rate[row, i] = rates[i]
+        log_cmd[row, i] = cmd[i]
+        log_integ[row, i] = integ[i]
+    for j in range(gains.size):
+        log_gains[row, j] = gains.flat[j]
 
 
 @kernel
@@ -184,16 +205,8 @@ def _ticks_kernel(k1: int, t0: float, dt: float, every: int, substeps: int, n_su
             ints[_PASSED] = k
         logged = k % every == 0
         if logged:
-            log_t[rows] = t
-            for i in range(6):
-                log_pose[rows, i] = meas[3, i]
-                log_twist[rows, i] = meas[4, i]
-                log_len[rows, i] = meas[0, i]
-                log_rate[rows, i] = meas[1, i]
-                log_cmd[rows, i] = u[i]
-                log_integ[rows, i] = integ[i]
-            for j in range(gains.size):
-                log_gains[rows, j] = gains.flat[j]
+            _log_row(rows, t, meas[3], meas[4], meas[0], meas[1], u, gains, integ, log_t,
+                     log_pose, log_twist, log_len, log_rate, log_cmd, log_gains, log_integ)
         for i in range(6):
             u_total[i] = u[i] + dist[k, i] if has_dist else u[i]
         for _ in range(substeps):
@@ -357,20 +370,13 @@ def _live_tail_kernel(row: int, t: float, logged: bool, pose: Array, twist: Arra
     the step's status (the caller settles it with the plant, which raises as
     its ``step`` would; a row counts only if that passes)."""
     if logged:
-        log_t[row] = t
+        _log_row(row, t, pose, twist, lengths, rates, forces, gains, integ, log_t, log_pose,
+                 log_twist, log_len, log_rate, log_cmd, log_gains, log_integ)
         for i in range(6):
-            log_pose[row, i] = pose[i]
-            log_twist[row, i] = twist[i]
-            log_len[row, i] = lengths[i]
-            log_rate[row, i] = rates[i]
-            log_cmd[row, i] = forces[i]
-            log_integ[row, i] = integ[i]
             lr_pose[row, i] = ref_pose[i]
             lr_twist[row, i] = ref_twist[i]
             lr_len[row, i] = ref_len[i]
             lr_rate[row, i] = ref_rate[i]
-        for j in range(gains.size):
-            log_gains[row, j] = gains.flat[j]
         own[row] = True
     status = plant_step_kernel(p_ints, p_floats, p_buf, p_warn, u, n_sub, out)
     if logged:
