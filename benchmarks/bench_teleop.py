@@ -21,7 +21,10 @@ sample minus the sample's time), the process CPU per tick, the chain's lag
 Targets (issue 9): real-time factor ≥ 0.999, lateness p99 ≤ 2 ms, no
 supervisor fault, and the control thread busy ≤ 30 % of the 1 ms period.
 ``--neighbour N`` runs N CPU-bound processes beside the sessions (the "one
-CPU-bound process beside it" case: no deadline fault).  ``--stages`` adds,
+CPU-bound process beside it" case: no deadline fault).  ``--rt-priority=N``
+runs the loop at that SCHED_FIFO priority, ``--rt-priority=0`` at normal
+priority (default: the library's, SCHED_FIFO 10 where the system grants it;
+printed per session).  ``--stages`` adds,
 per session, the control thread's time per tick in each stage it calls
 through a public object (the live reference's sample and, within it, the link
 fetch and the curve's sample; the supervisor's two passes; the controller;
@@ -186,8 +189,9 @@ def _session(label: str, seconds: float, strict_busy: bool = True, stages: float
         print(f"    lag desired vs true roll {truth['roll_lag_ms']:.1f} ms (residual "
               f"{truth['roll_residual_deg']:.3f} deg); actual − desired roll RMS "
               f"{act['roll_rms']:.3f} deg, max {act['roll_max']:.3f} deg")
+    sched = res.result.metadata.get("scheduling") if res.result is not None else None
     print(f"    supervisor {res.final_state.value}, {len(faults)} faults -> "
-          f"{'ok' if ok else 'MISSED'}")
+          f"{'ok' if ok else 'MISSED'}; the loop's scheduling: {sched}")
     if timers is not None:
         print("    per stage (wrapped; the wrappers' own cost included):")
         timers.report(int(rt["ticks"]), busy * 1e3, stages)
@@ -286,9 +290,12 @@ def main() -> int:
     seconds = float(args[0]) if args else 10.0
     neighbours = 0
     staged = "--stages" in sys.argv[1:]
+    rt: dict[str, Any] = {}
     for a in sys.argv[1:]:
         if a.startswith("--neighbour"):
             neighbours = int(a.split("=", 1)[1]) if "=" in a else 1
+        if a.startswith("--rt-priority="):
+            rt["rt_priority"] = int(a.split("=", 1)[1]) or None
     print(f"bench_teleop: {seconds:g} s sessions, paper motion, robust-adaptive on MuJoCo; "
           f"{machine_info()}")
     if "--hot" in sys.argv[1:]:
@@ -305,11 +312,11 @@ def main() -> int:
     try:
         strict = not hogs
         st = bare if staged else 0.0
-        ok = _session("emulated, reader thread", seconds, strict, st, reader="thread")
-        ok &= _session("emulated, poll per tick", seconds, strict, st, reader="poll")
+        ok = _session("emulated, reader thread", seconds, strict, st, reader="thread", **rt)
+        ok &= _session("emulated, poll per tick", seconds, strict, st, reader="poll", **rt)
         if not missing_hil_tools():
             ok &= _session("hil (real firmware on simavr), reader thread", seconds, strict, st,
-                           port="hil")
+                           port="hil", **rt)
         else:
             print("  hil: skipped (AVR toolchain missing)")
     finally:

@@ -2,8 +2,10 @@
 and open (docs/performance.md, "the operator's view").
 
 Run: ``.venv/bin/python benchmarks/bench_view.py [SECONDS] [RUNS] [RT_PRIORITY]``
-(default 10 s per session, 3 runs, the normal scheduler; ``RT_PRIORITY``: the
-loop at that SCHED_FIFO priority, as ``stewart teleop --rt-priority``).
+(default 10 s per session, 3 runs, the loop at the library's default
+scheduling — SCHED_FIFO 10 where the system grants it; ``RT_PRIORITY``: the
+loop at that SCHED_FIFO priority, 0 the normal scheduler, as ``stewart teleop
+--rt-priority``).
 Per run two wall-clock sessions of
 ``stewart.teleop.run_teleop`` on the emulated sensor (the paper's motion, the
 default limits, 1 kHz) — what ``stewart teleop --port emulated [--web]`` runs
@@ -38,11 +40,14 @@ from typing import Any
 from _bench import machine_info
 from bench_teleop import _bare_mj_step_us
 from stewart import paper_design
+from stewart.rt_priority import DEFAULT_RT_PRIORITY
 from stewart.teleop import TeleopConfig, TeleopHooks, run_teleop
 
 P99_TARGET_MS = 2.0
-#: SCHED_FIFO priority of the sessions' loop (argument 3; None: normal scheduler)
-RT_PRIORITY: int | None = int(sys.argv[3]) if len(sys.argv) > 3 else None
+#: SCHED_FIFO priority of the sessions' loop (argument 3; 0 → None: the normal
+#: scheduler; default the library's)
+RT_PRIORITY: int | None = (int(sys.argv[3]) or None) if len(sys.argv) > 3 \
+    else DEFAULT_RT_PRIORITY
 # the tests' browser (Debian Chromium, niced, software WebGL, 880×520, frames
 # capped at 30/s by one fair pump for every requestAnimationFrame caller):
 # tests/browser_support.py, one definition for both
@@ -56,7 +61,8 @@ def _figures(res: Any) -> dict[str, Any]:
     return {"p99": late["p99"], "median": late["median"], "max": late["max"],
             "deadline": sum(e.reason.value == "deadline-overrun" for e in faults),
             "faults": [str(e) for e in faults[:3]], "state": res.final_state.value,
-            "observers": res.result.metadata.get("observers") if res.result else None}
+            "observers": res.result.metadata.get("observers") if res.result else None,
+            "scheduling": res.result.metadata.get("scheduling") if res.result else None}
 
 
 def _cpu_s(pid: int) -> float:
@@ -101,7 +107,7 @@ def _print(label: str, f: dict[str, Any]) -> None:
                  f"{f['view_cpu'] * 100:.0f} % of a core ({f['view_sched']})")
     print(f"  {label}: tick lateness median {f['median']:.3f} ms, p99 {f['p99']:.3f} ms, "
           f"max {f['max']:.2f} ms; deadline faults {f['deadline']}; final "
-          f"{f['state']}{extra}")
+          f"{f['state']}; the loop's scheduling {f['scheduling']}{extra}")
     for line in f["faults"]:
         print(f"      {line}")
     if f.get("observers"):

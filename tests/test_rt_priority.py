@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import logging
 import os
 
@@ -9,7 +10,12 @@ import pytest
 
 from stewart.errors import InputError
 from stewart.loop import LoopConfig, run_closed_loop
-from stewart.rt_priority import check_rt_priority, real_time_priority
+from stewart.rt_priority import (
+    DEFAULT_RT_PRIORITY,
+    add_rt_priority_argument,
+    check_rt_priority,
+    real_time_priority,
+)
 from stewart.teleop import TeleopConfig
 
 
@@ -37,13 +43,39 @@ def test_the_paced_loop_runs_at_fifo_and_gives_it_back(caplog: pytest.LogCapture
     assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
 
 
-def test_off_by_default_and_only_when_paced() -> None:
+def test_asked_for_by_default_when_paced_and_never_for_a_batch_run() -> None:
     probe = _Policy()
     res = run_closed_loop(LoopConfig(duration=0.02), progress=False, realtime=True,
                           observers=[probe])
-    assert res.metadata["scheduling"] == "off" and os.SCHED_FIFO not in probe.seen
-    unpaced = run_closed_loop(LoopConfig(duration=0.02), progress=False, rt_priority=10)
+    sched = res.metadata["scheduling"]
+    assert DEFAULT_RT_PRIORITY == 10 and TeleopConfig().rt_priority == DEFAULT_RT_PRIORITY
+    if os.geteuid() == 0:  # root may: the paced loop ran at SCHED_FIFO 10
+        assert sched == "SCHED_FIFO 10" and probe.seen == {os.SCHED_FIFO}
+    else:
+        assert sched.startswith(("SCHED_FIFO 10", "refused: "))
+    batch = _Policy()
+    unpaced = run_closed_loop(LoopConfig(duration=0.02), progress=False, observers=[batch])
     assert "scheduling" not in unpaced.metadata  # a batch run is never given it
+    assert os.SCHED_FIFO not in batch.seen
+
+
+def test_none_is_the_normal_scheduler() -> None:
+    probe = _Policy()
+    res = run_closed_loop(LoopConfig(duration=0.02), progress=False, realtime=True,
+                          observers=[probe], rt_priority=None)
+    assert res.metadata["scheduling"] == "off" and os.SCHED_FIFO not in probe.seen
+
+
+def test_the_cli_option_takes_0_as_off_and_refuses_other_values() -> None:
+    parser = argparse.ArgumentParser()
+    add_rt_priority_argument(parser)
+    assert parser.parse_args([]).rt_priority == DEFAULT_RT_PRIORITY
+    assert parser.parse_args(["--rt-priority", "0"]).rt_priority is None
+    assert parser.parse_args(["--rt-priority", "49"]).rt_priority == 49
+    for bad in ("50", "-1", "1.5", "ten"):
+        with pytest.raises(SystemExit) as exc:
+            parser.parse_args(["--rt-priority", bad])
+        assert exc.value.code == 2
 
 
 @pytest.mark.parametrize("bad", [0, 50, 99, -1, 1.5, True, "10"])

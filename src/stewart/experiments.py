@@ -39,6 +39,7 @@ from .control import (
 )
 from .design import PlatformDesign
 from .loop import LoopConfig, SimulationResult, make_plant, run_closed_loop
+from .rt_priority import DEFAULT_RT_PRIORITY
 
 if TYPE_CHECKING:
     from .control.base import Controller
@@ -88,7 +89,8 @@ def paper_experiment(config: LoopConfig | None = None, *, progress: bool = False
 def supervised_run(config: LoopConfig | None = None, *, supervisor: Supervisor | None = None,
                    plant: Plant | None = None, controller: Controller | None = None,
                    reference: Any = None, progress: bool = False,
-                   realtime: bool = False, observers: Sequence[Any] = ()
+                   realtime: bool = False, observers: Sequence[Any] = (),
+                   rt_priority: int | None = DEFAULT_RT_PRIORITY
                    ) -> tuple[SimulationResult, Supervisor]:
     """Run ``config`` (default the paper's experiment) through an armed supervisor.
 
@@ -103,7 +105,8 @@ def supervised_run(config: LoopConfig | None = None, *, supervisor: Supervisor |
     describes (fault injection wraps them); ``supervisor`` defaults to
     ``Supervisor(config.design)`` with the default limits at the run's control
     period — pass your own to choose the limits or to read its events after a
-    refusal.
+    refusal.  ``realtime``, ``observers`` and ``rt_priority`` are
+    :func:`~stewart.loop.run_closed_loop`'s.
 
     Returns ``(result, supervisor)``.  Raises :class:`~stewart.errors.SafetyError`
     if the trajectory is refused before motion (nothing moved; the
@@ -123,7 +126,8 @@ def supervised_run(config: LoopConfig | None = None, *, supervisor: Supervisor |
     # the loop does the wiring: it screens the reference before any kinematics
     # (a non-finite one is refused before motion) and guards the controller
     result = run_closed_loop(run_cfg, progress=progress, supervisor=sup, plant=the_plant,
-                             controller=inner, realtime=realtime, observers=observers)
+                             controller=inner, realtime=realtime, observers=observers,
+                             rt_priority=rt_priority)
     return result, sup
 
 

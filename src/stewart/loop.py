@@ -59,6 +59,7 @@ from .errors import (
 )
 from .kinematics import inverse_kinematics, leg_accelerations, leg_rates, leg_reference
 from .plants.base import Measurement, MeasurementNoise, Plant
+from .rt_priority import DEFAULT_RT_PRIORITY
 from .trajectory import POSE_COLUMNS, Reference, ReferenceSample, paper_reference
 
 _log = logging.getLogger(__name__)
@@ -881,7 +882,7 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
                     realtime: bool = False, plant: Plant | None = None,
                     controller: Controller | None = None,
                     observers: Sequence[Observer] = (),
-                    rt_priority: int | None = None) -> SimulationResult:
+                    rt_priority: int | None = DEFAULT_RT_PRIORITY) -> SimulationResult:
     """Run one closed-loop experiment.
 
     Parameters
@@ -894,7 +895,9 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
         (teleoperation); ``config.reference`` is then ignored.
     realtime: sleep so that simulated time follows the wall clock.
     rt_priority: with ``realtime``, run the loop's thread at this SCHED_FIFO
-        priority (1–49; :mod:`stewart.rt_priority`); None: the normal scheduler.
+        priority (1–49; by default 10 where the system allows it, else the
+        normal scheduler and a warning; :mod:`stewart.rt_priority`); None: the
+        normal scheduler.
     plant: use this plant instead of building ``config.plant`` (e.g. a test
         double or a remote plant); it is reset to the design's home pose.
     controller: use this controller instead of building ``config.controller``.

@@ -97,6 +97,7 @@ from .design import PlatformDesign, paper_design
 from .errors import InputError, LinkError, SafetyError
 from .faults import FaultSpec, Injected, apply_injections, fault_kind, parse_fault
 from .plants.base import Plant
+from .rt_priority import DEFAULT_RT_PRIORITY
 from .safety import SafetyEvent, SafetyLimits, SafetyState, Supervisor, events_to_json
 from .sensors.calibration import Calibration, nominal_calibration
 from .sensors.emulator import cone_tilt
@@ -203,8 +204,9 @@ class TeleopConfig:
         docs/teleop.md, "Simulated clock").  ``"simulated"`` needs
         ``port="emulated"``.
     rt_priority: run the paced loop's thread at this SCHED_FIFO priority
-        (1–49; None: the normal scheduler; :mod:`stewart.rt_priority`,
-        docs/teleop.md "Real-time priority").
+        (1–49; by default 10 where the system allows it, else the normal
+        scheduler and a warning; None: the normal scheduler;
+        :mod:`stewart.rt_priority`, docs/teleop.md "Real-time priority").
     """
 
     port: str = "emulated"
@@ -232,7 +234,7 @@ class TeleopConfig:
     max_lateness_s: float = 0.1
     trust_timeout_s: float = 10.0
     clock: Literal["wall", "simulated"] = "wall"
-    rt_priority: int | None = None
+    rt_priority: int | None = DEFAULT_RT_PRIORITY
 
     def __post_init__(self) -> None:
         from .rt_priority import check_rt_priority

@@ -110,6 +110,9 @@ def _realtime_section(session: TeleopSession, result: SimulationResult | None,
         "tick_lateness_after_100_ticks_ms": _stats_ms(steady),
         "max_lateness_limit_ms": session.config.max_lateness_s * 1e3,
         "knot_delivery_delay_ms": _stats_ms(delivery),
+        # what the paced loop's thread ran at ("SCHED_FIFO 10", "off",
+        # "refused: ..."; stewart.rt_priority)
+        "scheduling": None if result is None else result.metadata.get("scheduling"),
     }
 
 

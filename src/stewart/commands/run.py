@@ -153,6 +153,9 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
     from .view import add_live_view_arguments
 
     add_live_view_arguments(p)
+    from ..rt_priority import add_rt_priority_argument
+
+    add_rt_priority_argument(p)  # used with --web, the one paced run
     p.set_defaults(func=_run)
 
 
@@ -592,7 +595,7 @@ def _run_supervised(config: Any, args: argparse.Namespace, out: Path, plant: Any
                 config, supervisor=sup, plant=plant, controller=controller,
                 reference=reference,
                 progress=not args.no_progress and view is None, realtime=view is not None,
-                observers=() if view is None else (view.tap,))
+                observers=() if view is None else (view.tap,), rt_priority=args.rt_priority)
     except SafetyError as exc:
         sup.events_to_json(out / "events.json")
         print(f"stewart run: {exc}; nothing moved (events in "

@@ -52,7 +52,7 @@ examples:
   stewart teleop --simulated-clock --inject sensor-dropout@1.5 --seconds 3  # same, unpaced
   stewart teleop --seconds 60 --mcap out/teleop.mcap --mcap-every 10   # MCAP at 100 Hz
   stewart teleop --web                                # + the live view, E-STOP in the page
-  stewart teleop --web --rt-priority 10               # the loop at SCHED_FIFO 10 (root)
+  stewart teleop --web --rt-priority 0                # the loop at normal priority
 status line: t [s] | link state, frame rate [Hz], frames lost, bad frames (CRC) |
   roll, pitch desired/actual [deg] | max |leg error| [mm] | max |force| [N] (both since
   the last line) | supervisor state | how late the last tick ran [ms]
@@ -65,6 +65,7 @@ exit code: 0 done (also after Ctrl-C; a diverged run is a result), 1 error, 2 us
 def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> None:
     """Add the ``teleop`` command to the CLI."""
     from ..fault_specs import add_inject_argument
+    from ..rt_priority import add_rt_priority_argument
     from .run import add_controller_arguments, add_plant_arguments
     from .sensor import PORT_HELP
 
@@ -107,11 +108,7 @@ def register(subparsers: Any, formatter_class: type[argparse.HelpFormatter]) -> 
                    help="run on a simulated clock: the loop's ticks drive the session and "
                         "the emulated sensor, unpaced (a dry run of the session's logic that "
                         "no load can make late; needs --port emulated; docs/teleop.md)")
-    p.add_argument("--rt-priority", type=int, default=None, metavar="N",
-                   help="run the control loop at SCHED_FIFO priority N (1-49) while it is "
-                        "paced to the wall clock: no late ticks beside a busy browser or "
-                        "other jobs; needs root or CAP_SYS_NICE, else a warning and the "
-                        "normal scheduler (docs/teleop.md, 'Real-time priority')")
+    add_rt_priority_argument(p)
     p.add_argument("--quiet", action="store_true", help="no status line and no event lines")
     add_inject_argument(p)
     from ..view.mcap_cli import add_mcap_arguments
@@ -235,7 +232,8 @@ def _print_summary(summary: dict[str, Any], rep: dict[str, Any]) -> None:
     print(format_summary(summary))
     late = rt["tick_lateness_after_100_ticks_ms"]
     print(f"  real time: factor {rt['realtime_factor']:.4f}, tick lateness median "
-          f"{late['median']:.2f} ms, p99 {late['p99']:.2f} ms, max {late['max']:.2f} ms")
+          f"{late['median']:.2f} ms, p99 {late['p99']:.2f} ms, max {late['max']:.2f} ms; "
+          f"loop scheduling {rt.get('scheduling') or 'off'}")
     sens = rep["sensor"]
     print(f"  sensor: {sens['samples']} samples, {sens['frames_lost']} lost, "
           f"{sens['frames_rejected_crc']} bad, {sens['gated']} gated; knots {sens['knots']}")
