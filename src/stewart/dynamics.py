@@ -51,7 +51,7 @@ from ._types import Array
 from .checks import as_batch, check_six, raise_non_finite
 from .design import PlatformDesign
 from .errors import InputError, SingularityError
-from .kernels import body_accel_into, rotation_into, solve6
+from .kernels import body_accel_into, rotation_into, solve6, solve6_in_place
 
 __all__ = [
     "inverse_dynamics",
@@ -461,44 +461,64 @@ def forward_one_kernel(x: Array, R: Array, twist: Array, forces: Array, wrench: 
     return solve6(M, rhs, out)
 
 
-#: Modes of :func:`_batch_kernel`.
+#: Modes of :func:`_batch_kernel` (and :func:`_inverse_kernel`).
 _INVERSE, _TASK_SPACE, _FORWARD = 0, 1, 2
+
+
+@kernel
+def _inverse_kernel(pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Array,
+                    p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
+                    grav: Array, fric: Array, out: Array) -> int:
+    """The batch inverse dynamics: out = F solving (J⁻¹)ᵀ F = M ẍ + η − W
+    (X = twist_dot) row by row; −1 on success or the first singular sample.
+
+    A kernel of its own rather than a mode of :func:`_batch_kernel`: that
+    kernel's loop over three modes ran the same rows ≈ 0.3 µs slower each,
+    and the supervisor's ``start()`` runs it on every row of a trajectory
+    (docs/performance.md, "Supervisor start(), round 5").  It calls the same
+    compiled :func:`_task_wrench` and solves (J⁻¹)ᵀ in place in its scratch
+    arrays (:func:`~stewart.kernels.solve6_in_place`, the operations of
+    ``solve6`` without its copies): the same forces, bit for bit.
+    """
+    Jinv = np.empty((6, 6))
+    JT = np.empty((6, 6))
+    rhs = np.empty(6)
+    sol = np.empty(6)
+    ws, ws4, ws33, _ = scratch_arrays()
+    for k in range(pos.shape[0]):
+        if not _task_wrench(pos[k], Rs[k], tw[k, :3], tw[k, 3:], X[k, :3], X[k, 3:], b,
+                            p, F, masses, coms, inertias, grav, fric, Jinv, rhs, ws, ws4,
+                            ws33):
+            return k
+        for i in range(6):
+            rhs[i] -= wr[k, i]
+            for j in range(6):
+                JT[i, j] = Jinv[j, i]
+        if solve6_in_place(JT, rhs, sol) == 0:
+            return k
+        for i in range(6):
+            out[k, i] = sol[i]
+    return -1
 
 
 @kernel
 def _batch_kernel(mode: int, pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Array,
                   p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
                   grav: Array, fric: Array, out: Array, Ms: Array, Jinvs: Array) -> int:
-    """The three batch entry points in one kernel (one compilation of the
-    Newton–Euler core instead of three):
+    """The task-space and forward batch entry points in one kernel (one
+    compilation of the Newton–Euler core instead of two; the inverse
+    dynamics is :func:`_inverse_kernel`):
 
-    * ``_INVERSE``: X = twist_dot, out = F solving (J⁻¹)ᵀ F = M ẍ + η − W;
     * ``_TASK_SPACE``: out = η, Ms = M, Jinvs = J⁻¹ (X, wr unused);
     * ``_FORWARD``: X = forces, out = M⁻¹ ((J⁻¹)ᵀ F + W − η).
 
     Returns −1 on success or the first sample that is singular.
     """
     Jinv = np.empty((6, 6))
-    JT = np.empty((6, 6))
     M = np.empty((6, 6))
-    rhs = np.empty(6)
-    sol = np.empty(6)
     ws, ws4, ws33, ws6 = scratch_arrays()
     for k in range(pos.shape[0]):
-        if mode == _INVERSE:
-            if not _task_wrench(pos[k], Rs[k], tw[k, :3], tw[k, 3:], X[k, :3], X[k, 3:], b,
-                                p, F, masses, coms, inertias, grav, fric, Jinv, rhs, ws, ws4,
-                                ws33):
-                return k
-            for i in range(6):
-                rhs[i] -= wr[k, i]
-                for j in range(6):
-                    JT[i, j] = Jinv[j, i]
-            if not solve6(JT, rhs, sol):
-                return k
-            for i in range(6):
-                out[k, i] = sol[i]
-        elif mode == _TASK_SPACE:
+        if mode == _TASK_SPACE:
             if not _task_space_one(pos[k], Rs[k], tw[k], b, p, F, masses, coms, inertias, grav,
                                    fric, Ms[k], out[k], Jinvs[k], ws, ws4, ws33, ws6):
                 return k
@@ -691,14 +711,19 @@ def _args(params: DynamicsParameters) -> _KernelArgs:
 
 def _solve_states(design: PlatformDesign, mode: int, P: Array, T: Array, X: Array, W: Array,
                   what: str) -> Array:
-    """(N, 6) result of :func:`_batch_kernel` in mode ``_INVERSE`` (X = twist_dot,
-    forces [N]) or ``_FORWARD`` (X = forces, twist_dot [m/s², rad/s²]) for
+    """(N, 6) result of :func:`_inverse_kernel` (``_INVERSE``: X = twist_dot,
+    forces [N]) or of :func:`_batch_kernel` in mode ``_FORWARD`` (X = forces,
+    twist_dot [m/s², rad/s²]) for
     validated flat states; a singular or non-finite sample raises
     :class:`SingularityError` naming ``what``."""
     params = dynamics_parameters(design)
     out = np.empty_like(P)
-    bad = _batch_kernel(mode, np.ascontiguousarray(P[:, :3]), _rotations(P), T, X, W,
-                        *_args(params), out, _NO_MATRICES, _NO_MATRICES)
+    pos = np.ascontiguousarray(P[:, :3])
+    if mode == _INVERSE:
+        bad = _inverse_kernel(pos, _rotations(P), T, X, W, *_args(params), out)
+    else:
+        bad = _batch_kernel(mode, pos, _rotations(P), T, X, W, *_args(params), out,
+                            _NO_MATRICES, _NO_MATRICES)
     if bad >= 0 or not np.all(np.isfinite(out)):
         k = bad if bad >= 0 else int(np.argmax(~np.all(np.isfinite(out), axis=1)))
         _raise_singular(design, P, k, what)

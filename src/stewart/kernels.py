@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from ._jit import kernel
+from ._jit import inline_kernel, kernel
 from ._types import Array
 
 __all__ = [
@@ -25,6 +25,7 @@ __all__ = [
     "jacobian_rows_into",
     "solve6",
     "solve6_sign",
+    "solve6_in_place",
 ]
 
 
@@ -151,8 +152,17 @@ def solve6_sign(A: Array, rhs: Array, x: Array) -> int:
     """:func:`solve6`, also giving the sign of ``det A`` from its LU factors
     (1 or −1; 0 if singular, ``x`` then unset): forward kinematics compares
     it along its iterates (docs/kinematics.md) at no extra factorisation."""
-    M = A.copy()
-    y = rhs.copy()
+    return solve6_in_place(A.copy(), rhs.copy(), x)
+
+
+@inline_kernel
+def solve6_in_place(M: Array, y: Array, x: Array) -> int:
+    """:func:`solve6_sign` on ``M`` (6, 6) and ``y`` (6) themselves, which it
+    overwrites (the LU factors and the forward-substituted right-hand side):
+    for a kernel that builds both into scratch arrays per sample and needs
+    neither afterwards, without the two copies (docs/performance.md,
+    "Supervisor start(), round 5").  The same operations in the same order,
+    so the same ``x``, bit for bit."""
     sign = 1
     scale = 0.0
     for i in range(6):
