@@ -156,22 +156,11 @@ def _screen_trusted(pose: Array, trusted: Array, out: Array) -> None:
     out[3] = same
 
 
-@kernel
-def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist: Array,
-                   twist_dot: Array, last_pose: Array, last_lengths: Array, trusted: Array,
-                   b: Array, p: Array, par: Array, out: Array, work: Array) -> int:
-    """The cheap per-tick checks of one reference; returns a code (``CHECK_NAMES``).
-
-    ``par`` is :meth:`ScreenParams.vector` (indices ``SCREEN_*``; the steps are
-    multiplied by ``par[SCREEN_STEPS]``).  ``out = [value, limit, leg, trusted]``;
-    ``trusted`` is 1 if ``pose`` equals ``trusted`` bit for bit (a row of the
-    validated batch).  ``work``: ``SCREEN_WORK`` scratch floats (no allocation
-    per tick).
-    """
-    code = _screen_values(lengths, rates, accs, pose, twist, twist_dot, par, out)
-    if code != 0:
-        return code
-    n = par[SCREEN_STEPS]
+@inline_kernel
+def _screen_consistent(lengths: Array, pose: Array, b: Array, p: Array, par: Array,
+                       out: Array, work: Array) -> int:
+    """The consistency check (code 4: ``|l − IK(pose)| ≤ tol``); leaves
+    R(pose) in ``work[0:9]`` for the rotation step."""
     R = work[0:9].reshape((3, 3))
     r = work[9:27].reshape((6, 3))
     nn = work[27:45].reshape((6, 3))
@@ -182,9 +171,13 @@ def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist:
         if not d <= par[SCREEN_TOLERANCE]:
             out[0], out[1], out[2] = d, par[SCREEN_TOLERANCE], i
             return 4
-    code = _screen_legs(lengths, rates, accs, last_lengths, par, out)
-    if code != 0:
-        return code
+    return 0
+
+
+@inline_kernel
+def _screen_translation(pose: Array, last_pose: Array, par: Array, out: Array) -> int:
+    """The translation step from ``last_pose`` (code 8)."""
+    n = par[SCREEN_STEPS]
     dx = pose[0] - last_pose[0]
     dy = pose[1] - last_pose[1]
     dz = pose[2] - last_pose[2]
@@ -192,9 +185,17 @@ def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist:
     if dist > par[SCREEN_TRANSLATION_STEP] * n:
         out[0], out[1] = dist, par[SCREEN_TRANSLATION_STEP] * n
         return 8
+    return 0
+
+
+@inline_kernel
+def _screen_rotation(par: Array, out: Array, work: Array) -> int:
+    """The rotation step (code 9) from R(last pose) in ``work[51:60]`` to
+    R(pose) in ``work[0:9]``."""
+    n = par[SCREEN_STEPS]
     # geodesic angle of R_lastᵀ R: atan2 of the skew part, accurate near 0
+    R = work[0:9].reshape((3, 3))
     Rl = work[51:60].reshape((3, 3))
-    rotation_into(last_pose[3], last_pose[4], last_pose[5], Rl)
     Q = work[60:69].reshape((3, 3))
     for a in range(3):
         for c in range(3):
@@ -210,6 +211,38 @@ def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist:
     if ang > par[SCREEN_ROTATION_STEP] * n:
         out[0], out[1] = ang, par[SCREEN_ROTATION_STEP] * n
         return 9
+    return 0
+
+
+@kernel
+def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist: Array,
+                   twist_dot: Array, last_pose: Array, last_lengths: Array, trusted: Array,
+                   b: Array, p: Array, par: Array, out: Array, work: Array) -> int:
+    """The cheap per-tick checks of one reference; returns a code (``CHECK_NAMES``).
+
+    ``par`` is :meth:`ScreenParams.vector` (indices ``SCREEN_*``; the steps are
+    multiplied by ``par[SCREEN_STEPS]``).  ``out = [value, limit, leg, trusted]``;
+    ``trusted`` is 1 if ``pose`` equals ``trusted`` bit for bit (a row of the
+    validated batch).  ``work``: ``SCREEN_WORK`` scratch floats (no allocation
+    per tick).
+    """
+    code = _screen_values(lengths, rates, accs, pose, twist, twist_dot, par, out)
+    if code != 0:
+        return code
+    code = _screen_consistent(lengths, pose, b, p, par, out, work)
+    if code != 0:
+        return code
+    code = _screen_legs(lengths, rates, accs, last_lengths, par, out)
+    if code != 0:
+        return code
+    code = _screen_translation(pose, last_pose, par, out)
+    if code != 0:
+        return code
+    Rl = work[51:60].reshape((3, 3))
+    rotation_into(last_pose[3], last_pose[4], last_pose[5], Rl)
+    code = _screen_rotation(par, out, work)
+    if code != 0:
+        return code
     _screen_trusted(pose, trusted, out)
     return 0
 
@@ -242,18 +275,43 @@ def screen_batch(L: Array, Ld: Array, Ldd: Array, P: Array, T: Array, D: Array,
                   out: Array) -> int:
     """:func:`screen_kernel` along a trajectory (each row against the one before,
     row 0 against ``pose0``/``len0``); returns the first failing code, its row in
-    ``out[4]`` (every row counts as trusted: it was checked in full before)."""
+    ``out[4]`` (every row counts as trusted: it was checked in full before).
+
+    The same checks in the same order as :func:`screen_kernel` row by row, its
+    pieces inlined here only (inlined into the compiled ticks as well they
+    made the chunk slower, docs/performance.md, "Supervisor per tick, round
+    4"), and R(row k − 1) for the rotation step is the R(pose) the
+    consistency check of row k − 1 computed — the same kernel
+    (``rotation_into``) on the same pose, so the same numbers — instead of
+    computed again (docs/performance.md, "Supervisor start(), round 5").
+    """
+    work = np.empty(SCREEN_WORK)
+    R = work[0:9].reshape((3, 3))
+    Rl = work[51:60].reshape((3, 3))
+    rotation_into(pose0[3], pose0[4], pose0[5], Rl)
     last_pose = pose0
     last_len = len0
-    work = np.empty(SCREEN_WORK)
     for k in range(P.shape[0]):
-        code = screen_kernel(L[k], Ld[k], Ldd[k], P[k], T[k], D[k], last_pose, last_len,
-                              P[k], b, p, par, out, work)
+        pose = P[k]
+        lengths = L[k]
+        code = _screen_values(lengths, Ld[k], Ldd[k], pose, T[k], D[k], par, out)
+        if code == 0:
+            code = _screen_consistent(lengths, pose, b, p, par, out, work)
+        if code == 0:
+            code = _screen_legs(lengths, Ld[k], Ldd[k], last_len, par, out)
+        if code == 0:
+            code = _screen_translation(pose, last_pose, par, out)
+        if code == 0:
+            code = _screen_rotation(par, out, work)
         if code != 0:
             out[4] = k
             return code
-        last_pose = P[k]
-        last_len = L[k]
+        _screen_trusted(pose, pose, out)
+        for i in range(3):
+            for j in range(3):
+                Rl[i, j] = R[i, j]
+        last_pose = pose
+        last_len = lengths
     out[4] = -1.0
     return 0
 
