@@ -43,6 +43,7 @@ from stewart.safety import (
     events_to_json,
     print_fault,
 )
+from stewart.trajectory import ReferenceSample
 from stewart.workspace import WorkspaceLimits, check_pose
 
 S = SafetyState
@@ -394,6 +395,43 @@ def test_malformed_or_misplaced_trajectories_are_refused_before_motion() -> None
                                           r"the force limit 40.0 N"):
         weak.start(0.0, m, heavy)
     assert weak.state is S.ARMED
+
+
+def test_start_screens_the_leg_rows_the_caller_gives_as_it_screens_its_own() -> None:
+    """``start(legs=...)`` (what run_closed_loop passes): the same decisions and
+    the same kept lengths as computing them, every row screened."""
+    from stewart.kinematics import leg_accelerations, leg_rates
+
+    m = measurement_at(DESIGN, HOME)
+    n = 50
+    t = np.arange(n) * DT
+    pose = np.tile(HOME, (n, 1))
+    pose[:, 2] += 0.002 * np.sin(2.0 * t)
+    twist = np.zeros((n, 6))
+    twist[:, 2] = 0.004 * np.cos(2.0 * t)
+    twist_dot = np.zeros((n, 6))
+    twist_dot[:, 2] = -0.008 * np.sin(2.0 * t)
+    batch = ReferenceSample(pose=pose, twist=twist, twist_dot=twist_dot)
+    legs = (inverse_kinematics(DESIGN, pose), leg_rates(DESIGN, pose, twist),
+            leg_accelerations(DESIGN, pose, twist, twist_dot))
+    own, given = Supervisor(DESIGN), Supervisor(DESIGN)
+    own.arm()
+    given.arm()
+    own.start(0.0, m, batch)
+    given.start(0.0, m, batch, legs=legs)
+    assert own.state is given.state is S.RUNNING
+    assert np.array_equal(own._run.batch_lengths, given._run.batch_lengths)
+    assert given._run.batch_lengths is not legs[0]  # a copy: what was screened stays
+    # lengths that do not match the poses' inverse kinematics: refused at that row
+    off = legs[0].copy()
+    off[17, 3] += 1e-3
+    for bad, match in (((off, legs[1], legs[2]), r"sample 17 \(t = 0.017 s\): leg 3"),
+                       ((legs[0][:-1], legs[1], legs[2]), "must each have shape")):
+        sup = Supervisor(DESIGN)
+        sup.arm()
+        with pytest.raises(SafetyError, match=match):
+            sup.start(0.0, m, batch, legs=bad)
+        assert sup.state is S.ARMED and count_events(sup, Reason.TRAJECTORY_REFUSED) == 1
 
 
 # ====================================================================== SAFE_STOP

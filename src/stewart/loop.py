@@ -724,6 +724,23 @@ def _live_leg_reference(design: PlatformDesign, s: ReferenceSample) -> LegRefere
     return LegReference.of(lengths, rates, accelerations, pose, twist, twist_dot)
 
 
+def _start_on_batch(supervisor: Supervisor, t0: float, meas: Measurement,
+                    batch: _ReferenceBatch) -> None:
+    """``supervisor.start`` on the precomputed trajectory; the stock supervisor
+    also gets the leg lengths, rates and accelerations computed for the
+    controller, which it screens instead of computing them again
+    (``Supervisor.start(legs=...)``, docs/performance.md, "Supervisor start(),
+    round 5").  Any other supervisor gets the hook protocol's three arguments."""
+    from .safety import Supervisor as StockSupervisor
+
+    if isinstance(supervisor, StockSupervisor) and \
+            type(supervisor).start is StockSupervisor.start:
+        supervisor.start(t0, meas, batch.sample,
+                         legs=(batch.lengths, batch.rates, batch.accelerations))
+    else:
+        supervisor.start(t0, meas, batch.sample)
+
+
 def _stock_screen(supervisor: Supervisor) -> bool:
     """True if ``supervisor`` screens live samples as :class:`stewart.safety.Supervisor`
     does (a finite sample passes as the same object, with nothing recorded)."""
@@ -935,11 +952,10 @@ def run_closed_loop(config: LoopConfig, *, progress: bool = True,
     if supervisor is not None:
         supervisor.watch_controller(ctrl)
         if batch is not None:
-            ref_batch = batch.sample
+            _start_on_batch(supervisor, t0, meas, batch)
         else:
             assert live_reference is not None
-            ref_batch = supervisor.screen_reference(t0, live_reference.sample(t0))
-        supervisor.start(t0, meas, ref_batch)
+            supervisor.start(t0, meas, supervisor.screen_reference(t0, live_reference.sample(t0)))
 
     logs = _Logs(n_ticks, config.log_every, ctrl, supervisor is not None or batch is None)
     run = _Run(config, the_plant, ctrl, supervisor, live_reference, batch, logs,

@@ -154,7 +154,8 @@ class SupervisorParts:
         return SafetyError(prefix + msg)
 
     def start(self, t0: float, measurement: Measurement, reference_batch: ReferenceSample,
-              limits: SafetyLimits, estopped: bool, workspace: WorkspaceLimits) -> None:
+              limits: SafetyLimits, estopped: bool, workspace: WorkspaceLimits,
+              legs: tuple[Any, Any, Any] | None = None) -> None:
         """Supervisor.start's checks (validate before move); raises SafetyError."""
         run = self.run
         run.t = t0
@@ -182,7 +183,13 @@ class SupervisorParts:
         if isinstance(rows, str):
             raise self._refuse(rows)
         P, T, D, live = rows
-        checked = self.validator.check(t0, P, T, D, here_ref, limits)
+        given = None
+        if legs is not None and not live:
+            leg_rows = self.validator.leg_rows(legs, P.shape[0])
+            if isinstance(leg_rows, str):
+                raise self._refuse(leg_rows)
+            given = leg_rows
+        checked = self.validator.check(t0, P, T, D, here_ref, limits, given)
         if isinstance(checked, tuple):
             raise self._refuse(*checked)
         self.begin(t0, here_ref, P, live, checked)
@@ -474,17 +481,23 @@ class Supervisor:
     # ------------------------------------------------------------ hook protocol
 
     def start(self, t0: float, measurement: Measurement,
-              reference_batch: ReferenceSample) -> None:
+              reference_batch: ReferenceSample, *,
+              legs: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None) -> None:
         """Check the whole reference before motion (validate before move).
 
         ``reference_batch``: the precomputed trajectory, one row per control
         tick from ``t0`` (pose, twist, twist_dot (N, 6)), or one sample (6,)
-        of a live reference.  Raises :class:`SafetyError` (and records
+        of a live reference.  ``legs``: optionally, the trajectory's leg
+        lengths [m], rates [m/s] and accelerations [m/s²] (each (N, 6)) that
+        the caller computed for its controller (:func:`stewart.loop.run_closed_loop`
+        passes its own): they are screened — the lengths against the poses'
+        inverse kinematics, every row — instead of being computed again
+        (ignored for a live sample).  Raises :class:`SafetyError` (and records
         TRAJECTORY_REFUSED) if anything is invalid; nothing moves then.
         """
         with self._lock:
             self._p.start(float(t0), measurement, reference_batch, self._limits,
-                          self._ops.estopped, self.workspace)
+                          self._ops.estopped, self.workspace, legs)
 
     @contextlib.contextmanager
     def compiled_running(self) -> Iterator[RunningPort | None]:

@@ -52,6 +52,18 @@ class BatchValidator:
                 pose.ndim == 1)
 
     @staticmethod
+    def leg_rows(legs: tuple[Any, Any, Any], n: int) -> tuple[Array, Array, Array] | str:
+        """Copies of the caller's leg lengths, rates and accelerations of ``n``
+        rows as (n, 6) float64 (what was screened must be what the per-tick
+        screen later takes as proven); or what is wrong with their shapes."""
+        arrays = tuple(np.array(a, dtype=np.float64) for a in legs)
+        if len(arrays) != 3 or any(a.shape != (n, 6) for a in arrays):
+            return (f"the leg lengths, rates and accelerations given with the trajectory "
+                    f"must each have shape ({n}, 6), got {[a.shape for a in arrays]}")
+        lengths, rates, accs = arrays
+        return lengths, rates, accs
+
+    @staticmethod
     def non_finite_sample(t: Array, parts: list[Array]) -> Refusal:
         """The first sample of a trajectory (times ``t``) with a non-finite value."""
         bad = ~np.all(np.isfinite(np.concatenate(parts, axis=-1)), axis=-1)
@@ -63,11 +75,18 @@ class BatchValidator:
         return msg, {"sample": k, "t_s": tk, "check": "non_finite"}
 
     def check(self, t0: float, P: Array, T: Array, D: Array, here: LegReference,
-              limits: SafetyLimits) -> Refusal | Array:
+              limits: SafetyLimits, legs: tuple[Array, Array, Array] | None = None
+              ) -> Refusal | Array:
         """Why the trajectory (rows from ``t0`` [s] at the loop period, starting
         from the platform at ``here``) is refused, or, if it passes, the leg
         lengths (N, 6) [m] it was checked with (what the per-tick screen may
-        take as proven, docs/safety.md)."""
+        take as proven, docs/safety.md).
+
+        ``legs``: the rows' leg lengths [m], rates [m/s] and accelerations
+        [m/s²] as the caller computed them for its controller (copies of
+        :meth:`rows`' kind), screened instead of computed again; None:
+        computed here (docs/safety.md, "What the batch proves and what is
+        still checked per tick")."""
         dt = limits.loop_period
 
         def when(k: int) -> str:
@@ -87,9 +106,12 @@ class BatchValidator:
             k = int(np.argmax(~chk.valid))
             return (f"{when(k)}: {chk.reason(k)}",
                     {"sample": k, "t_s": t0 + k * dt, "check": f"workspace:{chk.reasons[k]}"})
-        lengths = inverse_kinematics(self.design, P)
-        rates = leg_rates(self.design, P, T)
-        accs = leg_accelerations(self.design, P, T, D)
+        if legs is None:
+            lengths = inverse_kinematics(self.design, P)
+            rates = leg_rates(self.design, P, T)
+            accs = leg_accelerations(self.design, P, T, D)
+        else:
+            lengths, rates, accs = legs
         screen = self.screen
         code = screen.batch(lengths, rates, accs, P, T, D, here.pose, here.lengths)
         if code != 0:
