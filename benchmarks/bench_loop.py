@@ -93,11 +93,12 @@ def _timed_hooks(sup_cls: type, clock: Callable[[], float]) -> dict[str, tuple[f
         spent[name] = 0.0
         calls[name] = 0
 
-        def timed(self: Any, *args: Any, _inner: Any = inner, _name: str = name) -> Any:
+        def timed(self: Any, *args: Any, _inner: Any = inner, _name: str = name,
+                  **kwargs: Any) -> Any:
             calls[_name] += 1
             t0 = clock()
             try:
-                return _inner(self, *args)
+                return _inner(self, *args, **kwargs)
             finally:
                 spent[_name] += clock() - t0
         setattr(sup_cls, name, timed)
