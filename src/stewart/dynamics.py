@@ -666,7 +666,9 @@ def _broadcast_states(design: PlatformDesign, named: list[tuple[str, ArrayLike |
         if arr is None:
             flats.append(np.zeros((int(np.prod(batch, dtype=np.int64)), 6)))
             continue
-        flat, batch = as_batch(np.broadcast_to(arr, shape), name, unit)
+        # broadcast only what needs it: a read-only broadcast view is copied below
+        flat, batch = as_batch(arr if arr.shape == shape else np.broadcast_to(arr, shape),
+                               name, unit)
         if not np.all(np.isfinite(flat)):
             raise_non_finite(flat, name, unit)
         # numba types read-only arrays separately: always hand the kernels

@@ -158,13 +158,9 @@ def _screen_trusted(pose: Array, trusted: Array, out: Array) -> None:
 
 @inline_kernel
 def _screen_consistent(lengths: Array, pose: Array, b: Array, p: Array, par: Array,
-                       out: Array, work: Array) -> int:
-    """The consistency check (code 4: ``|l − IK(pose)| ≤ tol``); leaves
-    R(pose) in ``work[0:9]`` for the rotation step."""
-    R = work[0:9].reshape((3, 3))
-    r = work[9:27].reshape((6, 3))
-    nn = work[27:45].reshape((6, 3))
-    ik = work[45:51]
+                       out: Array, R: Array, r: Array, nn: Array, ik: Array) -> int:
+    """The consistency check (code 4: ``|l − IK(pose)| ≤ tol``), with the
+    work arrays of ``legs_into`` (``R`` = R(pose) for the rotation step)."""
     legs_into(pose, b, p, R, r, nn, ik)
     for i in range(6):
         d = abs(ik[i] - lengths[i])
@@ -189,14 +185,11 @@ def _screen_translation(pose: Array, last_pose: Array, par: Array, out: Array) -
 
 
 @inline_kernel
-def _screen_rotation(par: Array, out: Array, work: Array) -> int:
-    """The rotation step (code 9) from R(last pose) in ``work[51:60]`` to
-    R(pose) in ``work[0:9]``."""
+def _screen_rotation(R: Array, Rl: Array, Q: Array, par: Array, out: Array) -> int:
+    """The rotation step (code 9) from R(last pose) ``Rl`` to R(pose) ``R``
+    (``Q``: work (3, 3))."""
     n = par[SCREEN_STEPS]
     # geodesic angle of R_lastᵀ R: atan2 of the skew part, accurate near 0
-    R = work[0:9].reshape((3, 3))
-    Rl = work[51:60].reshape((3, 3))
-    Q = work[60:69].reshape((3, 3))
     for a in range(3):
         for c in range(3):
             s = 0.0
@@ -229,7 +222,9 @@ def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist:
     code = _screen_values(lengths, rates, accs, pose, twist, twist_dot, par, out)
     if code != 0:
         return code
-    code = _screen_consistent(lengths, pose, b, p, par, out, work)
+    R = work[0:9].reshape((3, 3))
+    code = _screen_consistent(lengths, pose, b, p, par, out, R, work[9:27].reshape((6, 3)),
+                              work[27:45].reshape((6, 3)), work[45:51])
     if code != 0:
         return code
     code = _screen_legs(lengths, rates, accs, last_lengths, par, out)
@@ -240,7 +235,7 @@ def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist:
         return code
     Rl = work[51:60].reshape((3, 3))
     rotation_into(last_pose[3], last_pose[4], last_pose[5], Rl)
-    code = _screen_rotation(par, out, work)
+    code = _screen_rotation(R, Rl, work[60:69].reshape((3, 3)), par, out)
     if code != 0:
         return code
     _screen_trusted(pose, trusted, out)
@@ -287,7 +282,11 @@ def screen_batch(L: Array, Ld: Array, Ldd: Array, P: Array, T: Array, D: Array,
     """
     work = np.empty(SCREEN_WORK)
     R = work[0:9].reshape((3, 3))
+    r = work[9:27].reshape((6, 3))
+    nn = work[27:45].reshape((6, 3))
+    ik = work[45:51]
     Rl = work[51:60].reshape((3, 3))
+    Q = work[60:69].reshape((3, 3))
     rotation_into(pose0[3], pose0[4], pose0[5], Rl)
     last_pose = pose0
     last_len = len0
@@ -296,13 +295,13 @@ def screen_batch(L: Array, Ld: Array, Ldd: Array, P: Array, T: Array, D: Array,
         lengths = L[k]
         code = _screen_values(lengths, Ld[k], Ldd[k], pose, T[k], D[k], par, out)
         if code == 0:
-            code = _screen_consistent(lengths, pose, b, p, par, out, work)
+            code = _screen_consistent(lengths, pose, b, p, par, out, R, r, nn, ik)
         if code == 0:
             code = _screen_legs(lengths, Ld[k], Ldd[k], last_len, par, out)
         if code == 0:
             code = _screen_translation(pose, last_pose, par, out)
         if code == 0:
-            code = _screen_rotation(par, out, work)
+            code = _screen_rotation(R, Rl, Q, par, out)
         if code != 0:
             out[4] = k
             return code
