@@ -581,3 +581,33 @@ def test_springs_potential_gradient_is_the_static_leg_force(paper: PlatformDesig
                       - dy.potential_energy(sprung, moved(k, -h))) / (2 * h) for k in range(6)])
     work = inverse_jacobian(sprung, pose).T @ F
     np.testing.assert_allclose(work, grad, rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("which", ["paper", "general", "sprung"])
+def test_the_batch_inverse_dynamics_is_the_shared_core_bit_for_bit(
+        which: str, paper: PlatformDesign, general_design: PlatformDesign) -> None:
+    """The batch inverse kernel keeps the Newton–Euler core's intermediates in
+    scalars (docs/performance.md, "Supervisor start(), round 5"): its forces
+    equal the shared core's (``_task_wrench``, then ``solve6`` of (J⁻¹)ᵀ),
+    bit for bit, on random states with an external wrench."""
+    from stewart.kernels import solve6
+
+    design = _pick(which, paper, general_design)
+    rng = np.random.default_rng(7)
+    n = 300
+    pose = design.home_pose + rng.normal(0.0, [0.01, 0.01, 0.01, 0.05, 0.05, 0.05], (n, 6))
+    twist = rng.normal(0.0, 0.3, (n, 6))
+    twist_dot = rng.normal(0.0, 3.0, (n, 6))
+    wrench = rng.normal(0.0, 5.0, (n, 6))
+    forces = dy.inverse_dynamics(design, pose, twist, twist_dot, wrench)
+    args = dy._args(dy.dynamics_parameters(design))
+    rotations = dy._rotations(pose)
+    ws, ws4, ws33, _ = dy.scratch_arrays()
+    jinv, rhs, sol = np.empty((6, 6)), np.empty(6), np.empty(6)
+    for k in range(n):
+        assert dy._task_wrench(pose[k, :3].copy(), rotations[k], twist[k, :3].copy(),
+                               twist[k, 3:].copy(), twist_dot[k, :3].copy(),
+                               twist_dot[k, 3:].copy(), *args, jinv, rhs, ws, ws4, ws33)
+        rhs -= wrench[k]
+        assert solve6(np.ascontiguousarray(jinv.T), rhs, sol)
+        assert np.array_equal(forces[k].view(np.int64), sol.view(np.int64)), k

@@ -426,7 +426,8 @@ def test_start_screens_the_leg_rows_the_caller_gives_as_it_screens_its_own() -> 
     off = legs[0].copy()
     off[17, 3] += 1e-3
     for bad, match in (((off, legs[1], legs[2]), r"sample 17 \(t = 0.017 s\): leg 3"),
-                       ((legs[0][:-1], legs[1], legs[2]), "must each have shape")):
+                       ((legs[0][:-1], legs[1], legs[2]), r"must each be numbers of shape"),
+                       ((legs[0], legs[1], [[0.0], [0.0, 1.0]]), r"must each be numbers")):
         sup = Supervisor(DESIGN)
         sup.arm()
         with pytest.raises(SafetyError, match=match):

@@ -465,33 +465,244 @@ def forward_one_kernel(x: Array, R: Array, twist: Array, forces: Array, wrench: 
 _INVERSE, _TASK_SPACE, _FORWARD = 0, 1, 2
 
 
+@inline_kernel
+def _accel3(w0: float, w1: float, w2: float, wd0: float, wd1: float, wd2: float, r0: float,
+            r1: float, r2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    """:func:`~stewart.kernels.body_accel_into` on scalars (the same operations)."""
+    c0 = w1 * r2 - w2 * r1
+    c1 = w2 * r0 - w0 * r2
+    c2 = w0 * r1 - w1 * r0
+    return (b0 + wd1 * r2 - wd2 * r1 + w1 * c2 - w2 * c1,
+            b1 + wd2 * r0 - wd0 * r2 + w2 * c0 - w0 * c2,
+            b2 + wd0 * r1 - wd1 * r0 + w0 * c1 - w1 * c0)
+
+
+@inline_kernel
+def _rotate3(Rl: Array, c: Array) -> tuple[float, float, float]:
+    """:func:`_rotate` returning the three entries."""
+    return (Rl[0, 0] * c[0] + Rl[0, 1] * c[1] + Rl[0, 2] * c[2],
+            Rl[1, 0] * c[0] + Rl[1, 1] * c[1] + Rl[1, 2] * c[2],
+            Rl[2, 0] * c[0] + Rl[2, 1] * c[1] + Rl[2, 2] * c[2])
+
+
+@inline_kernel
+def _euler_add(Rl: Array, inertia: Array, Iw: Array, w0: float, w1: float, w2: float,
+               wd0: float, wd1: float, wd2: float, M0: float, M1: float, M2: float
+               ) -> tuple[float, float, float]:
+    """:func:`_euler_terms` with ``Iw = Rl inertia Rlᵀ`` (:func:`_world_inertia`), on
+    scalars."""
+    _world_inertia(Rl, inertia, Iw)
+    h0 = Iw[0, 0] * w0 + Iw[0, 1] * w1 + Iw[0, 2] * w2
+    h1 = Iw[1, 0] * w0 + Iw[1, 1] * w1 + Iw[1, 2] * w2
+    h2 = Iw[2, 0] * w0 + Iw[2, 1] * w1 + Iw[2, 2] * w2
+    M0 += Iw[0, 0] * wd0 + Iw[0, 1] * wd1 + Iw[0, 2] * wd2 + w1 * h2 - w2 * h1
+    M1 += Iw[1, 0] * wd0 + Iw[1, 1] * wd1 + Iw[1, 2] * wd2 + w2 * h0 - w0 * h2
+    M2 += Iw[2, 0] * wd0 + Iw[2, 1] * wd1 + Iw[2, 2] * wd2 + w0 * h1 - w1 * h0
+    return M0, M1, M2
+
+
 @kernel
 def _inverse_kernel(pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Array,
                     p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
                     grav: Array, fric: Array, out: Array) -> int:
     """The batch inverse dynamics: out = F solving (J⁻¹)ᵀ F = M ẍ + η − W
-    (X = twist_dot) row by row; −1 on success or the first singular sample.
+    (X = twist_dot) row by row, −1 on success or the first singular sample.
 
-    A kernel of its own rather than a mode of :func:`_batch_kernel`: that
-    kernel's loop over three modes ran the same rows ≈ 0.3 µs slower each,
-    and the supervisor's ``start()`` runs it on every row of a trajectory
-    (docs/performance.md, "Supervisor start(), round 5").  It calls the same
-    compiled :func:`_task_wrench` and solves (J⁻¹)ᵀ in place in its scratch
-    arrays (:func:`~stewart.kernels.solve6_in_place`, the operations of
-    ``solve6`` without its copies): the same forces, bit for bit.
+    :func:`_leg_motion` and :func:`_task_wrench` (the Newton–Euler core the
+    task-space and forward passes share) with their intermediate vectors in
+    scalar locals instead of scratch-array elements, which LLVM must assume
+    may alias every other array (each store forced reloads): the same
+    operations in the same order, so the same forces bit for bit
+    (tests/test_dynamics.py compares them with the shared core on random
+    states of three designs), ≈ 2.1 → 1.3 µs per row; ``start()`` runs it
+    on every row of a trajectory (docs/performance.md, "Supervisor start(),
+    round 5").  A kernel of its own, not a mode of :func:`_batch_kernel`,
+    and (J⁻¹)ᵀ solved in place (:func:`~stewart.kernels.solve6_in_place`).
     """
     Jinv = np.empty((6, 6))
     JT = np.empty((6, 6))
     rhs = np.empty(6)
     sol = np.empty(6)
-    ws, ws4, ws33, _ = scratch_arrays()
+    Rl = np.empty((3, 3))
+    Iw = np.empty((3, 3))
+    md, mu, mp = masses[0], masses[1], masses[2]
+    Cp, Cu, Cs = fric[0], fric[1], fric[2]
+    g0_, g1_, g2_ = grav[0], grav[1], grav[2]
+    springs = fric.shape[0] > 3
     for k in range(pos.shape[0]):
-        if not _task_wrench(pos[k], Rs[k], tw[k, :3], tw[k, 3:], X[k, :3], X[k, 3:], b,
-                            p, F, masses, coms, inertias, grav, fric, Jinv, rhs, ws, ws4,
-                            ws33):
-            return k
+        x = pos[k]
+        R = Rs[k]
+        v0, v1, v2 = tw[k, 0], tw[k, 1], tw[k, 2]
+        w0, w1, w2 = tw[k, 3], tw[k, 4], tw[k, 5]
+        a0, a1_, a2_ = X[k, 0], X[k, 1], X[k, 2]
+        wd0, wd1, wd2 = X[k, 3], X[k, 4], X[k, 5]
+        o0 = 0.0
+        o1 = 0.0
+        o2 = 0.0
+        o3 = 0.0
+        o4 = 0.0
+        o5 = 0.0
+        bad = False
         for i in range(6):
-            rhs[i] -= wr[k, i]
+            pi = p[i]
+            bi = b[i]
+            Fi = F[i]
+            r0 = R[0, 0] * pi[0] + R[0, 1] * pi[1] + R[0, 2] * pi[2]
+            r1 = R[1, 0] * pi[0] + R[1, 1] * pi[1] + R[1, 2] * pi[2]
+            r2 = R[2, 0] * pi[0] + R[2, 1] * pi[1] + R[2, 2] * pi[2]
+            n0 = x[0] + r0 - bi[0]
+            n1 = x[1] + r1 - bi[1]
+            n2 = x[2] + r2 - bi[2]
+            sq = 0.0
+            sq += n0 * n0
+            sq += n1 * n1
+            sq += n2 * n2
+            length = math.sqrt(sq)
+            if not length > 0.0:
+                bad = True
+                break
+            n0 /= length
+            n1 /= length
+            n2 /= length
+            u0 = v0 + w1 * r2 - w2 * r1
+            u1 = v1 + w2 * r0 - w0 * r2
+            u2 = v2 + w0 * r1 - w1 * r0
+            ld = n0 * u0 + n1 * u1 + n2 * u2
+            nd0 = (u0 - ld * n0) / length
+            nd1 = (u1 - ld * n1) / length
+            nd2 = (u2 - ld * n2) / length
+            ac0, ac1, ac2 = _accel3(w0, w1, w2, wd0, wd1, wd2, r0, r1, r2, a0, a1_, a2_)
+            uu = u0 * u0 + u1 * u1 + u2 * u2
+            ldd = n0 * ac0 + n1 * ac1 + n2 * ac2 + (uu - ld * ld) / length
+            ndd0 = (ac0 - ldd * n0 - 2.0 * ld * nd0) / length
+            ndd1 = (ac1 - ldd * n1 - 2.0 * ld * nd1) / length
+            ndd2 = (ac2 - ldd * n2 - 2.0 * ld * nd2) / length
+            d0 = Fi[0, 0] * n0 + Fi[1, 0] * n1 + Fi[2, 0] * n2
+            d1 = Fi[0, 1] * n0 + Fi[1, 1] * n1 + Fi[2, 1] * n2
+            d2 = Fi[0, 2] * n0 + Fi[1, 2] * n1 + Fi[2, 2] * n2
+            e0 = Fi[0, 0] * nd0 + Fi[1, 0] * nd1 + Fi[2, 0] * nd2
+            e1 = Fi[0, 1] * nd0 + Fi[1, 1] * nd1 + Fi[2, 1] * nd2
+            e2 = Fi[0, 2] * nd0 + Fi[1, 2] * nd1 + Fi[2, 2] * nd2
+            f0 = Fi[0, 0] * ndd0 + Fi[1, 0] * ndd1 + Fi[2, 0] * ndd2
+            f1 = Fi[0, 1] * ndd0 + Fi[1, 1] * ndd1 + Fi[2, 1] * ndd2
+            f2 = Fi[0, 2] * ndd0 + Fi[1, 2] * ndd1 + Fi[2, 2] * ndd2
+            cb = math.sqrt(d1 * d1 + d2 * d2)
+            if cb < 1e-9:
+                bad = True
+                break
+            sb = d0
+            ca = d2 / cb
+            sa = -d1 / cb
+            bd = e0 / cb
+            ad = (-e1 * ca - e2 * sa) / cb
+            qdd1 = (f0 + sb * bd * bd) / cb
+            qdd0 = (-f1 * ca - f2 * sa + 2.0 * sb * ad * bd) / cb
+            h10 = Fi[0, 0]
+            h11 = Fi[1, 0]
+            h12 = Fi[2, 0]
+            h20 = ca * Fi[0, 1] + sa * Fi[0, 2]
+            h21 = ca * Fi[1, 1] + sa * Fi[1, 2]
+            h22 = ca * Fi[2, 1] + sa * Fi[2, 2]
+            x0 = -sa * Fi[0, 1] + ca * Fi[0, 2]
+            x1 = -sa * Fi[1, 1] + ca * Fi[1, 2]
+            x2 = -sa * Fi[2, 1] + ca * Fi[2, 2]
+            wl0 = ad * h10 + bd * h20
+            wl1 = ad * h11 + bd * h21
+            wl2 = ad * h12 + bd * h22
+            wld0 = qdd0 * h10 + qdd1 * h20 + ad * bd * x0
+            wld1 = qdd0 * h11 + qdd1 * h21 + ad * bd * x1
+            wld2 = qdd0 * h12 + qdd1 * h22 + ad * bd * x2
+            A00, A01, A02 = cb, 0.0, sb
+            A10, A11, A12 = sa * sb, ca, -sa * cb
+            A20, A21, A22 = -ca * sb, sa, ca * cb
+            for kk in range(3):
+                Rl[kk, 0] = Fi[kk, 0] * A00 + Fi[kk, 1] * A10 + Fi[kk, 2] * A20
+                Rl[kk, 1] = Fi[kk, 0] * A01 + Fi[kk, 1] * A11 + Fi[kk, 2] * A21
+                Rl[kk, 2] = Fi[kk, 0] * A02 + Fi[kk, 1] * A12 + Fi[kk, 2] * A22
+            Jinv[i, 0] = n0
+            Jinv[i, 1] = n1
+            Jinv[i, 2] = n2
+            Jinv[i, 3] = r1 * n2 - r2 * n1
+            Jinv[i, 4] = r2 * n0 - r0 * n2
+            Jinv[i, 5] = r0 * n1 - r1 * n0
+            rd0, rd1, rd2 = _rotate3(Rl, coms[0])
+            ad0, ad1, ad2 = _accel3(wl0, wl1, wl2, wld0, wld1, wld2, rd0, rd1, rd2, 0.0, 0.0, 0.0)
+            rc0, rc1, rc2 = _rotate3(Rl, coms[1])
+            au0, au1, au2 = _accel3(wl0, wl1, wl2, wld0, wld1, wld2, rc0, rc1, rc2, ac0, ac1, ac2)
+            t0 = md * (ad0 - g0_)
+            t1 = md * (ad1 - g1_)
+            t2 = md * (ad2 - g2_)
+            M0 = rd1 * t2 - rd2 * t1
+            M1 = rd2 * t0 - rd0 * t2
+            M2 = rd0 * t1 - rd1 * t0
+            t0 = mu * (au0 - g0_)
+            t1 = mu * (au1 - g1_)
+            t2 = mu * (au2 - g2_)
+            rx = length * n0 + rc0
+            ry = length * n1 + rc1
+            rz = length * n2 + rc2
+            M0 += ry * t2 - rz * t1
+            M1 += rz * t0 - rx * t2
+            M2 += rx * t1 - ry * t0
+            s_axial = n0 * t0 + n1 * t1 + n2 * t2 + Cp * ld
+            if springs:
+                s_axial += fric[3 + i] * (length - fric[9 + i])
+            M0, M1, M2 = _euler_add(Rl, inertias[0], Iw, wl0, wl1, wl2, wld0, wld1, wld2,
+                                    M0, M1, M2)
+            M0, M1, M2 = _euler_add(Rl, inertias[1], Iw, wl0, wl1, wl2, wld0, wld1, wld2,
+                                    M0, M1, M2)
+            ts0 = -Cs * (wl0 - w0)
+            ts1 = -Cs * (wl1 - w1)
+            ts2 = -Cs * (wl2 - w2)
+            rhs1 = (h10 * (M0 - ts0) + h11 * (M1 - ts1) + h12 * (M2 - ts2) + Cu * ad)
+            rhs2 = (h20 * (M0 - ts0) + h21 * (M1 - ts1) + h22 * (M2 - ts2) + Cu * bd)
+            y1 = rhs1 / (length * cb * cb)
+            y2 = rhs2 / length
+            c0 = h11 * n2 - h12 * n1
+            c1 = h12 * n0 - h10 * n2
+            c2 = h10 * n1 - h11 * n0
+            gg0 = y1 * c0
+            gg1 = y1 * c1
+            gg2 = y1 * c2
+            c0 = h21 * n2 - h22 * n1
+            c1 = h22 * n0 - h20 * n2
+            c2 = h20 * n1 - h21 * n0
+            gg0 += y2 * c0
+            gg1 += y2 * c1
+            gg2 += y2 * c2
+            ph0 = s_axial * n0 + gg0
+            ph1 = s_axial * n1 + gg1
+            ph2 = s_axial * n2 + gg2
+            o0 += ph0
+            o1 += ph1
+            o2 += ph2
+            o3 += r1 * ph2 - r2 * ph1 + ts0
+            o4 += r2 * ph0 - r0 * ph2 + ts1
+            o5 += r0 * ph1 - r1 * ph0 + ts2
+        if bad:
+            return k
+        rp0, rp1, rp2 = _rotate3(R, coms[2])
+        q0, q1, q2 = _accel3(w0, w1, w2, wd0, wd1, wd2, rp0, rp1, rp2, a0, a1_, a2_)
+        t0 = mp * (q0 - g0_)
+        t1 = mp * (q1 - g1_)
+        t2 = mp * (q2 - g2_)
+        o0 += t0
+        o1 += t1
+        o2 += t2
+        M0 = rp1 * t2 - rp2 * t1
+        M1 = rp2 * t0 - rp0 * t2
+        M2 = rp0 * t1 - rp1 * t0
+        M0, M1, M2 = _euler_add(R, inertias[2], Iw, w0, w1, w2, wd0, wd1, wd2, M0, M1, M2)
+        o3 += M0
+        o4 += M1
+        o5 += M2
+        rhs[0] = o0 - wr[k, 0]
+        rhs[1] = o1 - wr[k, 1]
+        rhs[2] = o2 - wr[k, 2]
+        rhs[3] = o3 - wr[k, 3]
+        rhs[4] = o4 - wr[k, 4]
+        rhs[5] = o5 - wr[k, 5]
+        for i in range(6):
             for j in range(6):
                 JT[i, j] = Jinv[j, i]
         if solve6_in_place(JT, rhs, sol) == 0:

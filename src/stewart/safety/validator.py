@@ -56,10 +56,14 @@ class BatchValidator:
         """Copies of the caller's leg lengths, rates and accelerations of ``n``
         rows as (n, 6) float64 (what was screened must be what the per-tick
         screen later takes as proven); or what is wrong with their shapes."""
-        arrays = tuple(np.array(a, dtype=np.float64) for a in legs)
+        want = (f"the leg lengths, rates and accelerations given with the trajectory "
+                f"must each be numbers of shape ({n}, 6)")
+        try:
+            arrays = tuple(np.array(a, dtype=np.float64) for a in legs)
+        except (TypeError, ValueError) as exc:
+            return f"{want} ({exc})"
         if len(arrays) != 3 or any(a.shape != (n, 6) for a in arrays):
-            return (f"the leg lengths, rates and accelerations given with the trajectory "
-                    f"must each have shape ({n}, 6), got {[a.shape for a in arrays]}")
+            return f"{want}, got {[a.shape for a in arrays]}"
         lengths, rates, accs = arrays
         return lengths, rates, accs
 
