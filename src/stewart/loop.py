@@ -732,23 +732,21 @@ def _start_on_batch(supervisor: Supervisor, t0: float, meas: Measurement,
     controller, which it screens instead of computing them again
     (``Supervisor.start(legs=...)``, docs/performance.md, "Supervisor start(),
     round 5").  Any other supervisor gets the hook protocol's three arguments."""
-    from .safety import Supervisor as StockSupervisor
-
-    if isinstance(supervisor, StockSupervisor) and \
-            type(supervisor).start is StockSupervisor.start:
-        supervisor.start(t0, meas, batch.sample,
+    if _stock(supervisor, "start"):
+        supervisor.start(t0, meas, batch.sample,  # type: ignore[call-arg]
                          legs=(batch.lengths, batch.rates, batch.accelerations))
     else:
         supervisor.start(t0, meas, batch.sample)
 
 
-def _stock_screen(supervisor: Supervisor) -> bool:
-    """True if ``supervisor`` screens live samples as :class:`stewart.safety.Supervisor`
-    does (a finite sample passes as the same object, with nothing recorded)."""
+def _stock(supervisor: Supervisor, method: str) -> bool:
+    """True if ``supervisor``'s ``method`` is :class:`stewart.safety.Supervisor`'s
+    own (not overridden): the loop may then rely on what that one does beyond
+    the protocol — ``start``'s ``legs``, and ``screen_reference`` passing a
+    finite sample as the same object with nothing recorded (``_Run``)."""
     from .safety import Supervisor as StockSupervisor
 
-    return getattr(type(supervisor), "screen_reference", None) is \
-        StockSupervisor.screen_reference
+    return getattr(type(supervisor), method, None) is getattr(StockSupervisor, method)
 
 
 _DIVERGENCE_ERRORS = (PlantDivergenceError, InputError, SingularityError, ConvergenceError)
@@ -1021,7 +1019,7 @@ class _Run:
         # the live sample's screen is a no-op for a finite sample with the stock
         # supervisor (or none): the live tick then skips it (_live_leg_reference)
         self.plain_screen = live is not None and (
-            supervisor is None or _stock_screen(supervisor))
+            supervisor is None or _stock(supervisor, "screen_reference"))
         # a live tick's log row and plant step in one compiled call, where the
         # plant and the controller allow it (stewart.loop_ticks.LiveTail)
         self.tail: Any = None
