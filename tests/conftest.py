@@ -4,7 +4,9 @@ the HIL toolchain check; the numba cache filled before parallel workers start.""
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
+import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -39,6 +41,22 @@ def make_general_design() -> PlatformDesign:
 
 
 @pytest.hookimpl(optionalhook=True)
+def pytest_configure(config: pytest.Config) -> None:
+    """Run as a terminal's foreground job would: with Python's own SIGINT handler.
+
+    A suite started in the background of a non-interactive shell (``cmd &``
+    in a script: POSIX has such jobs ignore SIGINT) inherits SIGINT
+    *ignored*, and so does every process it starts — Python then installs no
+    handler at all, and the Ctrl-C tests (tests/test_interrupts.py, the
+    interrupted run of tests/test_run_folders.py) would test an ignored
+    Ctrl-C, not ours.  A caught signal is reset to its default across
+    ``exec``, so the CLI processes the tests start get the default too.  Runs
+    in the controller and in each xdist worker."""
+    if threading.current_thread() is threading.main_thread() \
+            and signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def pytest_xdist_setupnodes(config: pytest.Config, specs: list[Any]) -> None:
     """Under pytest-xdist (``make pytest``), before any worker starts: compile
     the loop's numba kernels into the on-disk cache once, here.  On a fresh
