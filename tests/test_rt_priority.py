@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import subprocess
+import sys
 
 import pytest
 
@@ -26,7 +28,8 @@ class _Policy:
         self.seen: set[int] = set()
 
     def on_tick(self, snapshot: object) -> None:
-        self.seen.add(os.sched_getscheduler(0))
+        # the policy without its SCHED_RESET_ON_FORK flag
+        self.seen.add(os.sched_getscheduler(0) & ~getattr(os, "SCHED_RESET_ON_FORK", 0))
 
 
 def test_the_paced_loop_runs_at_fifo_and_gives_it_back(caplog: pytest.LogCaptureFixture) -> None:
@@ -41,6 +44,20 @@ def test_the_paced_loop_runs_at_fifo_and_gives_it_back(caplog: pytest.LogCapture
     else:
         assert sched == "SCHED_FIFO 10" and probe.seen == {os.SCHED_FIFO}
     assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
+
+
+def test_a_process_started_at_real_time_priority_does_not_inherit_it() -> None:
+    probe = [sys.executable, "-c", "import os; print(os.sched_getscheduler(0))"]
+    with real_time_priority(10) as sched:
+        here = os.sched_getscheduler(0)
+        child = int(subprocess.run(probe, capture_output=True, text=True,
+                                   check=True).stdout)
+    if sched.startswith("refused"):  # a machine that does not grant it: nothing changed
+        assert here == os.SCHED_OTHER
+    else:
+        assert sched == "SCHED_FIFO 10"
+        assert here == os.SCHED_FIFO | os.SCHED_RESET_ON_FORK
+    assert child == os.SCHED_OTHER  # the loop's real-time priority stays with the loop
 
 
 def test_asked_for_by_default_when_paced_and_never_for_a_batch_run() -> None:

@@ -14,8 +14,6 @@ Array: TypeAlias = NDArray[np.floating[Any]]
 
 T = TypeVar("T")
 
-
-
 _F64 = np.dtype(np.float64)
 
 

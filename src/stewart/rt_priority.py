@@ -11,9 +11,10 @@ control frameworks do (ros2_control's controller manager asks for
 ``SCHED_FIFO`` and warns when it may not have it): whether it gets it is the
 operator's decision, made where the system grants it (root, ``CAP_SYS_NICE``
 or an ``RLIMIT_RTPRIO``, e.g. a ``limits.conf`` line); ``None`` turns it off.
-It is applied to the calling thread only for the duration of the loop, and
-restored afterwards; where the process may not use it, the loop runs at its
-normal priority and says so (docs/teleop.md, "Real-time priority").  The
+It is applied to the calling thread only for the duration of the loop (a
+process it starts meanwhile does not inherit it), and restored afterwards;
+where the process may not use it, the loop runs at its normal priority and
+says so (docs/teleop.md, "Real-time priority").  The
 kernel's own throttling
 (``/proc/sys/kernel/sched_rt_runtime_us``, by default 95 % of each second)
 keeps even a runaway loop from freezing the machine; the loop sleeps between
@@ -42,6 +43,8 @@ RT_PRIORITY_RANGE = (1, 49)
 #: The SCHED_FIFO priority a paced loop asks for unless told otherwise: above
 #: every normal task, below the kernel's threaded interrupts (50).
 DEFAULT_RT_PRIORITY = 10
+
+_RESET_ON_FORK = getattr(os, "SCHED_RESET_ON_FORK", 0)
 
 
 def check_rt_priority(value: object) -> int | None:
@@ -93,7 +96,9 @@ def real_time_priority(priority: int | None) -> Iterator[str]:
         return
     policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+        # SCHED_RESET_ON_FORK: a process started from the loop's thread (the
+        # live view's, a figure's) starts at the normal policy, not real time
+        os.sched_setscheduler(0, os.SCHED_FIFO | _RESET_ON_FORK, os.sched_param(prio))
     except OSError as exc:
         why = f"refused: {exc.strerror or exc} (needs CAP_SYS_NICE or RLIMIT_RTPRIO)"
         _log.warning("the control loop runs at normal priority, so a busy machine can make "
