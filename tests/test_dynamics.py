@@ -584,12 +584,17 @@ def test_springs_potential_gradient_is_the_static_leg_force(paper: PlatformDesig
 
 
 @pytest.mark.parametrize("which", ["paper", "general", "sprung"])
-def test_the_batch_inverse_dynamics_is_the_shared_core_bit_for_bit(
+def test_the_inverse_pass_agrees_with_the_task_space_pass(
         which: str, paper: PlatformDesign, general_design: PlatformDesign) -> None:
-    """The batch inverse kernel keeps the Newton–Euler core's intermediates in
-    scalars (docs/performance.md, "Supervisor start(), round 5"): its forces
-    equal the shared core's (``_task_wrench``, then ``solve6`` of (J⁻¹)ᵀ),
-    bit for bit, on random states with an external wrench."""
+    """The batch inverse kernel and the task-space/forward passes share one
+    Newton–Euler core (``_row_wrench``, docs/performance.md "One Newton–Euler
+    core").  On random states with an external wrench: bit for bit, the inverse
+    pass's forces are ``solve6`` of (J⁻¹)ᵀ with the core's wrench through the
+    compiled ``_task_wrench`` (so its in-place solve and its row plumbing add
+    nothing), and its J⁻¹ is the task-space pass's; to 1e-12 of the terms'
+    size, (J⁻¹)ᵀ F = M ẍ + η − W with M and η of the task-space pass (M built
+    from unit accelerations at rest, η at zero acceleration: the acceleration
+    terms are linear, the rest is η)."""
     from stewart.kernels import solve6
 
     design = _pick(which, paper, general_design)
@@ -600,14 +605,20 @@ def test_the_batch_inverse_dynamics_is_the_shared_core_bit_for_bit(
     twist_dot = rng.normal(0.0, 3.0, (n, 6))
     wrench = rng.normal(0.0, 5.0, (n, 6))
     forces = dy.inverse_dynamics(design, pose, twist, twist_dot, wrench)
+    ts = dy.task_space_dynamics(design, pose, twist)
+    m_xdd = np.einsum("kij,kj->ki", ts.mass_matrix, twist_dot)
+    residual = np.einsum("kji,kj->ki", ts.inverse_jacobian, forces) - (m_xdd + ts.bias - wrench)
+    scale = np.abs(m_xdd) + np.abs(ts.bias) + np.abs(wrench)
+    assert np.max(np.abs(residual) / scale.max(axis=1, keepdims=True)) < 1e-12
     args = dy._args(dy.dynamics_parameters(design))
     rotations = dy._rotations(pose)
-    ws, ws4, ws33, _ = dy.scratch_arrays()
+    ws33, _ = dy.scratch_arrays()
     jinv, rhs, sol = np.empty((6, 6)), np.empty(6), np.empty(6)
     for k in range(n):
         assert dy._task_wrench(pose[k, :3].copy(), rotations[k], twist[k, :3].copy(),
                                twist[k, 3:].copy(), twist_dot[k, :3].copy(),
-                               twist_dot[k, 3:].copy(), *args, jinv, rhs, ws, ws4, ws33)
+                               twist_dot[k, 3:].copy(), *args, jinv, rhs, ws33)
+        assert np.array_equal(jinv.view(np.int64), ts.inverse_jacobian[k].view(np.int64)), k
         rhs -= wrench[k]
         assert solve6(np.ascontiguousarray(jinv.T), rhs, sol)
         assert np.array_equal(forces[k].view(np.int64), sol.view(np.int64)), k

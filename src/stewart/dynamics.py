@@ -51,7 +51,7 @@ from ._types import Array
 from .checks import as_batch, check_six, raise_non_finite
 from .design import PlatformDesign
 from .errors import InputError, SingularityError
-from .kernels import body_accel_into, rotation_into, solve6, solve6_in_place
+from .kernels import rotation_into, solve6, solve6_in_place
 
 __all__ = [
     "inverse_dynamics",
@@ -142,78 +142,128 @@ _PARAM_CACHE: dict[int, tuple[PlatformDesign, DynamicsParameters]] = {}
 
 # ====================================================================== kernels
 
-@inline_kernel
-def _leg_motion(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: Array, w: Array,
-                a: Array, wd: Array, r: Array, n: Array, u: Array, nd: Array, acc: Array,
-                wl: Array, wld: Array, a1: Array, a2: Array, Rl: Array, q: Array,
-                qd: Array, qdd: Array, sc: Array, angles: bool) -> bool:
-    """Exact kinematics of leg i for one platform state (outputs in place).
+_Vec3 = tuple[float, float, float]
+#: What :func:`_leg_state` returns: a flag and 35 floats (see there).
+_LegState = tuple[bool, float, float, float, float, float, float, float, float, float, float,
+                  float, float, float, float, float, float, float, float, float, float, float,
+                  float, float, float, float, float, float, float, float, float, float, float,
+                  float, float, float]
+_Vec6 = tuple[float, float, float, float, float, float]
 
-    r = R p_i; n, ṅ; tip velocity u and acceleration acc; hinge angles q = (α, β)
-    (only if ``angles``: the dynamics need their sines and cosines, not the
-    angles), rates qd, accelerations qdd; hinge axes a1, a2 (base frame); leg frame Rl;
-    leg angular velocity wl and acceleration wld; sc = [l, l̇, l̈, cos β].
-    Returns False at a universal-joint singularity (cos β ≈ 0) or l = 0.
+
+@inline_kernel
+def _accel3(w0: float, w1: float, w2: float, wd0: float, wd1: float, wd2: float, r0: float,
+            r1: float, r2: float, b0: float, b1: float, b2: float) -> _Vec3:
+    """b + ω̇ × r + ω × (ω × r) on scalars (:func:`~stewart.kernels.body_accel_into`'s
+    operations): the acceleration [m/s²] of a point at r [m] from a reference
+    point accelerating at b on a body turning at ω [rad/s] with ω̇ [rad/s²]."""
+    c0 = w1 * r2 - w2 * r1
+    c1 = w2 * r0 - w0 * r2
+    c2 = w0 * r1 - w1 * r0
+    return (b0 + wd1 * r2 - wd2 * r1 + w1 * c2 - w2 * c1,
+            b1 + wd2 * r0 - wd0 * r2 + w2 * c0 - w0 * c2,
+            b2 + wd0 * r1 - wd1 * r0 + w0 * c1 - w1 * c0)
+
+
+@inline_kernel
+def _rotate3(Rl: Array, c: Array) -> _Vec3:
+    """Rl · c, the three entries."""
+    return (Rl[0, 0] * c[0] + Rl[0, 1] * c[1] + Rl[0, 2] * c[2],
+            Rl[1, 0] * c[0] + Rl[1, 1] * c[1] + Rl[1, 2] * c[2],
+            Rl[2, 0] * c[0] + Rl[2, 1] * c[1] + Rl[2, 2] * c[2])
+
+
+@inline_kernel
+def _leg_state(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: _Vec3, w: _Vec3,
+               a: _Vec3, wd: _Vec3, Rl: Array) -> _LegState:
+    """Exact kinematics of leg i for one platform state: the one leg computation
+    of the dynamics (docs/derivations.md A.2), on scalars.
+
+    ``v``, ``w``, ``a``, ``wd``: the twist ``[v; ω]`` [m/s, rad/s] and its
+    derivative [m/s², rad/s²] as 3-tuples.  Fills the leg frame
+    ``Rl = F Rx(α) Ry(β)`` and returns ``ok`` and then, flat, ``r`` (3),
+    ``n`` (3), ``u`` (3), ``acc`` (3), ``l, l̇, l̈``, ``sin α, cos α, sin β,
+    cos β``, ``α̇, β̇``, ``α̈, β̈``, ``ω_leg`` (3), ``ω̇_leg`` (3), ``a1`` (3),
+    ``a2`` (3): r = R p_i [m], the unit leg vector n, the tip (platform joint)
+    velocity u and acceleration acc, the leg's angular velocity and
+    acceleration, the hinge axes (all in {B}).  Flat, not nested tuples: less
+    for numba to unpack, less compile time.  ``ok`` is False at a
+    universal-joint singularity (cos β ≈ 0) or at l = 0; the rest is then
+    meaningless.
+
+    Scalars, not scratch-array elements: LLVM must assume that a store into one
+    float64 array may change every other one, so intermediates kept in arrays
+    are reloaded after each store (docs/performance.md, "One Newton–Euler core").
     """
-    for k in range(3):
-        r[k] = R[k, 0] * pi[0] + R[k, 1] * pi[1] + R[k, 2] * pi[2]
+    v0, v1, v2 = v
+    w0, w1, w2 = w
+    a0, a1_, a2_ = a
+    wd0, wd1, wd2 = wd
+    r0 = R[0, 0] * pi[0] + R[0, 1] * pi[1] + R[0, 2] * pi[2]
+    r1 = R[1, 0] * pi[0] + R[1, 1] * pi[1] + R[1, 2] * pi[2]
+    r2 = R[2, 0] * pi[0] + R[2, 1] * pi[1] + R[2, 2] * pi[2]
+    n0 = x[0] + r0 - bi[0]
+    n1 = x[1] + r1 - bi[1]
+    n2 = x[2] + r2 - bi[2]
     sq = 0.0
-    for k in range(3):
-        n[k] = x[k] + r[k] - bi[k]
-        sq += n[k] * n[k]
+    sq += n0 * n0
+    sq += n1 * n1
+    sq += n2 * n2
     length = math.sqrt(sq)
-    if not length > 0.0:
-        return False
-    for k in range(3):
-        n[k] /= length
+    n0 /= length
+    n1 /= length
+    n2 /= length
     # tip (platform joint) velocity u = v + ω × r
-    u[0] = v[0] + w[1] * r[2] - w[2] * r[1]
-    u[1] = v[1] + w[2] * r[0] - w[0] * r[2]
-    u[2] = v[2] + w[0] * r[1] - w[1] * r[0]
-    ld = n[0] * u[0] + n[1] * u[1] + n[2] * u[2]
-    for k in range(3):
-        nd[k] = (u[k] - ld * n[k]) / length
+    u0 = v0 + w1 * r2 - w2 * r1
+    u1 = v1 + w2 * r0 - w0 * r2
+    u2 = v2 + w0 * r1 - w1 * r0
+    ld = n0 * u0 + n1 * u1 + n2 * u2
+    nd0 = (u0 - ld * n0) / length
+    nd1 = (u1 - ld * n1) / length
+    nd2 = (u2 - ld * n2) / length
     # tip acceleration v̇ + ω̇ × r + ω × (ω × r)
-    body_accel_into(w, wd, r, a, acc)
-    uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
-    ldd = n[0] * acc[0] + n[1] * acc[1] + n[2] * acc[2] + (uu - ld * ld) / length
+    ac0, ac1, ac2 = _accel3(w0, w1, w2, wd0, wd1, wd2, r0, r1, r2, a0, a1_, a2_)
+    uu = u0 * u0 + u1 * u1 + u2 * u2
+    ldd = n0 * ac0 + n1 * ac1 + n2 * ac2 + (uu - ld * ld) / length
     # n̈ from L̈ = l̈ n + 2 l̇ ṅ + l n̈
-    ndd0 = (acc[0] - ldd * n[0] - 2.0 * ld * nd[0]) / length
-    ndd1 = (acc[1] - ldd * n[1] - 2.0 * ld * nd[1]) / length
-    ndd2 = (acc[2] - ldd * n[2] - 2.0 * ld * nd[2]) / length
+    ndd0 = (ac0 - ldd * n0 - 2.0 * ld * nd0) / length
+    ndd1 = (ac1 - ldd * n1 - 2.0 * ld * nd1) / length
+    ndd2 = (ac2 - ldd * n2 - 2.0 * ld * nd2) / length
     # direction in the home leg frame: d = Fᵀ n = (sβ, −sα cβ, cα cβ)
-    d0 = F[0, 0] * n[0] + F[1, 0] * n[1] + F[2, 0] * n[2]
-    d1 = F[0, 1] * n[0] + F[1, 1] * n[1] + F[2, 1] * n[2]
-    d2 = F[0, 2] * n[0] + F[1, 2] * n[1] + F[2, 2] * n[2]
-    e0 = F[0, 0] * nd[0] + F[1, 0] * nd[1] + F[2, 0] * nd[2]
-    e1 = F[0, 1] * nd[0] + F[1, 1] * nd[1] + F[2, 1] * nd[2]
-    e2 = F[0, 2] * nd[0] + F[1, 2] * nd[1] + F[2, 2] * nd[2]
+    d0 = F[0, 0] * n0 + F[1, 0] * n1 + F[2, 0] * n2
+    d1 = F[0, 1] * n0 + F[1, 1] * n1 + F[2, 1] * n2
+    d2 = F[0, 2] * n0 + F[1, 2] * n1 + F[2, 2] * n2
+    e0 = F[0, 0] * nd0 + F[1, 0] * nd1 + F[2, 0] * nd2
+    e1 = F[0, 1] * nd0 + F[1, 1] * nd1 + F[2, 1] * nd2
+    e2 = F[0, 2] * nd0 + F[1, 2] * nd1 + F[2, 2] * nd2
     f0 = F[0, 0] * ndd0 + F[1, 0] * ndd1 + F[2, 0] * ndd2
     f1 = F[0, 1] * ndd0 + F[1, 1] * ndd1 + F[2, 1] * ndd2
     f2 = F[0, 2] * ndd0 + F[1, 2] * ndd1 + F[2, 2] * ndd2
     cb = math.sqrt(d1 * d1 + d2 * d2)
-    if cb < 1e-9:
-        return False
     sb = d0
     ca = d2 / cb
     sa = -d1 / cb
-    if angles:
-        q[0] = math.atan2(sa, ca)
-        q[1] = math.atan2(sb, cb)
     # rates and accelerations by differentiating d(α, β) (docs/derivations.md A.2)
     bd = e0 / cb
     ad = (-e1 * ca - e2 * sa) / cb
-    qd[0] = ad
-    qd[1] = bd
-    qdd[1] = (f0 + sb * bd * bd) / cb
-    qdd[0] = (-f1 * ca - f2 * sa + 2.0 * sb * ad * bd) / cb
+    qdd1 = (f0 + sb * bd * bd) / cb
+    qdd0 = (-f1 * ca - f2 * sa + 2.0 * sb * ad * bd) / cb
     # hinge axes in {B}: a1 = F e_x (fixed), a2 = F (0, cα, sα), a1 × a2 = F (0, −sα, cα)
-    for k in range(3):
-        a1[k] = F[k, 0]
-        a2[k] = ca * F[k, 1] + sa * F[k, 2]
-        a12 = -sa * F[k, 1] + ca * F[k, 2]
-        wl[k] = ad * a1[k] + bd * a2[k]
-        wld[k] = qdd[0] * a1[k] + qdd[1] * a2[k] + ad * bd * a12
+    h10 = F[0, 0]
+    h11 = F[1, 0]
+    h12 = F[2, 0]
+    h20 = ca * F[0, 1] + sa * F[0, 2]
+    h21 = ca * F[1, 1] + sa * F[1, 2]
+    h22 = ca * F[2, 1] + sa * F[2, 2]
+    x0 = -sa * F[0, 1] + ca * F[0, 2]
+    x1 = -sa * F[1, 1] + ca * F[1, 2]
+    x2 = -sa * F[2, 1] + ca * F[2, 2]
+    wl0 = ad * h10 + bd * h20
+    wl1 = ad * h11 + bd * h21
+    wl2 = ad * h12 + bd * h22
+    wld0 = qdd0 * h10 + qdd1 * h20 + ad * bd * x0
+    wld1 = qdd0 * h11 + qdd1 * h21 + ad * bd * x1
+    wld2 = qdd0 * h12 + qdd1 * h22 + ad * bd * x2
     # leg frame Rl = F Rx(α) Ry(β)
     A00, A01, A02 = cb, 0.0, sb
     A10, A11, A12 = sa * sb, ca, -sa * cb
@@ -222,17 +272,36 @@ def _leg_motion(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: Array, w:
         Rl[k, 0] = F[k, 0] * A00 + F[k, 1] * A10 + F[k, 2] * A20
         Rl[k, 1] = F[k, 0] * A01 + F[k, 1] * A11 + F[k, 2] * A21
         Rl[k, 2] = F[k, 0] * A02 + F[k, 1] * A12 + F[k, 2] * A22
-    sc[0] = length
-    sc[1] = ld
-    sc[2] = ldd
-    sc[3] = cb
-    return True
+    ok = length > 0.0 and not cb < UJOINT_SINGULAR_COS
+    return (ok, r0, r1, r2, n0, n1, n2, u0, u1, u2, ac0, ac1, ac2, length, ld, ldd,
+            sa, ca, sb, cb, ad, bd, qdd0, qdd1, wl0, wl1, wl2, wld0, wld1, wld2,
+            h10, h11, h12, h20, h21, h22)
 
 
 @inline_kernel
-def _rotate(Rl: Array, c: Array, out: Array) -> None:
-    for k in range(3):
-        out[k] = Rl[k, 0] * c[0] + Rl[k, 1] * c[1] + Rl[k, 2] * c[2]
+def _leg_motion(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: Array, w: Array,
+                a: Array, wd: Array, n: Array, u: Array, wl: Array, wld: Array, Rl: Array,
+                q: Array, qd: Array, qdd: Array, sc: Array, angles: bool) -> bool:
+    """:func:`_leg_state` written into arrays, for the kernels that keep or
+    return each leg's motion (the energies, :func:`leg_motion`).
+
+    n, the tip velocity u, the leg's ω → wl and ω̇ → wld, the leg frame Rl,
+    the hinge angles q = (α, β) (only if ``angles``: the energies do not need
+    them), rates qd, accelerations qdd, sc = [l, l̇, l̈].  False at a
+    universal-joint singularity or l = 0 (the outputs then hold meaningless
+    numbers).
+    """
+    (ok, _r0, _r1, _r2, n[0], n[1], n[2], u[0], u[1], u[2], _ac0, _ac1, _ac2, sc[0], sc[1], sc[2],
+     sa, ca, sb, cb, qd[0], qd[1], qdd[0], qdd[1], wl[0], wl[1], wl[2], wld[0], wld[1], wld[2],
+     _h10, _h11, _h12, _h20, _h21, _h22) = _leg_state(
+        bi, F, pi, x, R, (v[0], v[1], v[2]), (w[0], w[1], w[2]), (a[0], a[1], a[2]),
+        (wd[0], wd[1], wd[2]), Rl)
+    if not ok:
+        return False
+    if angles:
+        q[0] = math.atan2(sa, ca)
+        q[1] = math.atan2(sb, cb)
+    return True
 
 
 @inline_kernel
@@ -266,156 +335,181 @@ def _cross_into(a: Array, b: Array, out: Array) -> None:
 
 
 @inline_kernel
-def _euler_terms(Ic: Array, w: Array, wd: Array, out: Array) -> None:
-    """out += Ic ω̇ + ω × (Ic ω) (Ic in the base frame, about the COM)."""
-    h0 = Ic[0, 0] * w[0] + Ic[0, 1] * w[1] + Ic[0, 2] * w[2]
-    h1 = Ic[1, 0] * w[0] + Ic[1, 1] * w[1] + Ic[1, 2] * w[2]
-    h2 = Ic[2, 0] * w[0] + Ic[2, 1] * w[1] + Ic[2, 2] * w[2]
-    out[0] += Ic[0, 0] * wd[0] + Ic[0, 1] * wd[1] + Ic[0, 2] * wd[2] + w[1] * h2 - w[2] * h1
-    out[1] += Ic[1, 0] * wd[0] + Ic[1, 1] * wd[1] + Ic[1, 2] * wd[2] + w[2] * h0 - w[0] * h2
-    out[2] += Ic[2, 0] * wd[0] + Ic[2, 1] * wd[1] + Ic[2, 2] * wd[2] + w[0] * h1 - w[1] * h0
+def _euler_add(Rl: Array, inertia: Array, Iw: Array, w0: float, w1: float, w2: float,
+               wd0: float, wd1: float, wd2: float, M0: float, M1: float, M2: float) -> _Vec3:
+    """M + Iw ω̇ + ω × (Iw ω), with ``Iw = Rl inertia Rlᵀ`` (:func:`_world_inertia`,
+    into the work array ``Iw``): a body's Euler terms about its COM, base frame."""
+    _world_inertia(Rl, inertia, Iw)
+    h0 = Iw[0, 0] * w0 + Iw[0, 1] * w1 + Iw[0, 2] * w2
+    h1 = Iw[1, 0] * w0 + Iw[1, 1] * w1 + Iw[1, 2] * w2
+    h2 = Iw[2, 0] * w0 + Iw[2, 1] * w1 + Iw[2, 2] * w2
+    M0 += Iw[0, 0] * wd0 + Iw[0, 1] * wd1 + Iw[0, 2] * wd2 + w1 * h2 - w2 * h1
+    M1 += Iw[1, 0] * wd0 + Iw[1, 1] * wd1 + Iw[1, 2] * wd2 + w2 * h0 - w0 * h2
+    M2 += Iw[2, 0] * wd0 + Iw[2, 1] * wd1 + Iw[2, 2] * wd2 + w0 * h1 - w1 * h0
+    return M0, M1, M2
 
 
-@kernel
-def _task_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: Array,
-                 p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
-                 grav: Array, fric: Array, Jinv: Array, out: Array, ws: Array, ws4: Array,
-                 ws33: Array) -> bool:
-    """out = M(pose) twist_dot + η(pose, twist) for one platform state, and the
-    rows of J⁻¹ (eq. 7) into Jinv.  Gravity and friction are whatever ``grav``
-    and ``fric`` hold (zeros switch them off).  False at a singular leg.
+@inline_kernel
+def _row_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: Array,
+                p: Array, F: Array, masses: Array, coms: Array, inertias: Array, grav: Array,
+                fric: Array, Jinv: Array, Rl: Array, Iw: Array) -> tuple[bool, _Vec6]:
+    """M(pose) twist_dot + η(pose, twist) [N, N m] for one platform state, and the
+    rows of J⁻¹ (eq. 7) into Jinv: the one Newton–Euler core of the module
+    (the inverse, task-space and forward passes and the model plant).
+
+    Returns ``(ok, (f, m))`` as a 6-tuple of scalars; ``ok`` is False at a
+    singular leg (the sums are then partial).  Gravity and friction are whatever
+    ``grav`` and ``fric`` hold (zeros switch them off; the slide springs are
+    read only from a 15-array).  ``Rl``, ``Iw``: 3×3 work arrays.
 
     Derivation (docs/derivations.md A.3–A.5): per leg, the whole leg's moment
     about the base joint projected on the two hinge axes gives the tip force's
     components normal to the leg; the upper part's force balance along the leg
     gives the axial one; the platform's Newton–Euler equations then collect
-    ``(J⁻¹)ᵀ F + W``.
+    ``(J⁻¹)ᵀ F + W``.  Every intermediate is a scalar local (see
+    :func:`_leg_state`).
     """
-    # views into one scratch block: no allocation per call (the kernel runs
-    # 7 times per forward-dynamics evaluation)
-    r = ws[0]
-    n = ws[1]
-    u = ws[2]
-    nd = ws[3]
-    acc = ws[4]
-    wl = ws[5]
-    wld = ws[6]
-    a1 = ws[7]
-    a2 = ws[8]
-    rho_d = ws[9]
-    rho_cu = ws[10]
-    acc_d = ws[11]
-    acc_u = ws[12]
-    Mb = ws[13]
-    tmp = ws[14]
-    zero3 = ws[15]
-    q = ws[16, :2]
-    qd = ws[17, :2]
-    qdd = ws[18, :2]
-    sc = ws4[0]
-    Rl = ws33[0]
-    Iw = ws33[1]
-    zero3[:] = 0.0
     md, mu, mp = masses[0], masses[1], masses[2]
     Cp, Cu, Cs = fric[0], fric[1], fric[2]
-    for k in range(6):
-        out[k] = 0.0
+    g0_, g1_, g2_ = grav[0], grav[1], grav[2]
+    springs = fric.shape[0] > 3
+    w0, w1, w2 = w[0], w[1], w[2]
+    a0, a1_, a2_ = a[0], a[1], a[2]
+    wd0, wd1, wd2 = wd[0], wd[1], wd[2]
+    vel = (v[0], v[1], v[2])
+    om = (w0, w1, w2)
+    acc = (a0, a1_, a2_)
+    omd = (wd0, wd1, wd2)
+    o0 = 0.0
+    o1 = 0.0
+    o2 = 0.0
+    o3 = 0.0
+    o4 = 0.0
+    o5 = 0.0
+    ok = True
     for i in range(6):
-        if not _leg_motion(b[i], F[i], p[i], x, R, v, w, a, wd, r, n, u, nd, acc, wl, wld,
-                           a1, a2, Rl, q, qd, qdd, sc, False):
-            return False
-        length = sc[0]
-        ld = sc[1]
-        cb = sc[3]
-        Jinv[i, 0] = n[0]
-        Jinv[i, 1] = n[1]
-        Jinv[i, 2] = n[2]
-        Jinv[i, 3] = r[1] * n[2] - r[2] * n[1]
-        Jinv[i, 4] = r[2] * n[0] - r[0] * n[2]
-        Jinv[i, 5] = r[0] * n[1] - r[1] * n[0]
+        (ok, r0, r1, r2, n0, n1, n2, _u0, _u1, _u2, ac0, ac1, ac2, length, ld, _ldd,
+         _sa, _ca, _sb, cb, ad, bd, _qdd0, _qdd1, wl0, wl1, wl2, wld0, wld1, wld2,
+         h10, h11, h12, h20, h21, h22) = _leg_state(b[i], F[i], p[i], x, R, vel, om, acc, omd, Rl)
+        if not ok:
+            break
+        Jinv[i, 0] = n0
+        Jinv[i, 1] = n1
+        Jinv[i, 2] = n2
+        Jinv[i, 3] = r1 * n2 - r2 * n1
+        Jinv[i, 4] = r2 * n0 - r0 * n2
+        Jinv[i, 5] = r0 * n1 - r1 * n0
         # lower part: COM at ρ_d = Rl c_d from the (fixed) base joint
-        _rotate(Rl, coms[0], rho_d)
-        body_accel_into(wl, wld, rho_d, zero3, acc_d)
+        rd0, rd1, rd2 = _rotate3(Rl, coms[0])
+        ad0, ad1, ad2 = _accel3(wl0, wl1, wl2, wld0, wld1, wld2, rd0, rd1, rd2, 0.0, 0.0, 0.0)
         # upper part: COM at l n + Rl c_u; its origin moves with the tip
-        _rotate(Rl, coms[1], rho_cu)
-        body_accel_into(wl, wld, rho_cu, acc, acc_u)
+        rc0, rc1, rc2 = _rotate3(Rl, coms[1])
+        au0, au1, au2 = _accel3(wl0, wl1, wl2, wld0, wld1, wld2, rc0, rc1, rc2, ac0, ac1, ac2)
         # whole-leg moment about the base joint: Σ ρ × m (a − g) + I ω̇ + ω × I ω
-        for k in range(3):
-            tmp[k] = md * (acc_d[k] - grav[k])
-        _cross_into(rho_d, tmp, Mb)
-        for k in range(3):
-            tmp[k] = mu * (acc_u[k] - grav[k])
-        rx = length * n[0] + rho_cu[0]
-        ry = length * n[1] + rho_cu[1]
-        rz = length * n[2] + rho_cu[2]
-        Mb[0] += ry * tmp[2] - rz * tmp[1]
-        Mb[1] += rz * tmp[0] - rx * tmp[2]
-        Mb[2] += rx * tmp[1] - ry * tmp[0]
-        s_axial = n[0] * tmp[0] + n[1] * tmp[1] + n[2] * tmp[2] + Cp * ld
-        if fric.shape[0] > 3:
+        t0 = md * (ad0 - g0_)
+        t1 = md * (ad1 - g1_)
+        t2 = md * (ad2 - g2_)
+        M0 = rd1 * t2 - rd2 * t1
+        M1 = rd2 * t0 - rd0 * t2
+        M2 = rd0 * t1 - rd1 * t0
+        t0 = mu * (au0 - g0_)
+        t1 = mu * (au1 - g1_)
+        t2 = mu * (au2 - g2_)
+        rx = length * n0 + rc0
+        ry = length * n1 + rc1
+        rz = length * n2 + rc2
+        M0 += ry * t2 - rz * t1
+        M1 += rz * t0 - rx * t2
+        M2 += rx * t1 - ry * t0
+        s_axial = n0 * t0 + n1 * t1 + n2 * t2 + Cp * ld
+        if springs:
             # the slide spring acts on the upper part along the leg (docs/external-models.md)
             s_axial += fric[3 + i] * (length - fric[9 + i])
-        _world_inertia(Rl, inertias[0], Iw)
-        _euler_terms(Iw, wl, wld, Mb)
-        _world_inertia(Rl, inertias[1], Iw)
-        _euler_terms(Iw, wl, wld, Mb)
+        M0, M1, M2 = _euler_add(Rl, inertias[0], Iw, wl0, wl1, wl2, wld0, wld1, wld2,
+                                M0, M1, M2)
+        M0, M1, M2 = _euler_add(Rl, inertias[1], Iw, wl0, wl1, wl2, wld0, wld1, wld2,
+                                M0, M1, M2)
         # torque of the platform joint's friction on the leg: τ_s = −Cs (ω_leg − ω_p)
-        ts0 = -Cs * (wl[0] - w[0])
-        ts1 = -Cs * (wl[1] - w[1])
-        ts2 = -Cs * (wl[2] - w[2])
+        ts0 = -Cs * (wl0 - w0)
+        ts1 = -Cs * (wl1 - w1)
+        ts2 = -Cs * (wl2 - w2)
         # hinge equations: a_k · (l n × f) = a_k · (M_b − τ_s) + Cu q̇_k
-        rhs1 = (a1[0] * (Mb[0] - ts0) + a1[1] * (Mb[1] - ts1) + a1[2] * (Mb[2] - ts2)
-                + Cu * qd[0])
-        rhs2 = (a2[0] * (Mb[0] - ts0) + a2[1] * (Mb[1] - ts1) + a2[2] * (Mb[2] - ts2)
-                + Cu * qd[1])
+        rhs1 = (h10 * (M0 - ts0) + h11 * (M1 - ts1) + h12 * (M2 - ts2) + Cu * ad)
+        rhs2 = (h20 * (M0 - ts0) + h21 * (M1 - ts1) + h22 * (M2 - ts2) + Cu * bd)
         # normal part of the tip force, g = y1 (a1 × n) + y2 (a2 × n): the basis
         # is orthogonal with |a1 × n| = cos β, |a2 × n| = 1
         y1 = rhs1 / (length * cb * cb)
         y2 = rhs2 / length
-        _cross_into(a1, n, tmp)
-        g0 = y1 * tmp[0]
-        g1 = y1 * tmp[1]
-        g2 = y1 * tmp[2]
-        _cross_into(a2, n, tmp)
-        g0 += y2 * tmp[0]
-        g1 += y2 * tmp[1]
-        g2 += y2 * tmp[2]
+        c0 = h11 * n2 - h12 * n1
+        c1 = h12 * n0 - h10 * n2
+        c2 = h10 * n1 - h11 * n0
+        gg0 = y1 * c0
+        gg1 = y1 * c1
+        gg2 = y1 * c2
+        c0 = h21 * n2 - h22 * n1
+        c1 = h22 * n0 - h20 * n2
+        c2 = h20 * n1 - h21 * n0
+        gg0 += y2 * c0
+        gg1 += y2 * c1
+        gg2 += y2 * c2
         # φ = s n + g: the force the platform must supply at joint i when F = 0
-        ph0 = s_axial * n[0] + g0
-        ph1 = s_axial * n[1] + g1
-        ph2 = s_axial * n[2] + g2
-        out[0] += ph0
-        out[1] += ph1
-        out[2] += ph2
-        out[3] += r[1] * ph2 - r[2] * ph1 + ts0
-        out[4] += r[2] * ph0 - r[0] * ph2 + ts1
-        out[5] += r[0] * ph1 - r[1] * ph0 + ts2
+        ph0 = s_axial * n0 + gg0
+        ph1 = s_axial * n1 + gg1
+        ph2 = s_axial * n2 + gg2
+        o0 += ph0
+        o1 += ph1
+        o2 += ph2
+        o3 += r1 * ph2 - r2 * ph1 + ts0
+        o4 += r2 * ph0 - r0 * ph2 + ts1
+        o5 += r0 * ph1 - r1 * ph0 + ts2
+    if not ok:
+        return False, (o0, o1, o2, o3, o4, o5)
     # platform: m_p (a_c − g) and ρ_p × m_p (a_c − g) + I_p ω̇ + ω × I_p ω about the origin
-    _rotate(R, coms[2], rho_d)
-    body_accel_into(w, wd, rho_d, a, acc_d)
-    for k in range(3):
-        tmp[k] = mp * (acc_d[k] - grav[k])
-        out[k] += tmp[k]
-    _cross_into(rho_d, tmp, Mb)
-    _world_inertia(R, inertias[2], Iw)
-    _euler_terms(Iw, w, wd, Mb)
-    for k in range(3):
-        out[3 + k] += Mb[k]
-    return True
+    rp0, rp1, rp2 = _rotate3(R, coms[2])
+    q0, q1, q2 = _accel3(w0, w1, w2, wd0, wd1, wd2, rp0, rp1, rp2, a0, a1_, a2_)
+    t0 = mp * (q0 - g0_)
+    t1 = mp * (q1 - g1_)
+    t2 = mp * (q2 - g2_)
+    o0 += t0
+    o1 += t1
+    o2 += t2
+    M0 = rp1 * t2 - rp2 * t1
+    M1 = rp2 * t0 - rp0 * t2
+    M2 = rp0 * t1 - rp1 * t0
+    M0, M1, M2 = _euler_add(R, inertias[2], Iw, w0, w1, w2, wd0, wd1, wd2, M0, M1, M2)
+    o3 += M0
+    o4 += M1
+    o5 += M2
+    return True, (o0, o1, o2, o3, o4, o5)
 
 
 @kernel
-def scratch_arrays() -> tuple[Array, Array, Array, Array]:
-    """Work arrays for :func:`_task_wrench` and :func:`_task_space_one` (also what
-    :func:`forward_one_kernel` needs), allocated by the calling kernel."""
-    return np.zeros((20, 3)), np.zeros((1, 4)), np.zeros((2, 3, 3)), np.zeros((4, 6))
+def _task_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: Array,
+                 p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
+                 grav: Array, fric: Array, Jinv: Array, out: Array, ws33: Array) -> bool:
+    """out = M(pose) twist_dot + η(pose, twist) for one platform state and the
+    rows of J⁻¹ into Jinv (:func:`_row_wrench` into an array; ``ws33`` from
+    :func:`scratch_arrays`).  False at a singular leg.  A compiled function of
+    its own, not inlined: the task-space pass calls it seven times per state.
+    """
+    ok, o = _row_wrench(x, R, v, w, a, wd, b, p, F, masses, coms, inertias, grav, fric, Jinv,
+                        ws33[0], ws33[1])
+    out[0], out[1], out[2], out[3], out[4], out[5] = o
+    return ok
+
+
+@kernel
+def scratch_arrays() -> tuple[Array, Array]:
+    """Work arrays ``(ws33, ws6)`` for :func:`_task_wrench` and
+    :func:`_task_space_one` (also what :func:`forward_one_kernel` needs),
+    allocated by the calling kernel."""
+    return np.zeros((2, 3, 3)), np.zeros((4, 6))
 
 
 @kernel
 def _task_space_one(x: Array, R: Array, twist: Array, b: Array, p: Array, F: Array,
                     masses: Array, coms: Array, inertias: Array, grav: Array, fric: Array,
-                    M: Array, eta: Array, Jinv: Array, ws: Array, ws4: Array, ws33: Array,
-                    ws6: Array) -> bool:
+                    M: Array, eta: Array, Jinv: Array, ws33: Array, ws6: Array) -> bool:
     """M (6×6), η (6) and J⁻¹ at one state (M from unit accelerations at rest,
     without gravity or friction: the acceleration terms are exactly linear)."""
     e = ws6[0]
@@ -426,32 +520,32 @@ def _task_space_one(x: Array, R: Array, twist: Array, b: Array, p: Array, F: Arr
         e[:] = 0.0
         e[j] = 1.0
         if not _task_wrench(x, R, zero3, zero3, e[:3], e[3:], b, p, F, masses, coms,
-                            inertias, zero3, zero3, Jinv, col, ws, ws4, ws33):
+                            inertias, zero3, zero3, Jinv, col, ws33):
             return False
         for i in range(6):
             M[i, j] = col[i]
     return _task_wrench(x, R, twist[:3], twist[3:], zero3, zero3, b, p, F, masses, coms,
-                        inertias, grav, fric, Jinv, eta, ws, ws4, ws33)
+                        inertias, grav, fric, Jinv, eta, ws33)
 
 
 @kernel
 def forward_one_kernel(x: Array, R: Array, twist: Array, forces: Array, wrench: Array,
                        b: Array, p: Array, F: Array, masses: Array, coms: Array,
                        inertias: Array, grav: Array, fric: Array, out: Array, M: Array,
-                       Jinv: Array, ws: Array, ws4: Array, ws33: Array, ws6: Array) -> bool:
+                       Jinv: Array, ws33: Array, ws6: Array) -> bool:
     """twist_dot = M⁻¹ ((J⁻¹)ᵀ F + W − η) [m/s², rad/s²] into ``out`` at one state.
 
     The compiled forward dynamics of one sample, for kernels that integrate
     the model (:class:`~stewart.plants.model.ModelPlant`): ``x`` [m], ``R``,
     ``twist`` [m/s, rad/s], leg ``forces`` [N], platform ``wrench`` [N, N m],
     the design arrays of :func:`dynamics_parameters` (``b`` … ``fric``), ``M``
-    and ``Jinv`` 6×6 work arrays and ``ws`` … ``ws6`` from
+    and ``Jinv`` 6×6 work arrays and ``ws33``, ``ws6`` from
     :func:`scratch_arrays`.  Returns False at a singular state.
     """
     eta = ws6[3]
     rhs = ws6[1]  # free again once M is built
     if not _task_space_one(x, R, twist, b, p, F, masses, coms, inertias, grav, fric, M, eta,
-                           Jinv, ws, ws4, ws33, ws6):
+                           Jinv, ws33, ws6):
         return False
     for j in range(6):
         s = wrench[j] - eta[j]
@@ -465,42 +559,6 @@ def forward_one_kernel(x: Array, R: Array, twist: Array, forces: Array, wrench: 
 _INVERSE, _TASK_SPACE, _FORWARD = 0, 1, 2
 
 
-@inline_kernel
-def _accel3(w0: float, w1: float, w2: float, wd0: float, wd1: float, wd2: float, r0: float,
-            r1: float, r2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
-    """:func:`~stewart.kernels.body_accel_into` on scalars (the same operations)."""
-    c0 = w1 * r2 - w2 * r1
-    c1 = w2 * r0 - w0 * r2
-    c2 = w0 * r1 - w1 * r0
-    return (b0 + wd1 * r2 - wd2 * r1 + w1 * c2 - w2 * c1,
-            b1 + wd2 * r0 - wd0 * r2 + w2 * c0 - w0 * c2,
-            b2 + wd0 * r1 - wd1 * r0 + w0 * c1 - w1 * c0)
-
-
-@inline_kernel
-def _rotate3(Rl: Array, c: Array) -> tuple[float, float, float]:
-    """:func:`_rotate` returning the three entries."""
-    return (Rl[0, 0] * c[0] + Rl[0, 1] * c[1] + Rl[0, 2] * c[2],
-            Rl[1, 0] * c[0] + Rl[1, 1] * c[1] + Rl[1, 2] * c[2],
-            Rl[2, 0] * c[0] + Rl[2, 1] * c[1] + Rl[2, 2] * c[2])
-
-
-@inline_kernel
-def _euler_add(Rl: Array, inertia: Array, Iw: Array, w0: float, w1: float, w2: float,
-               wd0: float, wd1: float, wd2: float, M0: float, M1: float, M2: float
-               ) -> tuple[float, float, float]:
-    """:func:`_euler_terms` with ``Iw = Rl inertia Rlᵀ`` (:func:`_world_inertia`), on
-    scalars."""
-    _world_inertia(Rl, inertia, Iw)
-    h0 = Iw[0, 0] * w0 + Iw[0, 1] * w1 + Iw[0, 2] * w2
-    h1 = Iw[1, 0] * w0 + Iw[1, 1] * w1 + Iw[1, 2] * w2
-    h2 = Iw[2, 0] * w0 + Iw[2, 1] * w1 + Iw[2, 2] * w2
-    M0 += Iw[0, 0] * wd0 + Iw[0, 1] * wd1 + Iw[0, 2] * wd2 + w1 * h2 - w2 * h1
-    M1 += Iw[1, 0] * wd0 + Iw[1, 1] * wd1 + Iw[1, 2] * wd2 + w2 * h0 - w0 * h2
-    M2 += Iw[2, 0] * wd0 + Iw[2, 1] * wd1 + Iw[2, 2] * wd2 + w0 * h1 - w1 * h0
-    return M0, M1, M2
-
-
 @kernel
 def _inverse_kernel(pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Array,
                     p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
@@ -508,16 +566,11 @@ def _inverse_kernel(pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Ar
     """The batch inverse dynamics: out = F solving (J⁻¹)ᵀ F = M ẍ + η − W
     (X = twist_dot) row by row, −1 on success or the first singular sample.
 
-    :func:`_leg_motion` and :func:`_task_wrench` (the Newton–Euler core the
-    task-space and forward passes share) with their intermediate vectors in
-    scalar locals instead of scratch-array elements, which LLVM must assume
-    may alias every other array (each store forced reloads): the same
-    operations in the same order, so the same forces bit for bit
-    (tests/test_dynamics.py compares them with the shared core on random
-    states of three designs), ≈ 2.1 → 1.3 µs per row; ``start()`` runs it
-    on every row of a trajectory (docs/performance.md, "Supervisor start(),
-    round 5").  A kernel of its own, not a mode of :func:`_batch_kernel`,
-    and (J⁻¹)ᵀ solved in place (:func:`~stewart.kernels.solve6_in_place`).
+    :func:`_row_wrench` (the Newton–Euler core, inlined here: ``start()`` runs
+    it on every row of a trajectory, docs/performance.md "Supervisor start(),
+    round 5") and (J⁻¹)ᵀ solved in place
+    (:func:`~stewart.kernels.solve6_in_place`).  A kernel of its own, not a
+    mode of :func:`_batch_kernel`.
     """
     Jinv = np.empty((6, 6))
     JT = np.empty((6, 6))
@@ -525,177 +578,12 @@ def _inverse_kernel(pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Ar
     sol = np.empty(6)
     Rl = np.empty((3, 3))
     Iw = np.empty((3, 3))
-    md, mu, mp = masses[0], masses[1], masses[2]
-    Cp, Cu, Cs = fric[0], fric[1], fric[2]
-    g0_, g1_, g2_ = grav[0], grav[1], grav[2]
-    springs = fric.shape[0] > 3
     for k in range(pos.shape[0]):
-        x = pos[k]
-        R = Rs[k]
-        v0, v1, v2 = tw[k, 0], tw[k, 1], tw[k, 2]
-        w0, w1, w2 = tw[k, 3], tw[k, 4], tw[k, 5]
-        a0, a1_, a2_ = X[k, 0], X[k, 1], X[k, 2]
-        wd0, wd1, wd2 = X[k, 3], X[k, 4], X[k, 5]
-        o0 = 0.0
-        o1 = 0.0
-        o2 = 0.0
-        o3 = 0.0
-        o4 = 0.0
-        o5 = 0.0
-        bad = False
-        for i in range(6):
-            pi = p[i]
-            bi = b[i]
-            Fi = F[i]
-            r0 = R[0, 0] * pi[0] + R[0, 1] * pi[1] + R[0, 2] * pi[2]
-            r1 = R[1, 0] * pi[0] + R[1, 1] * pi[1] + R[1, 2] * pi[2]
-            r2 = R[2, 0] * pi[0] + R[2, 1] * pi[1] + R[2, 2] * pi[2]
-            n0 = x[0] + r0 - bi[0]
-            n1 = x[1] + r1 - bi[1]
-            n2 = x[2] + r2 - bi[2]
-            sq = 0.0
-            sq += n0 * n0
-            sq += n1 * n1
-            sq += n2 * n2
-            length = math.sqrt(sq)
-            if not length > 0.0:
-                bad = True
-                break
-            n0 /= length
-            n1 /= length
-            n2 /= length
-            u0 = v0 + w1 * r2 - w2 * r1
-            u1 = v1 + w2 * r0 - w0 * r2
-            u2 = v2 + w0 * r1 - w1 * r0
-            ld = n0 * u0 + n1 * u1 + n2 * u2
-            nd0 = (u0 - ld * n0) / length
-            nd1 = (u1 - ld * n1) / length
-            nd2 = (u2 - ld * n2) / length
-            ac0, ac1, ac2 = _accel3(w0, w1, w2, wd0, wd1, wd2, r0, r1, r2, a0, a1_, a2_)
-            uu = u0 * u0 + u1 * u1 + u2 * u2
-            ldd = n0 * ac0 + n1 * ac1 + n2 * ac2 + (uu - ld * ld) / length
-            ndd0 = (ac0 - ldd * n0 - 2.0 * ld * nd0) / length
-            ndd1 = (ac1 - ldd * n1 - 2.0 * ld * nd1) / length
-            ndd2 = (ac2 - ldd * n2 - 2.0 * ld * nd2) / length
-            d0 = Fi[0, 0] * n0 + Fi[1, 0] * n1 + Fi[2, 0] * n2
-            d1 = Fi[0, 1] * n0 + Fi[1, 1] * n1 + Fi[2, 1] * n2
-            d2 = Fi[0, 2] * n0 + Fi[1, 2] * n1 + Fi[2, 2] * n2
-            e0 = Fi[0, 0] * nd0 + Fi[1, 0] * nd1 + Fi[2, 0] * nd2
-            e1 = Fi[0, 1] * nd0 + Fi[1, 1] * nd1 + Fi[2, 1] * nd2
-            e2 = Fi[0, 2] * nd0 + Fi[1, 2] * nd1 + Fi[2, 2] * nd2
-            f0 = Fi[0, 0] * ndd0 + Fi[1, 0] * ndd1 + Fi[2, 0] * ndd2
-            f1 = Fi[0, 1] * ndd0 + Fi[1, 1] * ndd1 + Fi[2, 1] * ndd2
-            f2 = Fi[0, 2] * ndd0 + Fi[1, 2] * ndd1 + Fi[2, 2] * ndd2
-            cb = math.sqrt(d1 * d1 + d2 * d2)
-            if cb < 1e-9:
-                bad = True
-                break
-            sb = d0
-            ca = d2 / cb
-            sa = -d1 / cb
-            bd = e0 / cb
-            ad = (-e1 * ca - e2 * sa) / cb
-            qdd1 = (f0 + sb * bd * bd) / cb
-            qdd0 = (-f1 * ca - f2 * sa + 2.0 * sb * ad * bd) / cb
-            h10 = Fi[0, 0]
-            h11 = Fi[1, 0]
-            h12 = Fi[2, 0]
-            h20 = ca * Fi[0, 1] + sa * Fi[0, 2]
-            h21 = ca * Fi[1, 1] + sa * Fi[1, 2]
-            h22 = ca * Fi[2, 1] + sa * Fi[2, 2]
-            x0 = -sa * Fi[0, 1] + ca * Fi[0, 2]
-            x1 = -sa * Fi[1, 1] + ca * Fi[1, 2]
-            x2 = -sa * Fi[2, 1] + ca * Fi[2, 2]
-            wl0 = ad * h10 + bd * h20
-            wl1 = ad * h11 + bd * h21
-            wl2 = ad * h12 + bd * h22
-            wld0 = qdd0 * h10 + qdd1 * h20 + ad * bd * x0
-            wld1 = qdd0 * h11 + qdd1 * h21 + ad * bd * x1
-            wld2 = qdd0 * h12 + qdd1 * h22 + ad * bd * x2
-            A00, A01, A02 = cb, 0.0, sb
-            A10, A11, A12 = sa * sb, ca, -sa * cb
-            A20, A21, A22 = -ca * sb, sa, ca * cb
-            for kk in range(3):
-                Rl[kk, 0] = Fi[kk, 0] * A00 + Fi[kk, 1] * A10 + Fi[kk, 2] * A20
-                Rl[kk, 1] = Fi[kk, 0] * A01 + Fi[kk, 1] * A11 + Fi[kk, 2] * A21
-                Rl[kk, 2] = Fi[kk, 0] * A02 + Fi[kk, 1] * A12 + Fi[kk, 2] * A22
-            Jinv[i, 0] = n0
-            Jinv[i, 1] = n1
-            Jinv[i, 2] = n2
-            Jinv[i, 3] = r1 * n2 - r2 * n1
-            Jinv[i, 4] = r2 * n0 - r0 * n2
-            Jinv[i, 5] = r0 * n1 - r1 * n0
-            rd0, rd1, rd2 = _rotate3(Rl, coms[0])
-            ad0, ad1, ad2 = _accel3(wl0, wl1, wl2, wld0, wld1, wld2, rd0, rd1, rd2, 0.0, 0.0, 0.0)
-            rc0, rc1, rc2 = _rotate3(Rl, coms[1])
-            au0, au1, au2 = _accel3(wl0, wl1, wl2, wld0, wld1, wld2, rc0, rc1, rc2, ac0, ac1, ac2)
-            t0 = md * (ad0 - g0_)
-            t1 = md * (ad1 - g1_)
-            t2 = md * (ad2 - g2_)
-            M0 = rd1 * t2 - rd2 * t1
-            M1 = rd2 * t0 - rd0 * t2
-            M2 = rd0 * t1 - rd1 * t0
-            t0 = mu * (au0 - g0_)
-            t1 = mu * (au1 - g1_)
-            t2 = mu * (au2 - g2_)
-            rx = length * n0 + rc0
-            ry = length * n1 + rc1
-            rz = length * n2 + rc2
-            M0 += ry * t2 - rz * t1
-            M1 += rz * t0 - rx * t2
-            M2 += rx * t1 - ry * t0
-            s_axial = n0 * t0 + n1 * t1 + n2 * t2 + Cp * ld
-            if springs:
-                s_axial += fric[3 + i] * (length - fric[9 + i])
-            M0, M1, M2 = _euler_add(Rl, inertias[0], Iw, wl0, wl1, wl2, wld0, wld1, wld2,
-                                    M0, M1, M2)
-            M0, M1, M2 = _euler_add(Rl, inertias[1], Iw, wl0, wl1, wl2, wld0, wld1, wld2,
-                                    M0, M1, M2)
-            ts0 = -Cs * (wl0 - w0)
-            ts1 = -Cs * (wl1 - w1)
-            ts2 = -Cs * (wl2 - w2)
-            rhs1 = (h10 * (M0 - ts0) + h11 * (M1 - ts1) + h12 * (M2 - ts2) + Cu * ad)
-            rhs2 = (h20 * (M0 - ts0) + h21 * (M1 - ts1) + h22 * (M2 - ts2) + Cu * bd)
-            y1 = rhs1 / (length * cb * cb)
-            y2 = rhs2 / length
-            c0 = h11 * n2 - h12 * n1
-            c1 = h12 * n0 - h10 * n2
-            c2 = h10 * n1 - h11 * n0
-            gg0 = y1 * c0
-            gg1 = y1 * c1
-            gg2 = y1 * c2
-            c0 = h21 * n2 - h22 * n1
-            c1 = h22 * n0 - h20 * n2
-            c2 = h20 * n1 - h21 * n0
-            gg0 += y2 * c0
-            gg1 += y2 * c1
-            gg2 += y2 * c2
-            ph0 = s_axial * n0 + gg0
-            ph1 = s_axial * n1 + gg1
-            ph2 = s_axial * n2 + gg2
-            o0 += ph0
-            o1 += ph1
-            o2 += ph2
-            o3 += r1 * ph2 - r2 * ph1 + ts0
-            o4 += r2 * ph0 - r0 * ph2 + ts1
-            o5 += r0 * ph1 - r1 * ph0 + ts2
-        if bad:
+        ok, o = _row_wrench(pos[k], Rs[k], tw[k, :3], tw[k, 3:], X[k, :3], X[k, 3:], b, p, F,
+                            masses, coms, inertias, grav, fric, Jinv, Rl, Iw)
+        if not ok:
             return k
-        rp0, rp1, rp2 = _rotate3(R, coms[2])
-        q0, q1, q2 = _accel3(w0, w1, w2, wd0, wd1, wd2, rp0, rp1, rp2, a0, a1_, a2_)
-        t0 = mp * (q0 - g0_)
-        t1 = mp * (q1 - g1_)
-        t2 = mp * (q2 - g2_)
-        o0 += t0
-        o1 += t1
-        o2 += t2
-        M0 = rp1 * t2 - rp2 * t1
-        M1 = rp2 * t0 - rp0 * t2
-        M2 = rp0 * t1 - rp1 * t0
-        M0, M1, M2 = _euler_add(R, inertias[2], Iw, w0, w1, w2, wd0, wd1, wd2, M0, M1, M2)
-        o3 += M0
-        o4 += M1
-        o5 += M2
+        o0, o1, o2, o3, o4, o5 = o
         rhs[0] = o0 - wr[k, 0]
         rhs[1] = o1 - wr[k, 1]
         rhs[2] = o2 - wr[k, 2]
@@ -727,15 +615,15 @@ def _batch_kernel(mode: int, pos: Array, Rs: Array, tw: Array, X: Array, wr: Arr
     """
     Jinv = np.empty((6, 6))
     M = np.empty((6, 6))
-    ws, ws4, ws33, ws6 = scratch_arrays()
+    ws33, ws6 = scratch_arrays()
     for k in range(pos.shape[0]):
         if mode == _TASK_SPACE:
             if not _task_space_one(pos[k], Rs[k], tw[k], b, p, F, masses, coms, inertias, grav,
-                                   fric, Ms[k], out[k], Jinvs[k], ws, ws4, ws33, ws6):
+                                   fric, Ms[k], out[k], Jinvs[k], ws33, ws6):
                 return k
         else:
             if not forward_one_kernel(pos[k], Rs[k], tw[k], X[k], wr[k], b, p, F, masses, coms,
-                                inertias, grav, fric, out[k], M, Jinv, ws, ws4, ws33, ws6):
+                                      inertias, grav, fric, out[k], M, Jinv, ws33, ws6):
                 return k
     return -1
 
@@ -756,20 +644,15 @@ def _energy_kernel(pos: Array, Rs: Array, tw: Array, b: Array, p: Array, F: Arra
                    masses: Array, coms: Array, inertias: Array, grav: Array, fric: Array,
                    out: Array) -> int:
     """Per sample: out[k] = [T, V, P_friction] [J, J, W]."""
-    r = np.empty(3)
     n = np.empty(3)
     u = np.empty(3)
-    nd = np.empty(3)
-    acc = np.empty(3)
     wl = np.empty(3)
     wld = np.empty(3)
-    a1 = np.empty(3)
-    a2 = np.empty(3)
     Rl = np.empty((3, 3))
     q = np.empty(2)
     qd = np.empty(2)
     qdd = np.empty(2)
-    sc = np.empty(4)
+    sc = np.empty(3)
     rho = np.empty(3)
     vel = np.empty(3)
     Iw = np.empty((3, 3))
@@ -785,19 +668,19 @@ def _energy_kernel(pos: Array, Rs: Array, tw: Array, b: Array, p: Array, F: Arra
         V = 0.0
         P = 0.0
         for i in range(6):
-            if not _leg_motion(b[i], F[i], p[i], x, R, v, w, zero3, zero3, r, n, u, nd, acc,
-                               wl, wld, a1, a2, Rl, q, qd, qdd, sc, False):
+            if not _leg_motion(b[i], F[i], p[i], x, R, v, w, zero3, zero3, n, u, wl, wld, Rl,
+                               q, qd, qdd, sc, False):
                 return k
             length = sc[0]
             # lower part
-            _rotate(Rl, coms[0], rho)
+            rho[0], rho[1], rho[2] = _rotate3(Rl, coms[0])
             _cross_into(wl, rho, vel)
             T += 0.5 * md * (vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2)
             for j in range(3):
                 V -= md * grav[j] * (b[i, j] + rho[j])
             T = _add_rotational_energy(T, Rl, inertias[0], wl, Iw)
             # upper part
-            _rotate(Rl, coms[1], rho)
+            rho[0], rho[1], rho[2] = _rotate3(Rl, coms[1])
             _cross_into(wl, rho, vel)
             for j in range(3):
                 vel[j] += u[j]
@@ -810,7 +693,7 @@ def _energy_kernel(pos: Array, Rs: Array, tw: Array, b: Array, p: Array, F: Arra
             # friction (power delivered by it, never positive)
             dw = (wl[0] - w[0]) ** 2 + (wl[1] - w[1]) ** 2 + (wl[2] - w[2]) ** 2
             P -= Cp * sc[1] ** 2 + Cu * (qd[0] ** 2 + qd[1] ** 2) + Cs * dw
-        _rotate(R, coms[2], rho)
+        rho[0], rho[1], rho[2] = _rotate3(R, coms[2])
         _cross_into(w, rho, vel)
         for j in range(3):
             vel[j] += v[j]
@@ -828,22 +711,15 @@ def _energy_kernel(pos: Array, Rs: Array, tw: Array, b: Array, p: Array, F: Arra
 def _leg_motion_kernel(pos: Array, Rs: Array, tw: Array, twd: Array, b: Array, p: Array,
                        F: Array, q_out: Array, qd_out: Array, qdd_out: Array, w_out: Array,
                        wd_out: Array, frames: Array, lengths: Array) -> int:
-    r = np.empty(3)
     n = np.empty(3)
     u = np.empty(3)
-    nd = np.empty(3)
-    acc = np.empty(3)
-    a1 = np.empty(3)
-    a2 = np.empty(3)
-    sc = np.empty(4)
     for k in range(pos.shape[0]):
         for i in range(6):
             if not _leg_motion(b[i], F[i], p[i], pos[k], Rs[k], tw[k, :3], tw[k, 3:],
-                               twd[k, :3], twd[k, 3:], r, n, u, nd, acc, w_out[k, i],
-                               wd_out[k, i], a1, a2, frames[k, i], q_out[k, i], qd_out[k, i],
-                               qdd_out[k, i], sc, True):
+                               twd[k, :3], twd[k, 3:], n, u, w_out[k, i], wd_out[k, i],
+                               frames[k, i], q_out[k, i], qd_out[k, i], qdd_out[k, i],
+                               lengths[k, i], True):
                 return k
-            lengths[k, i] = sc[:3]
     return -1
 
 
