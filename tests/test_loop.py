@@ -20,6 +20,7 @@ from stewart.loop import (
     LoopConfig,
     MeasurementNoise,
     SimulationResult,
+    _write_csv,
     run_closed_loop,
 )
 from stewart.trajectory import PaperTrajectory, RampedReference, ReferenceSample
@@ -342,6 +343,31 @@ def test_save_writes_the_time_series_and_the_summary(tmp_path):
                 "parameter_settling_time_s", "diverged", "wall_time_s"):
         assert key in doc, key
     assert doc["metadata"]["controller_params"]["gamma"] == 0.1
+
+
+def _savetxt(path, names, data):
+    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.10g")
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize("duration", [0.1, 0.7, 1.0])  # a block's rows 500: partial, one and two
+def test_the_time_series_is_what_savetxt_writes_byte_for_byte(tmp_path, duration):
+    r = _run(_config(duration=duration))
+    names, data = r.columns()
+    written = r.save(tmp_path / "out")["timeseries"].read_bytes()
+    assert data.shape[0] == round(duration * 1000)
+    assert written == _savetxt(tmp_path / "savetxt.csv", names, data)
+
+
+def test_the_csv_writer_formats_every_value_as_savetxt(tmp_path):
+    rng = np.random.default_rng(3)
+    data = rng.standard_normal((1203, 7)) * 10.0 ** rng.integers(-12, 12, (1203, 7))
+    data[3, 4], data[5, 6], data[7, 0], data[600, 1] = np.nan, np.inf, -0.0, -np.inf
+    names = [f"c{j}" for j in range(7)]
+    _write_csv(tmp_path / "ours.csv", names, data)
+    assert (tmp_path / "ours.csv").read_bytes() == _savetxt(tmp_path / "np.csv", names, data)
+    _write_csv(tmp_path / "empty.csv", names, np.zeros((0, 7)))
+    assert (tmp_path / "empty.csv").read_text() == "c0,c1,c2,c3,c4,c5,c6\n"
 
 
 def test_leg_reference_is_read_only():

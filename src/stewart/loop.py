@@ -598,8 +598,7 @@ class SimulationResult:
         out.mkdir(parents=True, exist_ok=True)
         names, data = self.columns()
         csv_path = out / "timeseries.csv"
-        np.savetxt(csv_path, data, delimiter=",", header=",".join(names), comments="",
-                   fmt="%.10g")
+        _write_csv(csv_path, names, data)
         summary_path = out / "summary.json"
         doc["metadata"] = self.metadata
         doc["events"] = self.events
@@ -607,6 +606,31 @@ class SimulationResult:
         summary_path.write_text(json.dumps(doc, indent=2, default=_json_default) + "\n",
                                 encoding="utf-8")
         return {"timeseries": csv_path, "summary": summary_path}
+
+
+#: Rows formatted per ``%`` in :func:`_write_csv`: large enough that the one
+#: format call per block costs little per row, small enough that the block's
+#: Python floats stay a few MB whatever the run's length.
+_CSV_BLOCK_ROWS = 500
+
+
+def _write_csv(path: str | Path, names: Sequence[str], data: Array) -> None:
+    """Write ``data`` (rows × ``len(names)``) to ``path`` as CSV: a header of
+    ``names``, then every value as ``%.10g`` — the bytes ``np.savetxt(path,
+    data, delimiter=",", header=",".join(names), comments="", fmt="%.10g")``
+    writes, ≈ 25 % faster (one ``%`` per block of ``_CSV_BLOCK_ROWS`` rows
+    instead of one per row; docs/performance.md, "End of round 5, quiet")."""
+    data = np.asarray(data, dtype=np.float64)
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(",".join(names) + "\n")
+        if data.ndim != 2 or data.shape[0] == 0 or data.shape[1] == 0:
+            return
+        row = ",".join(["%.10g"] * data.shape[1]) + "\n"
+        block = row * _CSV_BLOCK_ROWS
+        for start in range(0, data.shape[0], _CSV_BLOCK_ROWS):
+            part = data[start:start + _CSV_BLOCK_ROWS]
+            fmt = block if part.shape[0] == _CSV_BLOCK_ROWS else row * part.shape[0]
+            fh.write(fmt % tuple(part.ravel().tolist()))
 
 
 def _json_default(obj: Any) -> Any:
