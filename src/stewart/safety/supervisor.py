@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike
 from .._types import Array
 from ..control.base import Controller, LegReference
 from ..design import PlatformDesign
-from ..errors import InputError, SafetyError
+from ..errors import InputError, PlantDivergenceError, SafetyError
 from ..kernels import all_finite
 from ..trajectory import ReferenceSample
 from ..workspace import WorkspaceLimits, check_pose
@@ -53,6 +53,13 @@ __all__ = ["Supervisor", "SupervisorParts", "armed_supervisor"]
 
 _RUNNING = SafetyState.RUNNING
 _isfinite = math.isfinite
+
+
+def exception_reason(exc: BaseException) -> Reason:
+    """The event reason of an exception that ended a run: a plant divergence
+    is PLANT_ERROR, anything else INTERNAL_ERROR (docs/safety.md)."""
+    return Reason.PLANT_ERROR if isinstance(exc, PlantDivergenceError) \
+        else Reason.INTERNAL_ERROR
 
 
 class SupervisorParts:
@@ -140,6 +147,14 @@ class SupervisorParts:
         self.refs.configure(limits)
         self.forces.configure(limits, limits.force(design))
         return limits
+
+    def summary(self, estopped: bool, limits: SafetyLimits) -> dict[str, Any]:
+        """State, counters and the first fault (JSON-friendly)."""
+        first = self.log.first_fault()
+        return {"state": self.machine.state.value, "estopped": estopped,
+                "n_events": len(self.log.events), "counters": dict(self.log.counters),
+                "first_fault": None if first is None else first.to_dict(),
+                "limits": limits.to_json_dict(self.design)}
 
     def rearm(self) -> None:
         """arm(): the timed monitors and the missed deadlines start again."""
@@ -287,10 +302,6 @@ class Supervisor:
 
     # ------------------------------------------------------------ configuration
 
-    def _install_limits(self, limits: SafetyLimits) -> None:
-        self._limits = self._p.install(limits)
-        self.workspace = self._p.screen.workspace
-
     @property
     def limits(self) -> SafetyLimits:
         """The limits in force."""
@@ -359,21 +370,13 @@ class Supervisor:
 
     # ------------------------------------------------------------ events
 
-    def _fault_now(self, reason: Reason, message: str,
-                   values: dict[str, Any] | None = None) -> None:
-        self._machine.fire(Trigger.FAULT, reason, message, values)
-
     def events_to_json(self, path: str | Path) -> Path:
         """Write the event log as JSON to ``path``."""
         return self._log.to_json(path)
 
     def summary(self) -> dict[str, Any]:
         """State, counters and the first fault (JSON-friendly)."""
-        first = self._log.first_fault()
-        return {"state": self.state.value, "estopped": self._ops.estopped,
-                "n_events": len(self.events), "counters": dict(self.counters),
-                "first_fault": None if first is None else first.to_dict(),
-                "limits": self._limits.to_json_dict(self.design)}
+        return self._p.summary(self._ops.estopped, self._limits)
 
     # ------------------------------------------------------------ operator actions
 
@@ -421,16 +424,13 @@ class Supervisor:
               values: dict[str, Any] | None = None) -> None:
         """Enter FAULT because of an internal error found outside the supervisor."""
         with self._gate.outside():
-            self._fault_now(reason, message, values)
+            self._machine.fire(Trigger.FAULT, reason, message, values)
 
     def record_exception(self, t: float, exc: BaseException) -> None:
         """Record an exception that ended a run (e.g. a plant divergence) as FAULT."""
         with self._lock:
             self._run.t = float(t) if math.isfinite(float(t)) else self._run.t
-            from ..errors import PlantDivergenceError
-            reason = Reason.PLANT_ERROR if isinstance(exc, PlantDivergenceError) \
-                else Reason.INTERNAL_ERROR
-            self.fault(f"{type(exc).__name__}: {exc}", reason=reason,
+            self.fault(f"{type(exc).__name__}: {exc}", reason=exception_reason(exc),
                        values={"exception": type(exc).__name__})
 
     @property
