@@ -149,6 +149,7 @@ _LegState = tuple[bool, float, float, float, float, float, float, float, float, 
                   float, float, float, float, float, float, float, float, float, float, float,
                   float, float, float]
 _Vec6 = tuple[float, float, float, float, float, float]
+_Mat33 = tuple[float, float, float, float, float, float, float, float, float]
 
 
 @inline_kernel
@@ -335,24 +336,71 @@ def _cross_into(a: Array, b: Array, out: Array) -> None:
 
 
 @inline_kernel
-def _euler_add(Rl: Array, inertia: Array, Iw: Array, w0: float, w1: float, w2: float,
-               wd0: float, wd1: float, wd2: float, M0: float, M1: float, M2: float) -> _Vec3:
-    """M + Iw ω̇ + ω × (Iw ω), with ``Iw = Rl inertia Rlᵀ`` (:func:`_world_inertia`,
-    into the work array ``Iw``): a body's Euler terms about its COM, base frame."""
-    _world_inertia(Rl, inertia, Iw)
-    h0 = Iw[0, 0] * w0 + Iw[0, 1] * w1 + Iw[0, 2] * w2
-    h1 = Iw[1, 0] * w0 + Iw[1, 1] * w1 + Iw[1, 2] * w2
-    h2 = Iw[2, 0] * w0 + Iw[2, 1] * w1 + Iw[2, 2] * w2
-    M0 += Iw[0, 0] * wd0 + Iw[0, 1] * wd1 + Iw[0, 2] * wd2 + w1 * h2 - w2 * h1
-    M1 += Iw[1, 0] * wd0 + Iw[1, 1] * wd1 + Iw[1, 2] * wd2 + w2 * h0 - w0 * h2
-    M2 += Iw[2, 0] * wd0 + Iw[2, 1] * wd1 + Iw[2, 2] * wd2 + w0 * h1 - w1 * h0
-    return M0, M1, M2
+def _sum33(A: Array, B: Array) -> _Mat33:
+    """A + B of two 3×3 arrays, row by row as nine scalars."""
+    return (A[0, 0] + B[0, 0], A[0, 1] + B[0, 1], A[0, 2] + B[0, 2],
+            A[1, 0] + B[1, 0], A[1, 1] + B[1, 1], A[1, 2] + B[1, 2],
+            A[2, 0] + B[2, 0], A[2, 1] + B[2, 1], A[2, 2] + B[2, 2])
+
+
+@inline_kernel
+def _euler_in_body(Rb: Array, inertia: _Mat33, w0: float, w1: float, w2: float, wd0: float,
+                   wd1: float, wd2: float, M0: float, M1: float, M2: float) -> _Vec3:
+    """M + Rb (I ω̇ + ω × I ω) [N m]: a body's Euler terms about its COM in the
+    base frame, from its angular velocity ω [rad/s] and acceleration ω̇
+    [rad/s²] in its own frame ``Rb`` and its inertia [kg m²] there
+    (nine scalars, row by row).
+
+    Equal to ``Iw ω̇ + ω × Iw ω`` with ``Iw = Rb I Rbᵀ`` and the base-frame
+    vectors (a rotation keeps cross products), without forming ``Iw``: 27
+    products here against 81 for ``Iw`` alone (docs/performance.md, "Round 6:
+    the Euler terms in the body frame").
+    """
+    I00, I01, I02, I10, I11, I12, I20, I21, I22 = inertia
+    h0 = I00 * w0 + I01 * w1 + I02 * w2
+    h1 = I10 * w0 + I11 * w1 + I12 * w2
+    h2 = I20 * w0 + I21 * w1 + I22 * w2
+    t0 = I00 * wd0 + I01 * wd1 + I02 * wd2 + w1 * h2 - w2 * h1
+    t1 = I10 * wd0 + I11 * wd1 + I12 * wd2 + w2 * h0 - w0 * h2
+    t2 = I20 * wd0 + I21 * wd1 + I22 * wd2 + w0 * h1 - w1 * h0
+    return (M0 + Rb[0, 0] * t0 + Rb[0, 1] * t1 + Rb[0, 2] * t2,
+            M1 + Rb[1, 0] * t0 + Rb[1, 1] * t1 + Rb[1, 2] * t2,
+            M2 + Rb[2, 0] * t0 + Rb[2, 1] * t1 + Rb[2, 2] * t2)
+
+
+@inline_kernel
+def _leg_euler_add(Rl: Array, inertia: _Mat33, sb: float, cb: float, ad: float, bd: float,
+                   qdd0: float, qdd1: float, M0: float, M1: float, M2: float) -> _Vec3:
+    """:func:`_euler_in_body` for a leg, ``Rl = F Rx(α) Ry(β)``, ``inertia``
+    the leg's in that frame.  There the leg's angular velocity ``α̇ a1 + β̇ a2``
+    and acceleration ``α̈ a1 + β̈ a2 + α̇ β̇ (a1 × a2)`` have fixed directions:
+    ``Rlᵀ a1 = (cos β, 0, sin β)``, ``Rlᵀ a2 = e_y``, ``Rlᵀ (a1 × a2) =
+    (−sin β, 0, cos β)`` (docs/derivations.md A.2)."""
+    e = ad * bd
+    return _euler_in_body(Rl, inertia, ad * cb, bd, ad * sb, qdd0 * cb - e * sb, qdd1,
+                          qdd0 * sb + e * cb, M0, M1, M2)
+
+
+@inline_kernel
+def _platform_euler_add(R: Array, inertia: Array, w0: float, w1: float, w2: float, wd0: float,
+                        wd1: float, wd2: float, M0: float, M1: float, M2: float) -> _Vec3:
+    """:func:`_euler_in_body` for the platform: ω, ω̇ [rad/s, rad/s²] given in
+    the base frame, turned into the platform's frame ``R`` (``Rᵀ ω``)."""
+    return _euler_in_body(
+        R, (inertia[0, 0], inertia[0, 1], inertia[0, 2], inertia[1, 0], inertia[1, 1],
+         inertia[1, 2], inertia[2, 0], inertia[2, 1], inertia[2, 2]),
+        R[0, 0] * w0 + R[1, 0] * w1 + R[2, 0] * w2,
+        R[0, 1] * w0 + R[1, 1] * w1 + R[2, 1] * w2,
+        R[0, 2] * w0 + R[1, 2] * w1 + R[2, 2] * w2,
+        R[0, 0] * wd0 + R[1, 0] * wd1 + R[2, 0] * wd2,
+        R[0, 1] * wd0 + R[1, 1] * wd1 + R[2, 1] * wd2,
+        R[0, 2] * wd0 + R[1, 2] * wd1 + R[2, 2] * wd2, M0, M1, M2)
 
 
 @inline_kernel
 def _row_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: Array,
                 p: Array, F: Array, masses: Array, coms: Array, inertias: Array, grav: Array,
-                fric: Array, Jinv: Array, Rl: Array, Iw: Array) -> tuple[bool, _Vec6]:
+                fric: Array, Jinv: Array, Rl: Array) -> tuple[bool, _Vec6]:
     """M(pose) twist_dot + η(pose, twist) [N, N m] for one platform state, and the
     rows of J⁻¹ (eq. 7) into Jinv: the one Newton–Euler core of the module
     (the inverse, task-space and forward passes and the model plant).
@@ -360,7 +408,7 @@ def _row_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: 
     Returns ``(ok, (f, m))`` as a 6-tuple of scalars; ``ok`` is False at a
     singular leg (the sums are then partial).  Gravity and friction are whatever
     ``grav`` and ``fric`` hold (zeros switch them off; the slide springs are
-    read only from a 15-array).  ``Rl``, ``Iw``: 3×3 work arrays.
+    read only from a 15-array).  ``Rl``: a 3×3 work array.
 
     Derivation (docs/derivations.md A.3–A.5): per leg, the whole leg's moment
     about the base joint projected on the two hinge axes gives the tip force's
@@ -373,6 +421,10 @@ def _row_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: 
     Cp, Cu, Cs = fric[0], fric[1], fric[2]
     g0_, g1_, g2_ = grav[0], grav[1], grav[2]
     springs = fric.shape[0] > 3
+    # both parts of a leg turn together (ω, ω̇ of the leg): one inertia, the
+    # sum of the two about their own COMs in the leg frame (their COM offsets
+    # are in the moment sums above)
+    Ileg = _sum33(inertias[0], inertias[1])
     w0, w1, w2 = w[0], w[1], w[2]
     a0, a1_, a2_ = a[0], a[1], a[2]
     wd0, wd1, wd2 = wd[0], wd[1], wd[2]
@@ -389,7 +441,7 @@ def _row_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: 
     ok = True
     for i in range(6):
         (ok, r0, r1, r2, n0, n1, n2, _u0, _u1, _u2, ac0, ac1, ac2, length, ld, _ldd,
-         _sa, _ca, _sb, cb, ad, bd, _qdd0, _qdd1, wl0, wl1, wl2, wld0, wld1, wld2,
+         _sa, _ca, sb, cb, ad, bd, qdd0, qdd1, wl0, wl1, wl2, wld0, wld1, wld2,
          h10, h11, h12, h20, h21, h22) = _leg_state(b[i], F[i], p[i], x, R, vel, om, acc, omd, Rl)
         if not ok:
             break
@@ -425,10 +477,7 @@ def _row_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: 
         if springs:
             # the slide spring acts on the upper part along the leg (docs/external-models.md)
             s_axial += fric[3 + i] * (length - fric[9 + i])
-        M0, M1, M2 = _euler_add(Rl, inertias[0], Iw, wl0, wl1, wl2, wld0, wld1, wld2,
-                                M0, M1, M2)
-        M0, M1, M2 = _euler_add(Rl, inertias[1], Iw, wl0, wl1, wl2, wld0, wld1, wld2,
-                                M0, M1, M2)
+        M0, M1, M2 = _leg_euler_add(Rl, Ileg, sb, cb, ad, bd, qdd0, qdd1, M0, M1, M2)
         # torque of the platform joint's friction on the leg: τ_s = −Cs (ω_leg − ω_p)
         ts0 = -Cs * (wl0 - w0)
         ts1 = -Cs * (wl1 - w1)
@@ -476,7 +525,7 @@ def _row_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: 
     M0 = rp1 * t2 - rp2 * t1
     M1 = rp2 * t0 - rp0 * t2
     M2 = rp0 * t1 - rp1 * t0
-    M0, M1, M2 = _euler_add(R, inertias[2], Iw, w0, w1, w2, wd0, wd1, wd2, M0, M1, M2)
+    M0, M1, M2 = _platform_euler_add(R, inertias[2], w0, w1, w2, wd0, wd1, wd2, M0, M1, M2)
     o3 += M0
     o4 += M1
     o5 += M2
@@ -493,7 +542,7 @@ def _task_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b:
     its own, not inlined: the task-space pass calls it seven times per state.
     """
     ok, o = _row_wrench(x, R, v, w, a, wd, b, p, F, masses, coms, inertias, grav, fric, Jinv,
-                        ws33[0], ws33[1])
+                        ws33[0])
     out[0], out[1], out[2], out[3], out[4], out[5] = o
     return ok
 
@@ -577,10 +626,9 @@ def _inverse_kernel(pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Ar
     rhs = np.empty(6)
     sol = np.empty(6)
     Rl = np.empty((3, 3))
-    Iw = np.empty((3, 3))
     for k in range(pos.shape[0]):
         ok, o = _row_wrench(pos[k], Rs[k], tw[k, :3], tw[k, 3:], X[k, :3], X[k, 3:], b, p, F,
-                            masses, coms, inertias, grav, fric, Jinv, Rl, Iw)
+                            masses, coms, inertias, grav, fric, Jinv, Rl)
         if not ok:
             return k
         o0, o1, o2, o3, o4, o5 = o
