@@ -304,14 +304,19 @@ def _distributed(client: Any, study: Study, todo: Sequence[int], writer: _Writer
     """Submit ``todo`` with a bounded window; returns the runs cancelled by Ctrl-C."""
     from distributed import as_completed
 
-    # One run in flight per worker thread: a run queued behind one that kills
-    # its worker would die with it (and count against its own retry); the
-    # client's round trip between runs is milliseconds against runs of seconds.
-    window = sum(client.nthreads().values()) or 1
+    # One run in flight per *live* worker thread: a run queued behind one that
+    # kills its worker would die with it (and count against its own retry).
+    # While a dead worker's nanny restarts it, the survivors have fewer
+    # threads than runs in flight would be, and the scheduler would queue a
+    # run (often the retry) behind the one that kills: so the window is the
+    # cluster's thread count at each submission (a scheduler round trip of
+    # milliseconds against runs of seconds), at least one so that a cluster
+    # with no worker yet still has a run waiting on the scheduler.
     # The study goes with every task (a few kB), not scattered once: scattered
     # data dies with the workers that hold it, and a run's retry must not
     # depend on which workers survived.
     pending: Iterator[int] = iter(todo)
+    retries: list[int] = []  # runs whose worker died once, before new ones
     inflight: dict[str, tuple[int, int, Any]] = {}
     queue = as_completed()
     token = f"{os.getpid()}-{time.time_ns()}"
@@ -322,14 +327,19 @@ def _distributed(client: Any, study: Study, todo: Sequence[int], writer: _Writer
         inflight[fut.key] = (index, attempt, fut)
         queue.add(fut)
 
-    def submit_next() -> None:
-        index = next(pending, None)
-        if index is not None:
+    def fill() -> None:
+        window = max(sum(client.nthreads().values()), 1)
+        while len(inflight) < window:
+            if retries:
+                submit(retries.pop(0), 1)
+                continue
+            index = next(pending, None)
+            if index is None:
+                return
             submit(index, 0)
 
     try:
-        for _ in range(window):
-            submit_next()
+        fill()
         for fut in queue:
             index, attempt, _ = inflight.pop(fut.key)
             if fut.status == "finished":
@@ -338,13 +348,13 @@ def _distributed(client: Any, study: Study, todo: Sequence[int], writer: _Writer
                 error = _failure(fut)
                 if attempt == 0:
                     say(f"run {index}: its worker failed ({error}); retrying it once")
-                    submit(index, 1)
-                    continue
-                say(f"run {index}: failed twice ({error}); recorded as failed")
-                writer.add(_failed_row(study, index, error))
-            submit_next()
+                    retries.append(index)
+                else:
+                    say(f"run {index}: failed twice ({error}); recorded as failed")
+                    writer.add(_failed_row(study, index, error))
+            fill()
     except KeyboardInterrupt:
-        cancelled = tuple(sorted(i for i, _, _ in inflight.values()))
+        cancelled = tuple(sorted({i for i, _, _ in inflight.values()} | set(retries)))
         client.cancel([f for _, _, f in inflight.values()], force=True)
         return cancelled
     return ()
