@@ -40,7 +40,6 @@ def make_general_design() -> PlatformDesign:
     )
 
 
-@pytest.hookimpl(optionalhook=True)
 def pytest_configure(config: pytest.Config) -> None:
     """Run as a terminal's foreground job would: with Python's own SIGINT handler.
 
@@ -57,6 +56,7 @@ def pytest_configure(config: pytest.Config) -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+@pytest.hookimpl(optionalhook=True)
 def pytest_xdist_setupnodes(config: pytest.Config, specs: list[Any]) -> None:
     """Under pytest-xdist (``make pytest``), before any worker starts: compile
     the loop's numba kernels into the on-disk cache once, here.  On a fresh
