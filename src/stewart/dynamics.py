@@ -51,7 +51,7 @@ from ._types import Array
 from .checks import as_batch, check_six, raise_non_finite
 from .design import PlatformDesign
 from .errors import InputError, SingularityError
-from .kernels import rotation_into, solve6, solve6_in_place
+from .kernels import leg_vector, rotation_into, solve6, solve6_in_place
 
 __all__ = [
     "inverse_dynamics",
@@ -200,12 +200,7 @@ def _leg_state(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: _Vec3, w: 
     w0, w1, w2 = w
     a0, a1_, a2_ = a
     wd0, wd1, wd2 = wd
-    r0 = R[0, 0] * pi[0] + R[0, 1] * pi[1] + R[0, 2] * pi[2]
-    r1 = R[1, 0] * pi[0] + R[1, 1] * pi[1] + R[1, 2] * pi[2]
-    r2 = R[2, 0] * pi[0] + R[2, 1] * pi[1] + R[2, 2] * pi[2]
-    n0 = x[0] + r0 - bi[0]
-    n1 = x[1] + r1 - bi[1]
-    n2 = x[2] + r2 - bi[2]
+    r0, r1, r2, n0, n1, n2 = leg_vector(R, x, pi, bi)
     sq = 0.0
     sq += n0 * n0
     sq += n1 * n1

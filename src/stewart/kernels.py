@@ -21,6 +21,7 @@ __all__ = [
     "rotation_into",
     "euler_into",
     "legs_into",
+    "leg_vector",
     "body_accel_into",
     "jacobian_rows_into",
     "solve6",
@@ -89,6 +90,19 @@ def legs_into(pose: Array, b: Array, p: Array, R: Array, r: Array, n: Array,
         lengths[i] = length
         for a in range(3):
             n[i, a] /= length
+
+
+@inline_kernel
+def leg_vector(R: Array, x: Array, pi: Array, bi: Array
+               ) -> tuple[float, float, float, float, float, float]:
+    """``r = R p_i`` and the leg vector ``L = x + r − b_i`` [m] of one leg, as
+    six scalars ``(r0, r1, r2, L0, L1, L2)``: the start of the per-leg
+    computations on scalars (the dynamics' leg state, the model plant's leg
+    length and rate).  Inlined: the callers keep the six in registers."""
+    r0 = R[0, 0] * pi[0] + R[0, 1] * pi[1] + R[0, 2] * pi[2]
+    r1 = R[1, 0] * pi[0] + R[1, 1] * pi[1] + R[1, 2] * pi[2]
+    r2 = R[2, 0] * pi[0] + R[2, 1] * pi[1] + R[2, 2] * pi[2]
+    return r0, r1, r2, x[0] + r0 - bi[0], x[1] + r1 - bi[1], x[2] + r2 - bi[2]
 
 
 @kernel

@@ -41,6 +41,7 @@ from .._types import Array
 from ..design import PlatformDesign
 from ..dynamics import dynamics_parameters, forward_one_kernel, scratch_arrays
 from ..errors import InputError, PlantDivergenceError
+from ..kernels import leg_vector
 from ..kinematics import as_pose_array
 from ..rotations import GIMBAL_LOCK_TOLERANCE, matrix_from_euler
 from .base import Measurement, MeasurementNoise, Plant, SeededNoise, check_forces
@@ -71,12 +72,7 @@ def _leg_length_rate(R: Array, x: Array, v: Array, w: Array, pi: Array,
     """Length ``l = ‖L‖`` [m] of the leg ``L = x + R p_i − b_i`` and ``L · u``
     [m²/s], with ``u = v + ω × R p_i`` the platform joint's velocity: the leg
     rate is ``l̇ = L · u / l`` (the callers divide, each with its own guard)."""
-    r0 = R[0, 0] * pi[0] + R[0, 1] * pi[1] + R[0, 2] * pi[2]
-    r1 = R[1, 0] * pi[0] + R[1, 1] * pi[1] + R[1, 2] * pi[2]
-    r2 = R[2, 0] * pi[0] + R[2, 1] * pi[1] + R[2, 2] * pi[2]
-    L0 = x[0] + r0 - bi[0]
-    L1 = x[1] + r1 - bi[1]
-    L2 = x[2] + r2 - bi[2]
+    r0, r1, r2, L0, L1, L2 = leg_vector(R, x, pi, bi)
     length = math.sqrt(L0 * L0 + L1 * L1 + L2 * L2)
     u0 = v[0] + w[1] * r2 - w[2] * r1
     u1 = v[1] + w[2] * r0 - w[0] * r2
