@@ -331,7 +331,9 @@ def _distributed(client: Any, study: Study, todo: Sequence[int], writer: _Writer
         window = max(sum(client.nthreads().values()), 1)
         while len(inflight) < window:
             if retries:
-                submit(retries.pop(0), 1)
+                # dropped once submitted: a Ctrl-C in between still lists it
+                submit(retries[0], 1)
+                del retries[0]
                 continue
             index = next(pending, None)
             if index is None:
