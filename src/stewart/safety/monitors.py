@@ -242,7 +242,7 @@ def screen_kernel(lengths: Array, rates: Array, accs: Array, pose: Array, twist:
     return 0
 
 
-@kernel
+@inline_kernel
 def screen_proven(lengths: Array, rates: Array, accs: Array, pose: Array, twist: Array,
                   twist_dot: Array, last_lengths: Array, trusted: Array, par: Array,
                   out: Array) -> int:
@@ -315,7 +315,7 @@ def screen_batch(L: Array, Ld: Array, Ldd: Array, P: Array, T: Array, D: Array,
     return 0
 
 
-@kernel
+@inline_kernel
 def monitor_kernel(lengths: Array, rates: Array, pose: Array, twist: Array, applied: Array,
                     lengths_d: Array, rates_d: Array, tau: float, out: Array) -> int:
     """Measurement finiteness and the following error of one tick.
@@ -353,7 +353,7 @@ def monitor_kernel(lengths: Array, rates: Array, pose: Array, twist: Array, appl
     return leg
 
 
-@kernel
+@inline_kernel
 def force_kernel(forces: Array, limit: float, sent: Array, applied: Array, tol: float,
                   frac: float, have_sent: bool, out: Array) -> int:
     """Flags: bit 0 a force is non-finite, bit 1 a force exceeds ``limit``, bit 2 an
@@ -385,7 +385,7 @@ def force_kernel(forces: Array, limit: float, sent: Array, applied: Array, tol: 
     return flags
 
 
-@kernel
+@inline_kernel
 def state_kernel(a: Array, check_norm: bool, bound: float, out: Array) -> int:
     """0 ok, 1 a value is not finite, 2 a row's norm exceeds ``bound``
     (``out = [row, norm]``)."""
@@ -656,7 +656,7 @@ class FollowingParams:
     time: float
 
 
-@kernel
+@inline_kernel
 def following_step(st: Array, t: float) -> bool:
     """The following monitor's tick on :func:`monitor_kernel`'s output in the
     tick state: True once the monitored error has exceeded its limit long enough."""
@@ -664,7 +664,7 @@ def following_step(st: Array, t: float) -> bool:
                       st[ts.FOLLOW_TIME], True)
 
 
-@kernel
+@inline_kernel
 def rate_step(st: Array, t: float, live: bool) -> bool:
     """The rate-lag monitor's tick (off while its limit is NaN; timed only
     while ``live``): True once the lag has exceeded its limit long enough."""

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel
 from .._types import Array
 
 __all__ = [
@@ -115,7 +115,7 @@ class TickState:
         self.v[slot] = math.nan if value is None else value
 
 
-@kernel
+@inline_kernel
 def timer_step(st: Array, slot: int, t: float, holds: bool, duration: float,
                active: bool) -> bool:
     """The one persistence timer (``st[slot]``: its onset [s], NaN = not holding).
@@ -133,7 +133,7 @@ def timer_step(st: Array, slot: int, t: float, holds: bool, duration: float,
     return t - st[slot] >= duration - 1e-12
 
 
-@kernel
+@inline_kernel
 def deadline_step(st: Array, t: float, prev: float, running: bool, now: float) -> int:
     """The tick timing at loop time ``t`` [s] after ``prev`` (NaN: first tick),
     ``now`` the wall clock [s] (NaN: no clock); updates the counters and returns
