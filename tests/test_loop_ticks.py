@@ -130,12 +130,17 @@ def _both_supervised(config: LoopConfig, monkeypatch: pytest.MonkeyPatch
     return _twice(lambda: supervised_run(config), monkeypatch)
 
 
-@pytest.mark.parametrize("case", ["nothing-trips", "trips-to-safe-stop"])
+@pytest.mark.parametrize("case", ["nothing-trips", "trips-to-safe-stop", "force-pass-fails"])
 def test_supervised_compiled_ticks_are_bitwise_the_hooks(case: str,
                                                          monkeypatch: pytest.MonkeyPatch) -> None:
     # the supervisor's RUNNING ticks through its fused passes inside the chunk;
     # a tick that does not pass goes back to the hooks (docs/safety.md)
     config = LoopConfig(duration=1.5)
+    if case == "force-pass-fails":
+        # the plant adds a force the controller did not send: the reference pass
+        # passes and the force pass does not (actuator-force-mismatch), so the
+        # chunk puts back what the reference pass changed and hands the tick over
+        config = replace(config, disturbance=Disturbance(amplitude_n=20.0, frequency_hz=5.0))
     if case == "trips-to-safe-stop":
         # a disturbance the controller cannot follow: following error -> HOLD -> SAFE_STOP,
         # with measurement noise on the way
@@ -148,6 +153,8 @@ def test_supervised_compiled_ticks_are_bitwise_the_hooks(case: str,
     assert sup_f.state is sup_s.state
     if case == "trips-to-safe-stop":
         assert sup_f.state is SafetyState.SAFE_STOP and len(sup_f.events) > 2
+    if case == "force-pass-fails":
+        assert sup_f.counters.get("actuator-force-mismatch") == 1
 
 
 def test_an_e_stop_from_another_thread_reaches_a_compiled_run() -> None:

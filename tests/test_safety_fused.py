@@ -305,3 +305,45 @@ def test_a_supervised_trajectory_still_refuses_what_the_batch_did_not_prove() ->
         sup.filter_forces(k * 1e-3, m, np.zeros(6), {})
     assert outs == [True, True, True, False, False]  # 0.8 mm out: refused
     assert _refused(sup).startswith("workspace:")
+
+
+#: Slots a fused pass may write that no later tick reads before writing them:
+#: its outputs and its scratch (tickstate's layout).
+_OUTPUT_OR_SCRATCH = (set(range(ts.SOUT, ts.SOUT + 5)) | set(range(ts.MOUT, ts.MOUT + 6))
+                      | set(range(ts.FOUT, ts.FOUT + 3)) | set(range(ts.SAVE, ts.TAU))
+                      | set(range(ts.DOUT, ts.DOUT + 3)) | set(range(ts.TRUSTED, ts.SIZE)))
+
+
+def test_the_passes_change_only_the_tick_slots_their_outputs_and_scratch() -> None:
+    """What the compiled ticks save before a supervised tick and put back when
+    it goes to the Python hooks (``tickstate.TICK`` … ``TICK_END``) is every
+    slot a pass changes that is not an output or scratch: with a deadline
+    overrun counted, a following error held, a fresh pose checked and the
+    forces sent, nothing else moves."""
+    from stewart.safety.fused import running_batch_reference, running_forces
+
+    design, P, L = _moving_rows(6, 0.5e-3)
+    st = _screen_state(design)
+    v = st.v
+    v[ts.FOLLOW_LIMIT] = 1e-4
+    v[ts.FORCE_LIMIT], v[ts.TRACK_TOL], v[ts.TRACK_FRAC] = 1e3, 1e3, 0.0
+    v[ts.SATURATION_TIME] = v[ts.TRACKING_TIME] = 1.0
+    v[ts.GAIN_BOUND] = math.inf
+    before = v.copy()
+    z = np.zeros(6)
+    k = 3
+    off = L[k] + 1e-3  # held following error: the timer starts
+    # 2.5 periods since the last tick: an overrun is counted; a fresh pose: checked
+    code = running_batch_reference(v, k * 1e-3, (k - 2.5) * 1e-3, 1, math.nan, 0.0, off, z,
+                                   P[k], z, z, L[k], z, z, P[k], z, z, P[k - 1], L[k - 1],
+                                   np.zeros((0, 6)), np.zeros((0, 6)), 0)
+    assert code == PASSED
+    assert v[ts.OVERRUNS] == 1.0 and v[ts.T_FOLLOW] == k * 1e-3
+    np.testing.assert_array_equal(v[ts.CHECKED:ts.CHECKED + 6], P[k])
+    forces = np.full(6, 12.5)
+    assert running_forces(v, forces, forces, forces, np.zeros((6, 3)), np.zeros(6)) == PASSED
+    np.testing.assert_array_equal(v[ts.SENT:ts.SENT + 6], forces)
+    changed = {int(i) for i in np.flatnonzero(~((v == before) | (np.isnan(v) & np.isnan(before))))}
+    assert changed, "the passes changed nothing: the test does not exercise them"
+    outside = changed - set(range(ts.TICK, ts.TICK_END)) - _OUTPUT_OR_SCRATCH
+    assert not outside, f"slots a pass changed that the compiled ticks do not restore: {outside}"

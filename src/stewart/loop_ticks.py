@@ -41,6 +41,7 @@ from .control.base import LegReference
 from .plants.base import Measurement, whole_steps
 from .plants.mjstep import measurement_of_rows
 from .plants.mujoco import MujocoPlant, plant_step_kernel
+from .safety import tickstate as ts
 from .safety.fused import running_batch_reference, running_forces
 
 __all__ = ["CompiledTicks", "LiveTail"]
@@ -77,6 +78,15 @@ def _keep(gains: Array, integ: Array, xi: Array, u: Array, saved: Array, save: b
         else:
             integ[i] = saved[1, i]
             u[i] = saved[3, i]
+
+
+@inline_kernel
+def _tick_state(src: Array, dst: Array) -> None:
+    """The supervisor's per-tick state (``tickstate.TICK`` … ``TICK_END``, 50
+    of its 195 slots) from ``src`` into ``dst``: saved before a supervised
+    tick, put back when the tick goes to the Python hooks."""
+    for j in range(ts.TICK, ts.TICK_END):
+        dst[j] = src[j]
 
 
 @inline_kernel
@@ -167,14 +177,14 @@ def _ticks_kernel(k1: int, t0: float, dt: float, every: int, substeps: int, n_su
                 ctrl_meas[0, i] = src[0, i]
                 ctrl_meas[1, i] = src[1, i]
         if supervised:
-            sup_save[:] = sup_st
+            _tick_state(sup_st, sup_save)
             code = running_batch_reference(
                 sup_st, t, sup_scalars[0], int(sup_scalars[1]), math.nan, sup_t0,
                 ctrl_meas[0], ctrl_meas[1], meas[3], meas[4], meas[2], ref_len[k],
                 ref_rate[k], ref_acc[k], ref_pose[k], ref_twist[k], ref_twist_dot[k],
                 sup_last[0], sup_last[1], sup_batch, sup_proof, -1)
             if code != 0:
-                sup_st[:] = sup_save
+                _tick_state(sup_save, sup_st)
                 ints[_K], ints[_ROWS], ints[_OUTCOME] = k, rows, _HOOKS
                 floats[_TP] = tp
                 return
@@ -184,7 +194,7 @@ def _ticks_kernel(k1: int, t0: float, dt: float, every: int, substeps: int, n_su
         if supervised and (not ok or running_forces(sup_st, u, meas[2], sup_sent, gains,
                                                     integ) != 0):
             # the hooks take this tick from the start: everything as it was
-            sup_st[:] = sup_save
+            _tick_state(sup_save, sup_st)
             _keep(gains, integ, xi, u, ctrl_save, False)
             ints[_K], ints[_ROWS], ints[_OUTCOME] = k, rows, _HOOKS
             floats[_TP] = tp

@@ -57,6 +57,13 @@ WALL_PREV = 83    #: wall time of the previous tick [s] (NaN: none yet)
 ANCHOR = 84       #: wall time of loop time 0 [s] (NaN: not yet anchored)
 LATE_REPORTED = 85  #: 1 once the lateness fault was reported
 MUT_END = 86
+#: what one tick's fused passes change that a later tick reads: the screen's
+#: step count (in PAR), SENT and MUT .. MUT_END (between them only outputs and
+#: constants).  The compiled ticks save this range before a supervised tick
+#: and put it back when they hand the tick to the Python hooks
+#: (stewart.loop_ticks); the other slots are constants, or scratch and
+#: outputs that a pass writes before it reads them.
+TICK, TICK_END = PAR, MUT_END
 SAVE = 86         #: scratch: the mutable slots saved by a fused pass (15 slots)
 # parameters (written when the limits are installed)
 TAU = 101             #: following lookahead [s]
