@@ -70,6 +70,7 @@ robustness-doc: $(STAMP)
 	$(VENV)/bin/stewart sweep report $(ROB_OUT) --markdown docs/robustness.md
 
 bench: $(STAMP)
+	bash scripts/install-system-deps.sh valgrind
 	$(PY) benchmarks/run_all.py
 
 firmware:

@@ -27,5 +27,5 @@ else
     if [ "${CI:-}" = "true" ]; then
         exit 1
     fi
-    echo "(the HIL and browser tests will fail until they are installed)" >&2
+    echo "(what needs them will fail until they are installed)" >&2
 fi

@@ -61,7 +61,7 @@ _K, _ROWS, _OUTCOME, _HEAD, _FILLED, _PASSED = range(6)
 _TP, _TSTEP, _TSEEN = range(3)
 
 
-@kernel
+@inline_kernel
 def _keep(gains: Array, integ: Array, xi: Array, u: Array, saved: Array, save: bool) -> None:
     """The controller's state into ``saved`` (4, 18), or back from it."""
     for i in range(6):
@@ -206,11 +206,15 @@ def _ticks_kernel(k1: int, t0: float, dt: float, every: int, substeps: int, n_su
         if supervised:  # the hooks' bookkeeping of a tick that passed
             sup_scalars[0] = t
             sup_scalars[1] = 1.0
-            sup_last[0, :] = ref_pose[k]
-            sup_last[1, :] = ref_len[k]
-            seen[0, :] = ctrl_meas[0]
-            seen[1, :] = ctrl_meas[1]
-            seen[2:, :] = meas[2:]
+            # element by element: a slice assignment checks for overlap and
+            # copies through a generic strided loop (docs/performance.md, "Round 7")
+            for i in range(6):
+                sup_last[0, i] = ref_pose[k, i]
+                sup_last[1, i] = ref_len[k, i]
+                seen[0, i] = ctrl_meas[0, i]
+                seen[1, i] = ctrl_meas[1, i]
+                for r in range(2, 5):
+                    seen[r, i] = meas[r, i]
             floats[_TSEEN] = tp
             ints[_PASSED] = k
         logged = k % every == 0

@@ -162,14 +162,18 @@ def running_batch_reference(st: Array, t: float, prev: float, since_ok: int, now
         if fresh and full != 0:
             return 1
     # the timed monitors change the state: keep it, to restore if one trips
-    save = st[ts.SAVE:ts.SAVE + _N_MUTABLE]
-    save[:] = st[ts.MUT:ts.MUT_END]
+    # (element by element: a slice assignment between two views of one array
+    # checks for overlap and copies through a generic loop)
+    for j in range(_N_MUTABLE):
+        st[ts.SAVE + j] = st[ts.MUT + j]
     if deadline_step(st, t, prev, True, now) == 0 and not following_step(st, t) \
             and not rate_step(st, t, True):
         if fresh:
-            checked[:] = ref_pose
+            for i in range(6):
+                checked[i] = ref_pose[i]
         return PASSED
-    st[ts.MUT:ts.MUT_END] = save
+    for j in range(_N_MUTABLE):
+        st[ts.MUT + j] = st[ts.SAVE + j]
     return 1
 
 
