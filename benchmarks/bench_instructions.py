@@ -71,13 +71,21 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--keep", type=Path, default=None,
-                   help="folder to keep the cachegrind files in (default: a temporary one)")
+                   help="folder to keep the cachegrind files in (default: a temporary "
+                        "folder, removed at the end)")
     args = p.parse_args()
     if shutil.which("valgrind") is None or shutil.which("cg_annotate") is None:
         print("needs valgrind and cg_annotate: sudo apt-get install valgrind", file=sys.stderr)
         return 2
-    work = Path(args.keep or tempfile.mkdtemp(prefix="stewart-cg-"))
-    work.mkdir(parents=True, exist_ok=True)
+    if args.keep is not None:
+        args.keep.mkdir(parents=True, exist_ok=True)
+        return _measure(args.keep)
+    with tempfile.TemporaryDirectory(prefix="stewart-cg-") as tmp:
+        return _measure(Path(tmp))
+
+
+def _measure(work: Path) -> int:
+    """Compile for valgrind's CPU, run the four cases, print the table."""
     name, features = _valgrind_cpu()
     env = {**os.environ, "NUMBA_CPU_NAME": name, "NUMBA_CPU_FEATURES": features,
            "NUMBA_CACHE_DIR": str(work / "numba-cache"), "PYTHONHASHSEED": "0"}

@@ -6,8 +6,13 @@
 # browser of the operator-view tests (docs/operator-view.md, driven by playwright).
 # As root (CI, the team's machines) it installs what is missing; otherwise it
 # says what to install.  Under CI a missing package is an error, never a skip.
+# With arguments it installs those packages instead (`make bench`: valgrind,
+# which benchmarks/bench_instructions.py runs).
 set -euo pipefail
 PKGS="gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev pkg-config gcc make arduino-core-avr chromium"
+if [ "$#" -gt 0 ]; then
+    PKGS="$*"
+fi
 missing=""
 for p in $PKGS; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
