@@ -233,7 +233,9 @@ def _ticks_kernel(k1: int, t0: float, dt: float, every: int, substeps: int, n_su
                 return
             for _s in range(n_sub):
                 tp = tp + timestep  # as MuJoCo advances its clock
-            meas[:, :] = step_out
+            for r in range(5):  # element by element, as the bookkeeping above
+                for i in range(6):
+                    meas[r, i] = step_out[r, i]
         if logged:
             for i in range(6):
                 log_app[rows, i] = meas[2, i]
