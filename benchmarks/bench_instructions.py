@@ -16,8 +16,9 @@ simulated time and prints, per tick (the 10 s run minus the 2 s run, over
 and data cache misses, in all and in the numba-compiled code alone (which
 cachegrind sees without symbols, as ``???``).  The supervisor's share is the
 supervised figure minus the unsupervised one; it includes ``start()``'s
-batch validation amortised (the inverse dynamics of every row is ≈ 8 300
-instructions per row), as the timed ``bench_loop.py --supervisor`` does.
+batch validation amortised (the inverse dynamics of every row: ≈ 2 200
+instructions per row since round 8, ≈ 7 400 before), as the timed
+``bench_loop.py --supervisor`` does.
 
 numba compiles for the CPU it detects, and valgrind's simulated CPU is a
 different one (Haswell-like, fewer features): the kernels are compiled once

@@ -587,8 +587,10 @@ def test_springs_potential_gradient_is_the_static_leg_force(paper: PlatformDesig
 def test_the_inverse_pass_agrees_with_the_task_space_pass(
         which: str, paper: PlatformDesign, general_design: PlatformDesign) -> None:
     """The batch inverse kernel and the task-space/forward passes share one
-    Newton–Euler core (``_row_wrench``, docs/performance.md "One Newton–Euler
-    core").  On random states with an external wrench: bit for bit, the inverse
+    Newton–Euler core (``_leg_wrench`` and ``_platform_wrench``, which the
+    inverse kernel runs over blocks of samples in SIMD lanes: docs/performance.md
+    "One Newton–Euler core", "Round 8").  On random states with an external
+    wrench, over several blocks and a partial one: bit for bit, the inverse
     pass's forces are ``solve6`` of (J⁻¹)ᵀ with the core's wrench through the
     compiled ``_task_wrench`` (so its in-place solve and its row plumbing add
     nothing), and its J⁻¹ is the task-space pass's; to 1e-12 of the terms'
@@ -612,13 +614,89 @@ def test_the_inverse_pass_agrees_with_the_task_space_pass(
     assert np.max(np.abs(residual) / scale.max(axis=1, keepdims=True)) < 1e-12
     args = dy._args(dy.dynamics_parameters(design))
     rotations = dy._rotations(pose)
-    ws33, _ = dy.scratch_arrays()
     jinv, rhs, sol = np.empty((6, 6)), np.empty(6), np.empty(6)
     for k in range(n):
         assert dy._task_wrench(pose[k, :3].copy(), rotations[k], twist[k, :3].copy(),
                                twist[k, 3:].copy(), twist_dot[k, :3].copy(),
-                               twist_dot[k, 3:].copy(), *args, jinv, rhs, ws33)
+                               twist_dot[k, 3:].copy(), *args, jinv, rhs)
         assert np.array_equal(jinv.view(np.int64), ts.inverse_jacobian[k].view(np.int64)), k
         rhs -= wrench[k]
         assert solve6(np.ascontiguousarray(jinv.T), rhs, sol)
         assert np.array_equal(forces[k].view(np.int64), sol.view(np.int64)), k
+
+
+def _lane_systems() -> tuple[np.ndarray, np.ndarray]:
+    """6×6 systems that take every branch of the pivoted elimination: random
+    ones, pivots tied in size (the first is taken), exact zero factors (the
+    elimination skipped), a zero matrix, a singular one, one just above and one
+    just below the pivot threshold (1e-13 of the largest entry)."""
+    rng = np.random.default_rng(11)
+    systems = [rng.normal(size=(6, 6)) for _ in range(40)]
+    systems.append(np.diag([1.0, -2.0, 3.0, -4.0, 5.0, 6.0])[::-1].copy())
+    tied = rng.normal(size=(6, 6))
+    tied[:, 0] = [1.0, -1.0, 1.0, -1.0, 0.5, 1.0]
+    systems.append(tied)
+    sparse = np.eye(6) + np.triu(rng.normal(size=(6, 6)), 1)
+    sparse[3, 0] = -0.0
+    systems += [sparse, np.zeros((6, 6)), np.ones((6, 6))]
+    for eps in (2e-13, 5e-14):
+        m = np.eye(6)
+        m[5, 5] = eps
+        systems.append(m)
+    rhs = rng.normal(size=(len(systems), 6))
+    # the sparse system: a skipped elimination keeps y[5] = −0.0; not skipping
+    # it would give −0.0 − (+0.0 · −1) = +0.0, a different solution bit
+    rhs[-5] = [-1.0, 1.0, 1.0, 1.0, 1.0, -0.0]
+    return np.array(systems), rhs
+
+
+def test_the_lane_solve_is_the_in_place_solve_bit_for_bit() -> None:
+    """``solve6_lanes`` (the inverse kernel's solve over a block of samples,
+    written with selects so LLVM vectorises it) gives every system's solution
+    bit for bit as ``solve6_in_place``, and flags exactly the systems that
+    ``solve6_in_place`` calls singular (return 0)."""
+    import numba
+
+    from stewart.kernels import solve6_in_place, solve6_lanes
+
+    @numba.njit(error_model="numpy")
+    def lanes(A: np.ndarray, y: np.ndarray, x: np.ndarray, failed: np.ndarray,
+              work: np.ndarray) -> None:
+        solve6_lanes(A, y, x, failed, work, A.shape[2])
+
+    systems, rhs = _lane_systems()
+    n = len(systems)
+    x = np.full((6, n), np.nan)
+    failed = np.full(n, 7.0)
+    lanes(np.ascontiguousarray(systems.transpose(1, 2, 0)), np.ascontiguousarray(rhs.T), x,
+          failed, np.empty((4, n)))
+    expected_failed = []
+    for k in range(n):
+        sol = np.empty(6)
+        ok = solve6_in_place(systems[k].copy(), rhs[k].copy(), sol) != 0
+        expected_failed.append(0.0 if ok else 1.0)
+        if ok:
+            assert np.array_equal(x[:, k].view(np.int64), sol.view(np.int64)), k
+    assert failed.tolist() == expected_failed
+    # of the last five (the sparse, zero, all-ones, just above and just below the
+    # threshold): the zero, the all-ones and the one below
+    assert expected_failed[-5:] == [0.0, 1.0, 1.0, 0.0, 1.0]
+
+
+def test_the_inverse_kernel_stops_at_the_first_singular_sample_of_any_block() -> None:
+    """The blocked inverse kernel returns the first failing sample, whichever
+    block it is in and whatever fails later, and has written every sample
+    before it (as the sample-by-sample kernel did)."""
+    design = paper_design()
+    n = 300
+    pose = np.tile(design.home_pose, (n, 1))
+    zeros = np.zeros((n, 6))
+    args = dy._args(dy.dynamics_parameters(design))
+    expected = dy.inverse_dynamics(design, pose, zeros, zeros)
+    for bad in ([130, 70], [0], [63], [64], [299]):
+        pos = np.ascontiguousarray(pose[:, :3])
+        pos[bad, 0] = np.nan
+        out = np.full((n, 6), 7.0)
+        first = dy._inverse_kernel(pos, dy._rotations(pose), zeros, zeros, zeros, *args, out)
+        assert first == min(bad)
+        np.testing.assert_array_equal(out[:first], expected[:first])

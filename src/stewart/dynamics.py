@@ -51,7 +51,7 @@ from ._types import Array
 from .checks import as_batch, check_six, raise_non_finite
 from .design import PlatformDesign
 from .errors import InputError, SingularityError
-from .kernels import leg_vector, rotation_into, solve6, solve6_in_place
+from .kernels import leg_vector_of, rotation_into, solve6, solve6_lanes
 
 __all__ = [
     "inverse_dynamics",
@@ -167,22 +167,47 @@ def _accel3(w0: float, w1: float, w2: float, wd0: float, wd1: float, wd2: float,
 
 
 @inline_kernel
-def _rotate3(Rl: Array, c: Array) -> _Vec3:
-    """Rl · c, the three entries."""
-    return (Rl[0, 0] * c[0] + Rl[0, 1] * c[1] + Rl[0, 2] * c[2],
-            Rl[1, 0] * c[0] + Rl[1, 1] * c[1] + Rl[1, 2] * c[2],
-            Rl[2, 0] * c[0] + Rl[2, 1] * c[1] + Rl[2, 2] * c[2])
+def _mat33(A: Array) -> _Mat33:
+    """The nine entries of a 3×3 array, row by row."""
+    return (A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0], A[2, 1], A[2, 2])
 
 
 @inline_kernel
-def _leg_state(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: _Vec3, w: _Vec3,
-               a: _Vec3, wd: _Vec3, Rl: Array) -> _LegState:
+def _rotate3(Rl: _Mat33, c: Array) -> _Vec3:
+    """Rl · c, the three entries (``Rl`` as nine scalars, row by row)."""
+    R00, R01, R02, R10, R11, R12, R20, R21, R22 = Rl
+    return (R00 * c[0] + R01 * c[1] + R02 * c[2],
+            R10 * c[0] + R11 * c[1] + R12 * c[2],
+            R20 * c[0] + R21 * c[1] + R22 * c[2])
+
+
+@inline_kernel
+def _leg_frame(F: Array, sa: float, ca: float, sb: float, cb: float) -> _Mat33:
+    """The leg frame ``Rl = F Rx(α) Ry(β)`` as nine scalars, row by row, from
+    the home leg frame ``F`` and the hinge angles' sines and cosines."""
+    A00, A01, A02 = cb, 0.0, sb
+    A10, A11, A12 = sa * sb, ca, -sa * cb
+    A20, A21, A22 = -ca * sb, sa, ca * cb
+    return (F[0, 0] * A00 + F[0, 1] * A10 + F[0, 2] * A20,
+            F[0, 0] * A01 + F[0, 1] * A11 + F[0, 2] * A21,
+            F[0, 0] * A02 + F[0, 1] * A12 + F[0, 2] * A22,
+            F[1, 0] * A00 + F[1, 1] * A10 + F[1, 2] * A20,
+            F[1, 0] * A01 + F[1, 1] * A11 + F[1, 2] * A21,
+            F[1, 0] * A02 + F[1, 1] * A12 + F[1, 2] * A22,
+            F[2, 0] * A00 + F[2, 1] * A10 + F[2, 2] * A20,
+            F[2, 0] * A01 + F[2, 1] * A11 + F[2, 2] * A21,
+            F[2, 0] * A02 + F[2, 1] * A12 + F[2, 2] * A22)
+
+
+@inline_kernel
+def _leg_state(bi: Array, F: Array, pi: Array, x: _Vec3, R: _Mat33, v: _Vec3, w: _Vec3,
+               a: _Vec3, wd: _Vec3) -> _LegState:
     """Exact kinematics of leg i for one platform state: the one leg computation
     of the dynamics (docs/derivations.md A.2), on scalars.
 
+    ``x`` [m] and the platform's rotation ``R`` (nine entries, row by row) and
     ``v``, ``w``, ``a``, ``wd``: the twist ``[v; ω]`` [m/s, rad/s] and its
-    derivative [m/s², rad/s²] as 3-tuples.  Fills the leg frame
-    ``Rl = F Rx(α) Ry(β)`` and returns ``ok`` and then, flat, ``r`` (3),
+    derivative [m/s², rad/s²] as 3-tuples.  Returns ``ok`` and then, flat, ``r`` (3),
     ``n`` (3), ``u`` (3), ``acc`` (3), ``l, l̇, l̈``, ``sin α, cos α, sin β,
     cos β``, ``α̇, β̇``, ``α̈, β̈``, ``ω_leg`` (3), ``ω̇_leg`` (3), ``a1`` (3),
     ``a2`` (3): r = R p_i [m], the unit leg vector n, the tip (platform joint)
@@ -190,17 +215,19 @@ def _leg_state(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: _Vec3, w: 
     acceleration, the hinge axes (all in {B}).  Flat, not nested tuples: less
     for numba to unpack, less compile time.  ``ok`` is False at a
     universal-joint singularity (cos β ≈ 0) or at l = 0; the rest is then
-    meaningless.
+    meaningless.  The leg frame is :func:`_leg_frame` of ``sin α`` … ``cos β``.
 
     Scalars, not scratch-array elements: LLVM must assume that a store into one
     float64 array may change every other one, so intermediates kept in arrays
     are reloaded after each store (docs/performance.md, "One Newton–Euler core").
+    Scalars in, scalars out, no array written: the inverse dynamics runs it
+    for many samples at once in SIMD lanes (docs/performance.md, "Round 8").
     """
     v0, v1, v2 = v
     w0, w1, w2 = w
     a0, a1_, a2_ = a
     wd0, wd1, wd2 = wd
-    r0, r1, r2, n0, n1, n2 = leg_vector(R, x, pi, bi)
+    r0, r1, r2, n0, n1, n2 = leg_vector_of(R, x, pi, bi)
     sq = 0.0
     sq += n0 * n0
     sq += n1 * n1
@@ -260,14 +287,6 @@ def _leg_state(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: _Vec3, w: 
     wld0 = qdd0 * h10 + qdd1 * h20 + ad * bd * x0
     wld1 = qdd0 * h11 + qdd1 * h21 + ad * bd * x1
     wld2 = qdd0 * h12 + qdd1 * h22 + ad * bd * x2
-    # leg frame Rl = F Rx(α) Ry(β)
-    A00, A01, A02 = cb, 0.0, sb
-    A10, A11, A12 = sa * sb, ca, -sa * cb
-    A20, A21, A22 = -ca * sb, sa, ca * cb
-    for k in range(3):
-        Rl[k, 0] = F[k, 0] * A00 + F[k, 1] * A10 + F[k, 2] * A20
-        Rl[k, 1] = F[k, 0] * A01 + F[k, 1] * A11 + F[k, 2] * A21
-        Rl[k, 2] = F[k, 0] * A02 + F[k, 1] * A12 + F[k, 2] * A22
     ok = length > 0.0 and not cb < UJOINT_SINGULAR_COS
     return (ok, r0, r1, r2, n0, n1, n2, u0, u1, u2, ac0, ac1, ac2, length, ld, ldd,
             sa, ca, sb, cb, ad, bd, qdd0, qdd1, wl0, wl1, wl2, wld0, wld1, wld2,
@@ -290,8 +309,10 @@ def _leg_motion(bi: Array, F: Array, pi: Array, x: Array, R: Array, v: Array, w:
     (ok, _r0, _r1, _r2, n[0], n[1], n[2], u[0], u[1], u[2], _ac0, _ac1, _ac2, sc[0], sc[1], sc[2],
      sa, ca, sb, cb, qd[0], qd[1], qdd[0], qdd[1], wl[0], wl[1], wl[2], wld[0], wld[1], wld[2],
      _h10, _h11, _h12, _h20, _h21, _h22) = _leg_state(
-        bi, F, pi, x, R, (v[0], v[1], v[2]), (w[0], w[1], w[2]), (a[0], a[1], a[2]),
-        (wd[0], wd[1], wd[2]), Rl)
+        bi, F, pi, (x[0], x[1], x[2]), _mat33(R), (v[0], v[1], v[2]), (w[0], w[1], w[2]),
+        (a[0], a[1], a[2]), (wd[0], wd[1], wd[2]))
+    (Rl[0, 0], Rl[0, 1], Rl[0, 2], Rl[1, 0], Rl[1, 1], Rl[1, 2], Rl[2, 0], Rl[2, 1],
+     Rl[2, 2]) = _leg_frame(F, sa, ca, sb, cb)
     if not ok:
         return False
     if angles:
@@ -339,12 +360,12 @@ def _sum33(A: Array, B: Array) -> _Mat33:
 
 
 @inline_kernel
-def _euler_in_body(Rb: Array, inertia: _Mat33, w0: float, w1: float, w2: float, wd0: float,
+def _euler_in_body(Rb: _Mat33, inertia: _Mat33, w0: float, w1: float, w2: float, wd0: float,
                    wd1: float, wd2: float, M0: float, M1: float, M2: float) -> _Vec3:
     """M + Rb (I ω̇ + ω × I ω) [N m]: a body's Euler terms about its COM in the
     base frame, from its angular velocity ω [rad/s] and acceleration ω̇
     [rad/s²] in its own frame ``Rb`` and its inertia [kg m²] there
-    (nine scalars, row by row).
+    (both nine scalars, row by row).
 
     Equal to ``Iw ω̇ + ω × Iw ω`` with ``Iw = Rb I Rbᵀ`` and the base-frame
     vectors (a rotation keeps cross products), without forming ``Iw``: 27
@@ -352,19 +373,20 @@ def _euler_in_body(Rb: Array, inertia: _Mat33, w0: float, w1: float, w2: float, 
     the Euler terms in the body frame").
     """
     I00, I01, I02, I10, I11, I12, I20, I21, I22 = inertia
+    R00, R01, R02, R10, R11, R12, R20, R21, R22 = Rb
     h0 = I00 * w0 + I01 * w1 + I02 * w2
     h1 = I10 * w0 + I11 * w1 + I12 * w2
     h2 = I20 * w0 + I21 * w1 + I22 * w2
     t0 = I00 * wd0 + I01 * wd1 + I02 * wd2 + w1 * h2 - w2 * h1
     t1 = I10 * wd0 + I11 * wd1 + I12 * wd2 + w2 * h0 - w0 * h2
     t2 = I20 * wd0 + I21 * wd1 + I22 * wd2 + w0 * h1 - w1 * h0
-    return (M0 + Rb[0, 0] * t0 + Rb[0, 1] * t1 + Rb[0, 2] * t2,
-            M1 + Rb[1, 0] * t0 + Rb[1, 1] * t1 + Rb[1, 2] * t2,
-            M2 + Rb[2, 0] * t0 + Rb[2, 1] * t1 + Rb[2, 2] * t2)
+    return (M0 + R00 * t0 + R01 * t1 + R02 * t2,
+            M1 + R10 * t0 + R11 * t1 + R12 * t2,
+            M2 + R20 * t0 + R21 * t1 + R22 * t2)
 
 
 @inline_kernel
-def _leg_euler_add(Rl: Array, inertia: _Mat33, sb: float, cb: float, ad: float, bd: float,
+def _leg_euler_add(Rl: _Mat33, inertia: _Mat33, sb: float, cb: float, ad: float, bd: float,
                    qdd0: float, qdd1: float, M0: float, M1: float, M2: float) -> _Vec3:
     """:func:`_euler_in_body` for a leg, ``Rl = F Rx(α) Ry(β)``, ``inertia``
     the leg's in that frame.  There the leg's angular velocity ``α̇ a1 + β̇ a2``
@@ -377,33 +399,163 @@ def _leg_euler_add(Rl: Array, inertia: _Mat33, sb: float, cb: float, ad: float, 
 
 
 @inline_kernel
-def _platform_euler_add(R: Array, inertia: Array, w0: float, w1: float, w2: float, wd0: float,
+def _platform_euler_add(R: _Mat33, inertia: Array, w0: float, w1: float, w2: float, wd0: float,
                         wd1: float, wd2: float, M0: float, M1: float, M2: float) -> _Vec3:
     """:func:`_euler_in_body` for the platform: ω, ω̇ [rad/s, rad/s²] given in
-    the base frame, turned into the platform's frame ``R`` (``Rᵀ ω``)."""
+    the base frame, turned into the platform's frame ``R`` (nine scalars, row
+    by row; ``Rᵀ ω``)."""
+    R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
     return _euler_in_body(
-        R, (inertia[0, 0], inertia[0, 1], inertia[0, 2], inertia[1, 0], inertia[1, 1],
-         inertia[1, 2], inertia[2, 0], inertia[2, 1], inertia[2, 2]),
-        R[0, 0] * w0 + R[1, 0] * w1 + R[2, 0] * w2,
-        R[0, 1] * w0 + R[1, 1] * w1 + R[2, 1] * w2,
-        R[0, 2] * w0 + R[1, 2] * w1 + R[2, 2] * w2,
-        R[0, 0] * wd0 + R[1, 0] * wd1 + R[2, 0] * wd2,
-        R[0, 1] * wd0 + R[1, 1] * wd1 + R[2, 1] * wd2,
-        R[0, 2] * wd0 + R[1, 2] * wd1 + R[2, 2] * wd2, M0, M1, M2)
+        R, _mat33(inertia),
+        R00 * w0 + R10 * w1 + R20 * w2,
+        R01 * w0 + R11 * w1 + R21 * w2,
+        R02 * w0 + R12 * w1 + R22 * w2,
+        R00 * wd0 + R10 * wd1 + R20 * wd2,
+        R01 * wd0 + R11 * wd1 + R21 * wd2,
+        R02 * wd0 + R12 * wd1 + R22 * wd2, M0, M1, M2)
+
+
+#: The per-leg constants of :func:`_leg_wrench`: masses of the lower and upper
+#: parts [kg], the friction coefficients Cp, Cu, Cs, gravity (3) [m/s²].
+_LegConstants = tuple[float, float, float, float, float, float, float, float]
+#: What :func:`_leg_wrench` returns: ok, the leg's row of J⁻¹ (6), φ and its moment (6).
+_LegWrench = tuple[bool, float, float, float, float, float, float, float, float, float, float,
+                   float, float]
+
+
+@inline_kernel
+def _leg_constants(masses: Array, grav: Array, fric: Array) -> _LegConstants:
+    """:data:`_LegConstants` from the design arrays of :func:`dynamics_parameters`."""
+    return (masses[0], masses[1], fric[0], fric[1], fric[2], grav[0], grav[1], grav[2])
+
+
+@inline_kernel
+def _leg_spring(fric: Array, i: int) -> tuple[bool, float, float]:
+    """Whether ``fric`` holds slide springs (a 15-array) and leg i's
+    stiffness [N/m] and rest length [m] (zeros without)."""
+    if fric.shape[0] > 3:
+        return True, fric[3 + i], fric[9 + i]
+    return False, 0.0, 0.0
+
+
+@inline_kernel
+def _leg_wrench(bi: Array, F: Array, pi: Array, x: _Vec3, R: _Mat33, v: _Vec3, w: _Vec3,
+                a: _Vec3, wd: _Vec3, cons: _LegConstants, coms: Array, Ileg: _Mat33,
+                springs: bool, spring_k: float, spring_l: float) -> _LegWrench:
+    """Leg i's part of :func:`_row_wrench` for one platform state, on scalars:
+    ``(ok, j0 … j5, q0 … q5)`` with ``j`` the leg's row of J⁻¹ (eq. 7) and ``q``
+    the force φ_i [N] the platform must supply at joint i when F = 0 and its
+    moment about the platform origin plus the platform joint's friction torque
+    [N m].  ``ok`` is False at a singular leg (the rest is then meaningless).
+
+    ``x`` [m], ``R`` (nine entries, row by row) and the twist and its
+    derivative as 3-tuples (see :func:`_leg_state`); ``cons`` from
+    :func:`_leg_constants`; ``Ileg`` the leg's two inertias summed, nine
+    scalars; with ``springs``, the slide spring's stiffness [N/m] and rest
+    length [m] (:func:`_leg_spring`).  No array is read per sample or
+    written: the inverse dynamics runs this for many samples at once
+    (docs/performance.md, "Round 8").
+    """
+    md, mu, Cp, Cu, Cs, g0_, g1_, g2_ = cons
+    w0, w1, w2 = w
+    (ok, r0, r1, r2, n0, n1, n2, _u0, _u1, _u2, ac0, ac1, ac2, length, ld, _ldd,
+     sa, ca, sb, cb, ad, bd, qdd0, qdd1, wl0, wl1, wl2, wld0, wld1, wld2,
+     h10, h11, h12, h20, h21, h22) = _leg_state(bi, F, pi, x, R, v, w, a, wd)
+    Rl = _leg_frame(F, sa, ca, sb, cb)
+    # lower part: COM at ρ_d = Rl c_d from the (fixed) base joint
+    rd0, rd1, rd2 = _rotate3(Rl, coms[0])
+    ad0, ad1, ad2 = _accel3(wl0, wl1, wl2, wld0, wld1, wld2, rd0, rd1, rd2, 0.0, 0.0, 0.0)
+    # upper part: COM at l n + Rl c_u; its origin moves with the tip
+    rc0, rc1, rc2 = _rotate3(Rl, coms[1])
+    au0, au1, au2 = _accel3(wl0, wl1, wl2, wld0, wld1, wld2, rc0, rc1, rc2, ac0, ac1, ac2)
+    # whole-leg moment about the base joint: Σ ρ × m (a − g) + I ω̇ + ω × I ω
+    t0 = md * (ad0 - g0_)
+    t1 = md * (ad1 - g1_)
+    t2 = md * (ad2 - g2_)
+    M0 = rd1 * t2 - rd2 * t1
+    M1 = rd2 * t0 - rd0 * t2
+    M2 = rd0 * t1 - rd1 * t0
+    t0 = mu * (au0 - g0_)
+    t1 = mu * (au1 - g1_)
+    t2 = mu * (au2 - g2_)
+    rx = length * n0 + rc0
+    ry = length * n1 + rc1
+    rz = length * n2 + rc2
+    M0 += ry * t2 - rz * t1
+    M1 += rz * t0 - rx * t2
+    M2 += rx * t1 - ry * t0
+    s_axial = n0 * t0 + n1 * t1 + n2 * t2 + Cp * ld
+    if springs:
+        # the slide spring acts on the upper part along the leg (docs/external-models.md)
+        s_axial += spring_k * (length - spring_l)
+    M0, M1, M2 = _leg_euler_add(Rl, Ileg, sb, cb, ad, bd, qdd0, qdd1, M0, M1, M2)
+    # torque of the platform joint's friction on the leg: τ_s = −Cs (ω_leg − ω_p)
+    ts0 = -Cs * (wl0 - w0)
+    ts1 = -Cs * (wl1 - w1)
+    ts2 = -Cs * (wl2 - w2)
+    # hinge equations: a_k · (l n × f) = a_k · (M_b − τ_s) + Cu q̇_k
+    rhs1 = (h10 * (M0 - ts0) + h11 * (M1 - ts1) + h12 * (M2 - ts2) + Cu * ad)
+    rhs2 = (h20 * (M0 - ts0) + h21 * (M1 - ts1) + h22 * (M2 - ts2) + Cu * bd)
+    # normal part of the tip force, g = y1 (a1 × n) + y2 (a2 × n): the basis
+    # is orthogonal with |a1 × n| = cos β, |a2 × n| = 1
+    y1 = rhs1 / (length * cb * cb)
+    y2 = rhs2 / length
+    c0 = h11 * n2 - h12 * n1
+    c1 = h12 * n0 - h10 * n2
+    c2 = h10 * n1 - h11 * n0
+    gg0 = y1 * c0
+    gg1 = y1 * c1
+    gg2 = y1 * c2
+    c0 = h21 * n2 - h22 * n1
+    c1 = h22 * n0 - h20 * n2
+    c2 = h20 * n1 - h21 * n0
+    gg0 += y2 * c0
+    gg1 += y2 * c1
+    gg2 += y2 * c2
+    # φ = s n + g: the force the platform must supply at joint i when F = 0
+    ph0 = s_axial * n0 + gg0
+    ph1 = s_axial * n1 + gg1
+    ph2 = s_axial * n2 + gg2
+    return (ok, n0, n1, n2, r1 * n2 - r2 * n1, r2 * n0 - r0 * n2, r0 * n1 - r1 * n0,
+            ph0, ph1, ph2, r1 * ph2 - r2 * ph1 + ts0, r2 * ph0 - r0 * ph2 + ts1,
+            r0 * ph1 - r1 * ph0 + ts2)
+
+
+@inline_kernel
+def _platform_wrench(R: _Mat33, w: _Vec3, wd: _Vec3, acc: _Vec3, mp: float, grav: Array,
+                     coms: Array, inertias: Array) -> _Vec6:
+    """The platform's own terms of :func:`_row_wrench` [N, N m]: m_p (a_c − g)
+    and ρ_p × m_p (a_c − g) + I_p ω̇ + ω × I_p ω about the origin (``R`` the
+    platform's rotation, nine scalars row by row; ``acc`` the origin's
+    acceleration [m/s²])."""
+    w0, w1, w2 = w
+    wd0, wd1, wd2 = wd
+    rp0, rp1, rp2 = _rotate3(R, coms[2])
+    q0, q1, q2 = _accel3(w0, w1, w2, wd0, wd1, wd2, rp0, rp1, rp2, acc[0], acc[1], acc[2])
+    t0 = mp * (q0 - grav[0])
+    t1 = mp * (q1 - grav[1])
+    t2 = mp * (q2 - grav[2])
+    M0 = rp1 * t2 - rp2 * t1
+    M1 = rp2 * t0 - rp0 * t2
+    M2 = rp0 * t1 - rp1 * t0
+    M0, M1, M2 = _platform_euler_add(R, inertias[2], w0, w1, w2, wd0, wd1, wd2, M0, M1, M2)
+    return t0, t1, t2, M0, M1, M2
 
 
 @inline_kernel
 def _row_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: Array,
                 p: Array, F: Array, masses: Array, coms: Array, inertias: Array, grav: Array,
-                fric: Array, Jinv: Array, Rl: Array) -> tuple[bool, _Vec6]:
+                fric: Array, Jinv: Array) -> tuple[bool, _Vec6]:
     """M(pose) twist_dot + η(pose, twist) [N, N m] for one platform state, and the
     rows of J⁻¹ (eq. 7) into Jinv: the one Newton–Euler core of the module
-    (the inverse, task-space and forward passes and the model plant).
+    (the task-space and forward passes and the model plant; the inverse
+    dynamics runs the same two parts, :func:`_leg_wrench` and
+    :func:`_platform_wrench`, for many samples at once).
 
     Returns ``(ok, (f, m))`` as a 6-tuple of scalars; ``ok`` is False at a
     singular leg (the sums are then partial).  Gravity and friction are whatever
     ``grav`` and ``fric`` hold (zeros switch them off; the slide springs are
-    read only from a 15-array).  ``Rl``: a 3×3 work array.
+    read only from a 15-array).
 
     Derivation (docs/derivations.md A.3–A.5): per leg, the whole leg's moment
     about the base joint projected on the two hinge axes gives the tip force's
@@ -412,21 +564,17 @@ def _row_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: 
     ``(J⁻¹)ᵀ F + W``.  Every intermediate is a scalar local (see
     :func:`_leg_state`).
     """
-    md, mu, mp = masses[0], masses[1], masses[2]
-    Cp, Cu, Cs = fric[0], fric[1], fric[2]
-    g0_, g1_, g2_ = grav[0], grav[1], grav[2]
-    springs = fric.shape[0] > 3
+    cons = _leg_constants(masses, grav, fric)
     # both parts of a leg turn together (ω, ω̇ of the leg): one inertia, the
     # sum of the two about their own COMs in the leg frame (their COM offsets
-    # are in the moment sums above)
+    # are in the moment sums)
     Ileg = _sum33(inertias[0], inertias[1])
-    w0, w1, w2 = w[0], w[1], w[2]
-    a0, a1_, a2_ = a[0], a[1], a[2]
-    wd0, wd1, wd2 = wd[0], wd[1], wd[2]
+    xs = (x[0], x[1], x[2])
+    Rm = _mat33(R)
     vel = (v[0], v[1], v[2])
-    om = (w0, w1, w2)
-    acc = (a0, a1_, a2_)
-    omd = (wd0, wd1, wd2)
+    om = (w[0], w[1], w[2])
+    acc = (a[0], a[1], a[2])
+    omd = (wd[0], wd[1], wd[2])
     o0 = 0.0
     o1 = 0.0
     o2 = 0.0
@@ -435,125 +583,54 @@ def _row_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: 
     o5 = 0.0
     ok = True
     for i in range(6):
-        (ok, r0, r1, r2, n0, n1, n2, _u0, _u1, _u2, ac0, ac1, ac2, length, ld, _ldd,
-         _sa, _ca, sb, cb, ad, bd, qdd0, qdd1, wl0, wl1, wl2, wld0, wld1, wld2,
-         h10, h11, h12, h20, h21, h22) = _leg_state(b[i], F[i], p[i], x, R, vel, om, acc, omd, Rl)
+        springs, spring_k, spring_l = _leg_spring(fric, i)
+        (ok, Jinv[i, 0], Jinv[i, 1], Jinv[i, 2], Jinv[i, 3], Jinv[i, 4], Jinv[i, 5],
+         q0, q1, q2, q3, q4, q5) = _leg_wrench(b[i], F[i], p[i], xs, Rm, vel, om, acc, omd,
+                                               cons, coms, Ileg, springs, spring_k, spring_l)
         if not ok:
             break
-        Jinv[i, 0] = n0
-        Jinv[i, 1] = n1
-        Jinv[i, 2] = n2
-        Jinv[i, 3] = r1 * n2 - r2 * n1
-        Jinv[i, 4] = r2 * n0 - r0 * n2
-        Jinv[i, 5] = r0 * n1 - r1 * n0
-        # lower part: COM at ρ_d = Rl c_d from the (fixed) base joint
-        rd0, rd1, rd2 = _rotate3(Rl, coms[0])
-        ad0, ad1, ad2 = _accel3(wl0, wl1, wl2, wld0, wld1, wld2, rd0, rd1, rd2, 0.0, 0.0, 0.0)
-        # upper part: COM at l n + Rl c_u; its origin moves with the tip
-        rc0, rc1, rc2 = _rotate3(Rl, coms[1])
-        au0, au1, au2 = _accel3(wl0, wl1, wl2, wld0, wld1, wld2, rc0, rc1, rc2, ac0, ac1, ac2)
-        # whole-leg moment about the base joint: Σ ρ × m (a − g) + I ω̇ + ω × I ω
-        t0 = md * (ad0 - g0_)
-        t1 = md * (ad1 - g1_)
-        t2 = md * (ad2 - g2_)
-        M0 = rd1 * t2 - rd2 * t1
-        M1 = rd2 * t0 - rd0 * t2
-        M2 = rd0 * t1 - rd1 * t0
-        t0 = mu * (au0 - g0_)
-        t1 = mu * (au1 - g1_)
-        t2 = mu * (au2 - g2_)
-        rx = length * n0 + rc0
-        ry = length * n1 + rc1
-        rz = length * n2 + rc2
-        M0 += ry * t2 - rz * t1
-        M1 += rz * t0 - rx * t2
-        M2 += rx * t1 - ry * t0
-        s_axial = n0 * t0 + n1 * t1 + n2 * t2 + Cp * ld
-        if springs:
-            # the slide spring acts on the upper part along the leg (docs/external-models.md)
-            s_axial += fric[3 + i] * (length - fric[9 + i])
-        M0, M1, M2 = _leg_euler_add(Rl, Ileg, sb, cb, ad, bd, qdd0, qdd1, M0, M1, M2)
-        # torque of the platform joint's friction on the leg: τ_s = −Cs (ω_leg − ω_p)
-        ts0 = -Cs * (wl0 - w0)
-        ts1 = -Cs * (wl1 - w1)
-        ts2 = -Cs * (wl2 - w2)
-        # hinge equations: a_k · (l n × f) = a_k · (M_b − τ_s) + Cu q̇_k
-        rhs1 = (h10 * (M0 - ts0) + h11 * (M1 - ts1) + h12 * (M2 - ts2) + Cu * ad)
-        rhs2 = (h20 * (M0 - ts0) + h21 * (M1 - ts1) + h22 * (M2 - ts2) + Cu * bd)
-        # normal part of the tip force, g = y1 (a1 × n) + y2 (a2 × n): the basis
-        # is orthogonal with |a1 × n| = cos β, |a2 × n| = 1
-        y1 = rhs1 / (length * cb * cb)
-        y2 = rhs2 / length
-        c0 = h11 * n2 - h12 * n1
-        c1 = h12 * n0 - h10 * n2
-        c2 = h10 * n1 - h11 * n0
-        gg0 = y1 * c0
-        gg1 = y1 * c1
-        gg2 = y1 * c2
-        c0 = h21 * n2 - h22 * n1
-        c1 = h22 * n0 - h20 * n2
-        c2 = h20 * n1 - h21 * n0
-        gg0 += y2 * c0
-        gg1 += y2 * c1
-        gg2 += y2 * c2
-        # φ = s n + g: the force the platform must supply at joint i when F = 0
-        ph0 = s_axial * n0 + gg0
-        ph1 = s_axial * n1 + gg1
-        ph2 = s_axial * n2 + gg2
-        o0 += ph0
-        o1 += ph1
-        o2 += ph2
-        o3 += r1 * ph2 - r2 * ph1 + ts0
-        o4 += r2 * ph0 - r0 * ph2 + ts1
-        o5 += r0 * ph1 - r1 * ph0 + ts2
+        o0 += q0
+        o1 += q1
+        o2 += q2
+        o3 += q3
+        o4 += q4
+        o5 += q5
     if not ok:
         return False, (o0, o1, o2, o3, o4, o5)
-    # platform: m_p (a_c − g) and ρ_p × m_p (a_c − g) + I_p ω̇ + ω × I_p ω about the origin
-    rp0, rp1, rp2 = _rotate3(R, coms[2])
-    q0, q1, q2 = _accel3(w0, w1, w2, wd0, wd1, wd2, rp0, rp1, rp2, a0, a1_, a2_)
-    t0 = mp * (q0 - g0_)
-    t1 = mp * (q1 - g1_)
-    t2 = mp * (q2 - g2_)
+    t0, t1, t2, M0, M1, M2 = _platform_wrench(Rm, om, omd, acc, masses[2], grav, coms, inertias)
     o0 += t0
     o1 += t1
     o2 += t2
-    M0 = rp1 * t2 - rp2 * t1
-    M1 = rp2 * t0 - rp0 * t2
-    M2 = rp0 * t1 - rp1 * t0
-    M0, M1, M2 = _platform_euler_add(R, inertias[2], w0, w1, w2, wd0, wd1, wd2, M0, M1, M2)
     o3 += M0
     o4 += M1
     o5 += M2
     return True, (o0, o1, o2, o3, o4, o5)
 
-
 @kernel
 def _task_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: Array,
                  p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
-                 grav: Array, fric: Array, Jinv: Array, out: Array, ws33: Array) -> bool:
+                 grav: Array, fric: Array, Jinv: Array, out: Array) -> bool:
     """out = M(pose) twist_dot + η(pose, twist) for one platform state and the
-    rows of J⁻¹ into Jinv (:func:`_row_wrench` into an array; ``ws33`` from
-    :func:`scratch_arrays`).  False at a singular leg.  A compiled function of
+    rows of J⁻¹ into Jinv (:func:`_row_wrench` into an array).  False at a
+    singular leg.  A compiled function of
     its own, not inlined: the task-space pass calls it seven times per state.
     """
-    ok, o = _row_wrench(x, R, v, w, a, wd, b, p, F, masses, coms, inertias, grav, fric, Jinv,
-                        ws33[0])
+    ok, o = _row_wrench(x, R, v, w, a, wd, b, p, F, masses, coms, inertias, grav, fric, Jinv)
     out[0], out[1], out[2], out[3], out[4], out[5] = o
     return ok
 
 
 @kernel
-def scratch_arrays() -> tuple[Array, Array]:
-    """Work arrays ``(ws33, ws6)`` for :func:`_task_wrench` and
-    :func:`_task_space_one` (also what :func:`forward_one_kernel` needs),
-    allocated by the calling kernel."""
-    return np.zeros((2, 3, 3)), np.zeros((4, 6))
+def scratch_arrays() -> Array:
+    """The work array ``ws6`` (4, 6) of :func:`_task_space_one` (also what
+    :func:`forward_one_kernel` needs), allocated by the calling kernel."""
+    return np.zeros((4, 6))
 
 
 @kernel
 def _task_space_one(x: Array, R: Array, twist: Array, b: Array, p: Array, F: Array,
                     masses: Array, coms: Array, inertias: Array, grav: Array, fric: Array,
-                    M: Array, eta: Array, Jinv: Array, ws33: Array, ws6: Array) -> bool:
+                    M: Array, eta: Array, Jinv: Array, ws6: Array) -> bool:
     """M (6×6), η (6) and J⁻¹ at one state (M from unit accelerations at rest,
     without gravity or friction: the acceleration terms are exactly linear)."""
     e = ws6[0]
@@ -564,32 +641,32 @@ def _task_space_one(x: Array, R: Array, twist: Array, b: Array, p: Array, F: Arr
         e[:] = 0.0
         e[j] = 1.0
         if not _task_wrench(x, R, zero3, zero3, e[:3], e[3:], b, p, F, masses, coms,
-                            inertias, zero3, zero3, Jinv, col, ws33):
+                            inertias, zero3, zero3, Jinv, col):
             return False
         for i in range(6):
             M[i, j] = col[i]
     return _task_wrench(x, R, twist[:3], twist[3:], zero3, zero3, b, p, F, masses, coms,
-                        inertias, grav, fric, Jinv, eta, ws33)
+                        inertias, grav, fric, Jinv, eta)
 
 
 @kernel
 def forward_one_kernel(x: Array, R: Array, twist: Array, forces: Array, wrench: Array,
                        b: Array, p: Array, F: Array, masses: Array, coms: Array,
                        inertias: Array, grav: Array, fric: Array, out: Array, M: Array,
-                       Jinv: Array, ws33: Array, ws6: Array) -> bool:
+                       Jinv: Array, ws6: Array) -> bool:
     """twist_dot = M⁻¹ ((J⁻¹)ᵀ F + W − η) [m/s², rad/s²] into ``out`` at one state.
 
     The compiled forward dynamics of one sample, for kernels that integrate
     the model (:class:`~stewart.plants.model.ModelPlant`): ``x`` [m], ``R``,
     ``twist`` [m/s, rad/s], leg ``forces`` [N], platform ``wrench`` [N, N m],
     the design arrays of :func:`dynamics_parameters` (``b`` … ``fric``), ``M``
-    and ``Jinv`` 6×6 work arrays and ``ws33``, ``ws6`` from
-    :func:`scratch_arrays`.  Returns False at a singular state.
+    and ``Jinv`` 6×6 work arrays and ``ws6`` from :func:`scratch_arrays`.
+    Returns False at a singular state.
     """
     eta = ws6[3]
     rhs = ws6[1]  # free again once M is built
     if not _task_space_one(x, R, twist, b, p, F, masses, coms, inertias, grav, fric, M, eta,
-                           Jinv, ws33, ws6):
+                           Jinv, ws6):
         return False
     for j in range(6):
         s = wrench[j] - eta[j]
@@ -603,6 +680,12 @@ def forward_one_kernel(x: Array, R: Array, twist: Array, forces: Array, wrench: 
 _INVERSE, _TASK_SPACE, _FORWARD = 0, 1, 2
 
 
+#: Samples per block of :func:`_inverse_kernel` (its work arrays, ≈ 17 KB,
+#: stay in the first-level cache; 16–128 measured alike, 256 slower:
+#: docs/performance.md, "Round 8").
+_ID_BLOCK = 64
+
+
 @kernel
 def _inverse_kernel(pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Array,
                     p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
@@ -610,38 +693,87 @@ def _inverse_kernel(pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Ar
     """The batch inverse dynamics: out = F solving (J⁻¹)ᵀ F = M ẍ + η − W
     (X = twist_dot) row by row, −1 on success or the first singular sample.
 
-    :func:`_row_wrench` (the Newton–Euler core, inlined here: ``start()`` runs
-    it on every row of a trajectory, docs/performance.md "Supervisor start(),
-    round 5") and (J⁻¹)ᵀ solved in place
-    (:func:`~stewart.kernels.solve6_in_place`).  A kernel of its own, not a
-    mode of :func:`_batch_kernel`.
+    The operations of :func:`_row_wrench` and of the solve of (J⁻¹)ᵀ in place
+    (:func:`~stewart.kernels.solve6_in_place`), in the same order, so the
+    same forces bit for bit; but leg by leg over blocks of
+    :data:`_ID_BLOCK` samples: the samples' states are copied into one
+    column each of a work array, and the loop over a block's samples, with
+    :func:`_leg_wrench` inlined, reads and writes only those columns, which
+    lets LLVM run it in SIMD lanes, several samples per instruction
+    (``start()`` runs this on every row of a trajectory; docs/performance.md,
+    "Round 8"); so do :func:`_platform_wrench` and the solve
+    (:func:`~stewart.kernels.solve6_lanes`).
     """
-    Jinv = np.empty((6, 6))
-    JT = np.empty((6, 6))
-    rhs = np.empty(6)
-    sol = np.empty(6)
-    Rl = np.empty((3, 3))
-    for k in range(pos.shape[0]):
-        ok, o = _row_wrench(pos[k], Rs[k], tw[k, :3], tw[k, 3:], X[k, :3], X[k, 3:], b, p, F,
-                            masses, coms, inertias, grav, fric, Jinv, Rl)
-        if not ok:
-            return k
-        o0, o1, o2, o3, o4, o5 = o
-        rhs[0] = o0 - wr[k, 0]
-        rhs[1] = o1 - wr[k, 1]
-        rhs[2] = o2 - wr[k, 2]
-        rhs[3] = o3 - wr[k, 3]
-        rhs[4] = o4 - wr[k, 4]
-        rhs[5] = o5 - wr[k, 5]
-        for i in range(6):
+    nb = _ID_BLOCK
+    n_all = pos.shape[0]
+    S = np.empty((24, nb))      # per sample: x (3), R (9), v, ω, v̇, ω̇
+    acc = np.empty((6, nb))     # Σ φ and moments, then the right-hand side
+    JT = np.empty((6, 6, nb))   # (J⁻¹)ᵀ: leg i's row of J⁻¹ is column i
+    regular = np.empty(nb)      # 1.0 while every leg so far was regular
+    sol = np.empty((6, nb))
+    failed = np.empty(nb)
+    work = np.empty((4, nb))
+    cons = _leg_constants(masses, grav, fric)
+    Ileg = _sum33(inertias[0], inertias[1])
+    mp = masses[2]
+    for k0 in range(0, n_all, nb):
+        n = min(nb, n_all - k0)
+        for k in range(n):
+            r = k0 + k
+            for j in range(3):
+                S[j, k] = pos[r, j]
+            for i in range(3):
+                for j in range(3):
+                    S[3 + 3 * i + j, k] = Rs[r, i, j]
             for j in range(6):
-                JT[i, j] = Jinv[j, i]
-        if solve6_in_place(JT, rhs, sol) == 0:
-            return k
+                S[12 + j, k] = tw[r, j]
+                S[18 + j, k] = X[r, j]
+                acc[j, k] = 0.0
+            regular[k] = 1.0
         for i in range(6):
-            out[k, i] = sol[i]
+            bi = b[i]
+            Fi = F[i]
+            pi = p[i]
+            springs, spring_k, spring_l = _leg_spring(fric, i)
+            for k in range(n):
+                (ok, JT[0, i, k], JT[1, i, k], JT[2, i, k], JT[3, i, k], JT[4, i, k],
+                 JT[5, i, k], q0, q1, q2, q3, q4, q5) = _leg_wrench(
+                    bi, Fi, pi, (S[0, k], S[1, k], S[2, k]),
+                    (S[3, k], S[4, k], S[5, k], S[6, k], S[7, k], S[8, k], S[9, k],
+                     S[10, k], S[11, k]), (S[12, k], S[13, k], S[14, k]),
+                    (S[15, k], S[16, k], S[17, k]), (S[18, k], S[19, k], S[20, k]),
+                    (S[21, k], S[22, k], S[23, k]), cons, coms, Ileg, springs, spring_k,
+                    spring_l)
+                # the sums of a sample with a singular leg are never used
+                acc[0, k] += q0
+                acc[1, k] += q1
+                acc[2, k] += q2
+                acc[3, k] += q3
+                acc[4, k] += q4
+                acc[5, k] += q5
+                regular[k] = regular[k] if ok else 0.0
+        for k in range(n):
+            t0, t1, t2, M0, M1, M2 = _platform_wrench(
+                (S[3, k], S[4, k], S[5, k], S[6, k], S[7, k], S[8, k], S[9, k], S[10, k],
+                 S[11, k]), (S[15, k], S[16, k], S[17, k]), (S[21, k], S[22, k], S[23, k]),
+                (S[18, k], S[19, k], S[20, k]), mp, grav, coms, inertias)
+            acc[0, k] += t0
+            acc[1, k] += t1
+            acc[2, k] += t2
+            acc[3, k] += M0
+            acc[4, k] += M1
+            acc[5, k] += M2
+        for j in range(6):
+            for k in range(n):
+                acc[j, k] -= wr[k0 + k, j]
+        solve6_lanes(JT, acc, sol, failed, work, n)
+        for k in range(n):
+            r = k0 + k
+            if regular[k] == 0.0 or failed[k] != 0.0:
+                return r
+            for i in range(6):
+                out[r, i] = sol[i, k]
     return -1
-
 
 @kernel
 def _batch_kernel(mode: int, pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Array,
@@ -658,15 +790,15 @@ def _batch_kernel(mode: int, pos: Array, Rs: Array, tw: Array, X: Array, wr: Arr
     """
     Jinv = np.empty((6, 6))
     M = np.empty((6, 6))
-    ws33, ws6 = scratch_arrays()
+    ws6 = scratch_arrays()
     for k in range(pos.shape[0]):
         if mode == _TASK_SPACE:
             if not _task_space_one(pos[k], Rs[k], tw[k], b, p, F, masses, coms, inertias, grav,
-                                   fric, Ms[k], out[k], Jinvs[k], ws33, ws6):
+                                   fric, Ms[k], out[k], Jinvs[k], ws6):
                 return k
         else:
             if not forward_one_kernel(pos[k], Rs[k], tw[k], X[k], wr[k], b, p, F, masses, coms,
-                                      inertias, grav, fric, out[k], M, Jinv, ws33, ws6):
+                                      inertias, grav, fric, out[k], M, Jinv, ws6):
                 return k
     return -1
 
@@ -716,14 +848,14 @@ def _energy_kernel(pos: Array, Rs: Array, tw: Array, b: Array, p: Array, F: Arra
                 return k
             length = sc[0]
             # lower part
-            rho[0], rho[1], rho[2] = _rotate3(Rl, coms[0])
+            rho[0], rho[1], rho[2] = _rotate3(_mat33(Rl), coms[0])
             _cross_into(wl, rho, vel)
             T += 0.5 * md * (vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2)
             for j in range(3):
                 V -= md * grav[j] * (b[i, j] + rho[j])
             T = _add_rotational_energy(T, Rl, inertias[0], wl, Iw)
             # upper part
-            rho[0], rho[1], rho[2] = _rotate3(Rl, coms[1])
+            rho[0], rho[1], rho[2] = _rotate3(_mat33(Rl), coms[1])
             _cross_into(wl, rho, vel)
             for j in range(3):
                 vel[j] += u[j]
@@ -736,7 +868,7 @@ def _energy_kernel(pos: Array, Rs: Array, tw: Array, b: Array, p: Array, F: Arra
             # friction (power delivered by it, never positive)
             dw = (wl[0] - w[0]) ** 2 + (wl[1] - w[1]) ** 2 + (wl[2] - w[2]) ** 2
             P -= Cp * sc[1] ** 2 + Cu * (qd[0] ** 2 + qd[1] ** 2) + Cs * dw
-        rho[0], rho[1], rho[2] = _rotate3(R, coms[2])
+        rho[0], rho[1], rho[2] = _rotate3(_mat33(R), coms[2])
         _cross_into(w, rho, vel)
         for j in range(3):
             vel[j] += v[j]

@@ -22,11 +22,13 @@ __all__ = [
     "euler_into",
     "legs_into",
     "leg_vector",
+    "leg_vector_of",
     "body_accel_into",
     "jacobian_rows_into",
     "solve6",
     "solve6_sign",
     "solve6_in_place",
+    "solve6_lanes",
 ]
 
 
@@ -99,9 +101,22 @@ def leg_vector(R: Array, x: Array, pi: Array, bi: Array
     six scalars ``(r0, r1, r2, L0, L1, L2)``: the start of the per-leg
     computations on scalars (the dynamics' leg state, the model plant's leg
     length and rate).  Inlined: the callers keep the six in registers."""
-    r0 = R[0, 0] * pi[0] + R[0, 1] * pi[1] + R[0, 2] * pi[2]
-    r1 = R[1, 0] * pi[0] + R[1, 1] * pi[1] + R[1, 2] * pi[2]
-    r2 = R[2, 0] * pi[0] + R[2, 1] * pi[1] + R[2, 2] * pi[2]
+    return leg_vector_of((R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0],
+                          R[2, 1], R[2, 2]), (x[0], x[1], x[2]), pi, bi)
+
+
+@inline_kernel
+def leg_vector_of(R: tuple[float, float, float, float, float, float, float, float, float],
+                  x: tuple[float, float, float], pi: Array, bi: Array
+                  ) -> tuple[float, float, float, float, float, float]:
+    """:func:`leg_vector` of ``R`` given as its nine entries row by row and
+    ``x`` [m] as three scalars: for kernels that hold the platform's state in
+    registers (the inverse dynamics runs it for many samples at once,
+    docs/performance.md "Round 8")."""
+    R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+    r0 = R00 * pi[0] + R01 * pi[1] + R02 * pi[2]
+    r1 = R10 * pi[0] + R11 * pi[1] + R12 * pi[2]
+    r2 = R20 * pi[0] + R21 * pi[1] + R22 * pi[2]
     return r0, r1, r2, x[0] + r0 - bi[0], x[1] + r1 - bi[1], x[2] + r2 - bi[2]
 
 
@@ -209,3 +224,79 @@ def solve6_in_place(M: Array, y: Array, x: Array) -> int:
             s -= M[c, j] * x[j]
         x[c] = s / M[c, c]
     return sign
+
+
+@inline_kernel
+def solve6_lanes(A: Array, y: Array, x: Array, failed: Array, work: Array, n: int) -> None:
+    """:func:`solve6_in_place` for ``n`` systems at once, one per last index:
+    ``A`` (6, 6, ≥ n) ``[row, column, system]`` and ``y`` (6, ≥ n), which it
+    overwrites, the solutions into ``x`` (6, ≥ n) and ``failed[k] = 1.0``
+    where system k is singular (where :func:`solve6_in_place` returns 0;
+    its ``x`` is then meaningless), else 0.0; ``work`` (4, ≥ n) scratch.
+
+    The same operations on each system in the same order, so the same ``x``
+    bit for bit.  Every innermost loop runs over the systems and reads and
+    writes one column of each array, and the pivot search, the row exchange
+    and the skipped elimination of a zero factor are selects, not branches:
+    that lets LLVM run the systems in SIMD lanes (the inverse dynamics'
+    solve, docs/performance.md "Round 8").  Only the columns ≥ c of row c and
+    its pivot row are exchanged: the columns < c are never read again (the
+    sign of the determinant is not kept).
+    """
+    tol = work[0]
+    best = work[1]
+    piv = work[2]
+    f = work[3]
+    for k in range(n):
+        tol[k] = 0.0
+    for i in range(6):
+        for j in range(6):
+            for k in range(n):
+                tol[k] = max(tol[k], abs(A[i, j, k]))
+    for k in range(n):
+        failed[k] = 1.0 if tol[k] == 0.0 else 0.0
+        tol[k] = 1e-13 * tol[k]
+    for c in range(6):
+        for k in range(n):
+            best[k] = abs(A[c, c, k])
+            piv[k] = c
+        for rr in range(c + 1, 6):
+            for k in range(n):
+                v = abs(A[rr, c, k])
+                better = v > best[k]
+                best[k] = v if better else best[k]
+                piv[k] = rr if better else piv[k]
+        for k in range(n):
+            failed[k] = 1.0 if best[k] <= tol[k] else failed[k]
+        for rr in range(c + 1, 6):
+            for j in range(c, 6):
+                for k in range(n):
+                    a = A[c, j, k]
+                    b = A[rr, j, k]
+                    swap = piv[k] == rr
+                    A[c, j, k] = b if swap else a
+                    A[rr, j, k] = a if swap else b
+            for k in range(n):
+                a = y[c, k]
+                b = y[rr, k]
+                swap = piv[k] == rr
+                y[c, k] = b if swap else a
+                y[rr, k] = a if swap else b
+        for rr in range(c + 1, 6):
+            for k in range(n):
+                f[k] = A[rr, c, k] / A[c, c, k]
+            for j in range(c, 6):
+                for k in range(n):
+                    v = A[rr, j, k]
+                    A[rr, j, k] = v if f[k] == 0.0 else v - f[k] * A[c, j, k]
+            for k in range(n):
+                v = y[rr, k]
+                y[rr, k] = v if f[k] == 0.0 else v - f[k] * y[c, k]
+    for c in range(5, -1, -1):
+        for k in range(n):
+            x[c, k] = y[c, k]
+        for j in range(c + 1, 6):
+            for k in range(n):
+                x[c, k] -= A[c, j, k] * x[j, k]
+        for k in range(n):
+            x[c, k] = x[c, k] / A[c, c, k]

@@ -84,8 +84,7 @@ def _leg_length_rate(R: Array, x: Array, v: Array, w: Array, pi: Array,
 def _derivative(s: Array, forces: Array, wrench: Array, b: Array, p: Array, F: Array,
                 masses: Array, coms: Array, inertias: Array, grav: Array, fric: Array,
                 lo: float, hi: float, k_stop: float, c_stop: float, out: Array, R: Array,
-                legF: Array, acc: Array, M: Array, Jinv: Array, ws33: Array,
-                ws6: Array) -> bool:
+                legF: Array, acc: Array, M: Array, Jinv: Array, ws6: Array) -> bool:
     """ds/dt for s = [x(3), q(4), v(3), ω(3)]; False if the dynamics failed."""
     q = s[3:7]
     _quat_to_matrix(q, R)
@@ -104,7 +103,7 @@ def _derivative(s: Array, forces: Array, wrench: Array, b: Array, p: Array, F: A
             f += max(0.0, k_stop * (lo - length) - c_stop * ld)
         legF[i] = f
     if not forward_one_kernel(x, R, twist, legF, wrench, b, p, F, masses, coms, inertias, grav,
-                              fric, acc, M, Jinv, ws33, ws6):
+                              fric, acc, M, Jinv, ws6):
         return False
     for k in range(3):
         out[k] = v[k]
@@ -132,7 +131,7 @@ def _rk4_run(state: Array, forces: Array, wrench: Array, h: float, nsub: int, b:
     acc = np.empty(6)
     M = np.empty((6, 6))
     Jinv = np.empty((6, 6))
-    ws33, ws6 = scratch_arrays()
+    ws6 = scratch_arrays()
     k1 = np.empty(13)
     k2 = np.empty(13)
     k3 = np.empty(13)
@@ -140,22 +139,22 @@ def _rk4_run(state: Array, forces: Array, wrench: Array, h: float, nsub: int, b:
     tmp = np.empty(13)
     for step in range(nsub):
         ok = _derivative(state, forces, wrench, b, p, F, masses, coms, inertias, grav, fric,
-                         lo, hi, k_stop, c_stop, k1, R, legF, acc, M, Jinv, ws33, ws6)
+                         lo, hi, k_stop, c_stop, k1, R, legF, acc, M, Jinv, ws6)
         for j in range(13):
             tmp[j] = state[j] + 0.5 * h * k1[j]
         ok = ok and _derivative(tmp, forces, wrench, b, p, F, masses, coms, inertias, grav,
                                 fric, lo, hi, k_stop, c_stop, k2, R, legF, acc, M, Jinv,
-                                ws33, ws6)
+                                ws6)
         for j in range(13):
             tmp[j] = state[j] + 0.5 * h * k2[j]
         ok = ok and _derivative(tmp, forces, wrench, b, p, F, masses, coms, inertias, grav,
                                 fric, lo, hi, k_stop, c_stop, k3, R, legF, acc, M, Jinv,
-                                ws33, ws6)
+                                ws6)
         for j in range(13):
             tmp[j] = state[j] + h * k3[j]
         ok = ok and _derivative(tmp, forces, wrench, b, p, F, masses, coms, inertias, grav,
                                 fric, lo, hi, k_stop, c_stop, k4, R, legF, acc, M, Jinv,
-                                ws33, ws6)
+                                ws6)
         if not ok:
             return step
         for j in range(13):
