@@ -30,10 +30,10 @@ Exits non-zero if a target is missed.
 ``bench_loop.py --supervisor [--cpu]`` measures only the supervisor's share:
 rounds of (bare ``mj_step`` block, unsupervised run, supervised run) in turn,
 the two supervisor ratios above, and the time inside each of its hooks during
-a supervised run; ``--cpu`` times with this thread's CPU time
-(``time.thread_time``) instead of the wall clock, so that the figures hold on
-a loaded shared machine (docs/performance.md, "Supervisor per tick (helper
-round 3)").
+a supervised run (``--rounds N``: N rounds instead of 7); ``--cpu`` times
+with this thread's CPU time (``time.thread_time``) instead of the wall clock,
+so that the figures hold on a loaded shared machine (docs/performance.md,
+"Supervisor per tick (helper round 3)").
 """
 
 from __future__ import annotations
@@ -121,7 +121,7 @@ def _timed_hooks(sup_cls: type, clock: Callable[[], float]) -> dict[str, tuple[f
             for name, v in spent.items()}
 
 
-def supervisor_only(clock: Callable[[], float]) -> int:
+def supervisor_only(clock: Callable[[], float], rounds: int = ROUNDS) -> int:
     """The supervisor's share of the closed loop (``--supervisor``)."""
     from stewart.safety import Supervisor
 
@@ -137,7 +137,7 @@ def supervisor_only(clock: Callable[[], float]) -> int:
     supervised_run(cfg)
     _bare_block(bare_plant, hold, ticks, clock)
     bares, plain, supervised = [], [], []
-    for _ in range(ROUNDS):
+    for _ in range(rounds):
         bares.append(_bare_block(bare_plant, hold, ticks, clock))
         t0 = clock()
         run_closed_loop(cfg, progress=False)
@@ -149,7 +149,7 @@ def supervisor_only(clock: Callable[[], float]) -> int:
     bare = med(bares) / ticks
     sup_tick = med([(b - a) / ticks for a, b in zip(plain, supervised, strict=True)])
     sup_ratio = med([b / s for b, s in zip(bares, supervised, strict=True)])
-    print(f"\nmedians of {ROUNDS} rounds (bare block, unsupervised, supervised in turn)")
+    print(f"\nmedians of {rounds} rounds (bare block, unsupervised, supervised in turn)")
     report("bare mj_step, per step", bare)
     report("unsupervised closed loop, per tick", med(plain) / ticks)
     report("supervised closed loop, per tick", med(supervised) / ticks)
@@ -168,8 +168,11 @@ def supervisor_only(clock: Callable[[], float]) -> int:
 
 def main() -> int:
     if "--supervisor" in sys.argv[1:]:
+        rounds = ROUNDS
+        if "--rounds" in sys.argv[1:]:
+            rounds = int(sys.argv[sys.argv.index("--rounds") + 1])
         return supervisor_only(time.thread_time if "--cpu" in sys.argv[1:]
-                               else time.perf_counter)
+                               else time.perf_counter, rounds)
     print(f"machine: {machine_info()}; MuJoCo {mujoco.__version__}")
     design = paper_design()
     cfg = LoopConfig()

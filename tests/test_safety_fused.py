@@ -347,3 +347,89 @@ def test_the_passes_change_only_the_tick_slots_their_outputs_and_scratch() -> No
     assert changed, "the passes changed nothing: the test does not exercise them"
     outside = changed - set(range(ts.TICK, ts.TICK_END)) - _OUTPUT_OR_SCRATCH
     assert not outside, f"slots a pass changed that the compiled ticks do not restore: {outside}"
+
+
+def _rows_only_screen() -> Any:
+    """The batch screen as it was before round 8: the checks row by row over
+    the whole trajectory (``_screen_rows``), compiled."""
+    import numba
+
+    from stewart.kernels import rotation_into
+    from stewart.safety.monitors import SCREEN_WORK, _screen_rows
+
+    @numba.njit(error_model="numpy")
+    def rows_only(L: np.ndarray, Ld: np.ndarray, Ldd: np.ndarray, P: np.ndarray,
+                  T: np.ndarray, D: np.ndarray, pose0: np.ndarray, len0: np.ndarray,
+                  b: np.ndarray, p: np.ndarray, par: np.ndarray, out: np.ndarray) -> int:
+        work = np.empty(SCREEN_WORK)
+        rotation_into(pose0[3], pose0[4], pose0[5], work[51:60].reshape((3, 3)))
+        code = _screen_rows(L, Ld, Ldd, P, T, D, 0, P.shape[0], pose0, len0, b, p, par, out,
+                            work)
+        if code == 0:
+            out[4] = -1.0
+        return code
+
+    return rows_only
+
+
+def _spoiled(rng: np.random.Generator, design: Any, arrays: list[np.ndarray]) -> None:
+    """One to three random faults in a trajectory's arrays (L, Ld, Ldd, P, T, D):
+    a non-finite value, a length off its pose, a fast or jerky leg, or a pose
+    that jumps (its lengths recomputed, so that only the steps are wrong)."""
+    L, Ld, Ldd, P, T, D = arrays
+    n = P.shape[0]
+    for _ in range(int(rng.integers(1, 4))):
+        r = int(rng.choice([0, 1, 62, 63, 64, 65, 127, 128, n - 1, int(rng.integers(n))]))
+        i = int(rng.integers(6))
+        kind = int(rng.integers(7))
+        if kind == 0:
+            arrays[int(rng.integers(6))][r, i] = rng.choice([np.nan, np.inf, -np.inf])
+        elif kind == 1:
+            L[r, i] *= 1.0 + rng.choice([1e-7, 1e-5, 1e-3, 0.3, -0.3])
+        elif kind == 2:
+            Ld[r, i] = rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(-2, 1)
+        elif kind == 3:
+            Ldd[r, i] = rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(0, 3)
+        else:
+            axes = slice(0, 3) if kind == 4 else slice(3, 6)
+            P[r, axes] += rng.normal(0.0, 2e-3 if kind == 4 else 5e-3, 3)
+            if np.all(np.isfinite(P[r])):
+                L[r] = _lengths(design, P[r])
+
+
+def test_the_blocked_batch_screen_is_the_row_by_row_screen() -> None:
+    """``screen_batch`` (round 8: every check of a block of 64 rows in SIMD
+    lanes first, the row-by-row checks only over a block where some row fails)
+    returns the same code and leaves the same ``out`` — value, limit, leg,
+    trusted flag, row — bit for bit as the checks row by row over the whole
+    trajectory, on 300 random spoilt trajectories of 300 rows (faults at a
+    block's edges among others); every code comes up."""
+    from stewart.kinematics import leg_accelerations, leg_rates
+    from stewart.safety.monitors import ReferenceScreen, screen_batch
+    from stewart.trajectory import paper_reference
+    from stewart.workspace import WorkspaceLimits
+
+    design = _moving_rows(1, 0.0)[0]
+    screen = ReferenceScreen(design, SafetyLimits(loop_period=1e-3),
+                             WorkspaceLimits.from_design(design), TickState())
+    par = screen.set_steps(1).copy()
+    rows_only = _rows_only_screen()
+    s = paper_reference().sample(0.3 + np.arange(300) * 1e-3)
+    base = [_lengths(design, s.pose), leg_rates(design, s.pose, s.twist),
+            leg_accelerations(design, s.pose, s.twist, s.twist_dot), s.pose, s.twist,
+            s.twist_dot]
+    pose0 = s.pose[0] - [1e-4, 0, 0, 0, 0, 0]
+    len0 = _lengths(design, pose0)
+    rng = np.random.default_rng(8)
+    seen = set()
+    for case in range(300):
+        arrays = [np.array(a) for a in base]
+        if case:
+            _spoiled(rng, design, arrays)
+        outs = [np.full(5, 7.0), np.full(5, 7.0)]
+        codes = [f(*arrays, pose0, len0, screen.base, screen.plat, par, out)
+                 for f, out in zip((screen_batch, rows_only), outs, strict=True)]
+        assert codes[0] == codes[1], case
+        assert np.array_equal(outs[0].view(np.int64), outs[1].view(np.int64)), (case, outs)
+        seen.add(codes[0])
+    assert seen == set(range(10)), seen

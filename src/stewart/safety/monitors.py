@@ -264,13 +264,19 @@ def screen_proven(lengths: Array, rates: Array, accs: Array, pose: Array, twist:
     return 0
 
 
-@kernel
-def screen_batch(L: Array, Ld: Array, Ldd: Array, P: Array, T: Array, D: Array,
-                  pose0: Array, len0: Array, b: Array, p: Array, par: Array,
-                  out: Array) -> int:
-    """:func:`screen_kernel` along a trajectory (each row against the one before,
-    row 0 against ``pose0``/``len0``); returns the first failing code, its row in
-    ``out[4]`` (every row counts as trusted: it was checked in full before).
+#: Rows per block of :func:`screen_batch`'s first pass (its work arrays, ≈ 10 KB,
+#: stay in the first-level cache).
+SCREEN_BLOCK = 64
+
+
+@inline_kernel
+def _screen_rows(L: Array, Ld: Array, Ldd: Array, P: Array, T: Array, D: Array,
+                 k_start: int, k_end: int, last_pose: Array, last_len: Array, b: Array,
+                 p: Array, par: Array, out: Array, work: Array) -> int:
+    """:func:`screen_kernel`'s checks on rows ``k_start`` … ``k_end − 1``, each
+    against the one before (row ``k_start`` against ``last_pose``/``last_len``,
+    whose rotation ``work[51:60]`` holds); the first failing code, its row in
+    ``out[4]``, or 0.
 
     The same checks in the same order as :func:`screen_kernel` row by row, its
     pieces inlined here only (inlined into the compiled ticks as well they
@@ -280,17 +286,13 @@ def screen_batch(L: Array, Ld: Array, Ldd: Array, P: Array, T: Array, D: Array,
     (``rotation_into``) on the same pose, so the same numbers — instead of
     computed again (docs/performance.md, "Supervisor start(), round 5").
     """
-    work = np.empty(SCREEN_WORK)
     R = work[0:9].reshape((3, 3))
     r = work[9:27].reshape((6, 3))
     nn = work[27:45].reshape((6, 3))
     ik = work[45:51]
     Rl = work[51:60].reshape((3, 3))
     Q = work[60:69].reshape((3, 3))
-    rotation_into(pose0[3], pose0[4], pose0[5], Rl)
-    last_pose = pose0
-    last_len = len0
-    for k in range(P.shape[0]):
+    for k in range(k_start, k_end):
         pose = P[k]
         lengths = L[k]
         code = _screen_values(lengths, Ld[k], Ldd[k], pose, T[k], D[k], par, out)
@@ -311,6 +313,183 @@ def screen_batch(L: Array, Ld: Array, Ldd: Array, P: Array, T: Array, D: Array,
                 Rl[i, j] = R[i, j]
         last_pose = pose
         last_len = lengths
+    return 0
+
+
+#: Rows of :func:`screen_batch`'s block array: R (9, row by row), pose (6),
+#: leg lengths (6), rates (6), accelerations (6), and the finiteness sum (1).
+_SB_R, _SB_POSE, _SB_LEN, _SB_RATE, _SB_ACC, _SB_FINITE, _SB_ROWS = 0, 9, 15, 21, 27, 33, 34
+
+
+@inline_kernel
+def _screen_flags(S: Array, n: int, b: Array, p: Array, par: Array, bad: Array,
+                  yx: Array) -> None:
+    """Whether each of a block's ``n`` rows fails any check of
+    :func:`_screen_rows` (``bad[k]`` 1.0, else 0.0), computed for all the rows
+    at once in SIMD lanes (docs/performance.md, "Round 8").
+
+    ``S`` (``_SB_ROWS``, n + 1): the block's rows by columns (see ``_SB_*``),
+    the row before the block in column 0 and the block's rows in columns
+    1 … n.  Each check's value is computed by the same operations in the same
+    order as in :func:`_screen_rows` and compared the same way, so a row passes
+    here exactly when it passes there.  The loop reads one array and writes two,
+    so LLVM's check that they do not overlap stays small enough for it to
+    vectorise; the rotation step's ``atan2``, which it cannot run in lanes, is
+    taken in a scalar loop of its own (its two arguments through ``yx`` (2, n)).
+    """
+    smin = par[SCREEN_STROKE_MIN]
+    smax = par[SCREEN_STROKE_MAX]
+    vmax = par[SCREEN_SPEED]
+    amax = par[SCREEN_ACCELERATION]
+    tol = par[SCREEN_TOLERANCE]
+    steps = par[SCREEN_STEPS]
+    leg_step = par[SCREEN_LEG_STEP] * steps
+    trans_step = par[SCREEN_TRANSLATION_STEP] * steps
+    rot_step = par[SCREEN_ROTATION_STEP] * steps
+    for k in range(1, n + 1):
+        fail = not S[_SB_FINITE, k] == 0.0
+        dx = S[_SB_POSE, k] - S[_SB_POSE, k - 1]
+        dy = S[_SB_POSE + 1, k] - S[_SB_POSE + 1, k - 1]
+        dz = S[_SB_POSE + 2, k] - S[_SB_POSE + 2, k - 1]
+        fail |= math.sqrt(dx * dx + dy * dy + dz * dz) > trans_step
+        # Q = R(row before)ᵀ R(row), the rotation step's matrix (entry by entry
+        # as _screen_rotation sums it)
+        q00 = 0.0
+        q01 = 0.0
+        q02 = 0.0
+        q10 = 0.0
+        q11 = 0.0
+        q12 = 0.0
+        q20 = 0.0
+        q21 = 0.0
+        q22 = 0.0
+        for m in range(3):
+            q00 += S[_SB_R + 3 * m, k - 1] * S[_SB_R + 3 * m, k]
+            q01 += S[_SB_R + 3 * m, k - 1] * S[_SB_R + 3 * m + 1, k]
+            q02 += S[_SB_R + 3 * m, k - 1] * S[_SB_R + 3 * m + 2, k]
+            q10 += S[_SB_R + 3 * m + 1, k - 1] * S[_SB_R + 3 * m, k]
+            q11 += S[_SB_R + 3 * m + 1, k - 1] * S[_SB_R + 3 * m + 1, k]
+            q12 += S[_SB_R + 3 * m + 1, k - 1] * S[_SB_R + 3 * m + 2, k]
+            q20 += S[_SB_R + 3 * m + 2, k - 1] * S[_SB_R + 3 * m, k]
+            q21 += S[_SB_R + 3 * m + 2, k - 1] * S[_SB_R + 3 * m + 1, k]
+            q22 += S[_SB_R + 3 * m + 2, k - 1] * S[_SB_R + 3 * m + 2, k]
+        sx = q21 - q12
+        sy = q02 - q20
+        sz = q10 - q01
+        yx[0, k - 1] = 0.5 * math.sqrt(sx * sx + sy * sy + sz * sz)
+        yx[1, k - 1] = 0.5 * (q00 + q11 + q22 - 1.0)
+        bad[k - 1] = 1.0 if fail else 0.0
+    # the leg checks leg by leg (one leg's joints per loop: more of them in one
+    # loop kept LLVM from vectorising it)
+    for i in range(6):
+        p0, p1, p2 = p[i, 0], p[i, 1], p[i, 2]
+        b0, b1, b2 = b[i, 0], b[i, 1], b[i, 2]
+        for k in range(1, n + 1):
+            length = S[_SB_LEN + i, k]
+            fail = (length < smin) | (length > smax)
+            # the consistency check's inverse kinematics (legs_into's operations)
+            sq = 0.0
+            ra = S[_SB_R, k] * p0 + S[_SB_R + 1, k] * p1 + S[_SB_R + 2, k] * p2
+            la = S[_SB_POSE, k] + ra - b0
+            sq += la * la
+            ra = S[_SB_R + 3, k] * p0 + S[_SB_R + 4, k] * p1 + S[_SB_R + 5, k] * p2
+            la = S[_SB_POSE + 1, k] + ra - b1
+            sq += la * la
+            ra = S[_SB_R + 6, k] * p0 + S[_SB_R + 7, k] * p1 + S[_SB_R + 8, k] * p2
+            la = S[_SB_POSE + 2, k] + ra - b2
+            sq += la * la
+            fail |= not abs(math.sqrt(sq) - length) <= tol
+            fail |= abs(S[_SB_RATE + i, k]) > vmax
+            fail |= abs(S[_SB_ACC + i, k]) > amax
+            fail |= abs(length - S[_SB_LEN + i, k - 1]) > leg_step
+            bad[k - 1] = 1.0 if fail else bad[k - 1]
+    for k in range(n):
+        if math.atan2(yx[0, k], yx[1, k]) > rot_step:
+            bad[k] = 1.0
+
+
+@inline_kernel
+def _screen_block_column(S: Array, c: int, L: Array, Ld: Array, Ldd: Array, P: Array,
+                         T: Array, D: Array, k: int, R33: Array) -> None:
+    """Row ``k`` of the trajectory into column ``c`` of :func:`screen_batch`'s
+    block array: R(pose) by ``rotation_into`` (as the consistency check computes
+    it), the pose, lengths, rates, accelerations, and the sum of all 36 values
+    times zero (0 when every value is finite, NaN otherwise)."""
+    rotation_into(P[k, 3], P[k, 4], P[k, 5], R33)
+    for i in range(3):
+        for j in range(3):
+            S[_SB_R + 3 * i + j, c] = R33[i, j]
+    z = 0.0
+    for i in range(6):
+        S[_SB_POSE + i, c] = P[k, i]
+        S[_SB_LEN + i, c] = L[k, i]
+        S[_SB_RATE + i, c] = Ld[k, i]
+        S[_SB_ACC + i, c] = Ldd[k, i]
+        z += L[k, i] * 0.0 + Ld[k, i] * 0.0 + Ldd[k, i] * 0.0 + P[k, i] * 0.0 \
+            + T[k, i] * 0.0 + D[k, i] * 0.0
+    S[_SB_FINITE, c] = z
+
+
+@kernel
+def screen_batch(L: Array, Ld: Array, Ldd: Array, P: Array, T: Array, D: Array,
+                  pose0: Array, len0: Array, b: Array, p: Array, par: Array,
+                  out: Array) -> int:
+    """:func:`screen_kernel` along a trajectory (each row against the one before,
+    row 0 against ``pose0``/``len0``); returns the first failing code, its row in
+    ``out[4]`` (every row counts as trusted: it was checked in full before).
+
+    In blocks of :data:`SCREEN_BLOCK` rows: :func:`_screen_flags` finds in SIMD
+    lanes whether any row of the block fails a check; only then does
+    :func:`_screen_rows`, the checks row by row in their order, run over the
+    block to name the first failing row, check, value and limit.  Both compute
+    every check's value the same way, so the outcome and ``out`` are what
+    :func:`_screen_rows` over the whole trajectory gives (docs/performance.md,
+    "Round 8").
+    """
+    work = np.empty(SCREEN_WORK)
+    Rl = work[51:60].reshape((3, 3))
+    R33 = np.empty((3, 3))
+    nb = SCREEN_BLOCK
+    S = np.empty((_SB_ROWS, nb + 1))
+    bad = np.empty(nb)
+    yx = np.empty((2, nb))
+    rotation_into(pose0[3], pose0[4], pose0[5], R33)
+    for i in range(3):
+        for j in range(3):
+            S[_SB_R + 3 * i + j, 0] = R33[i, j]
+    for i in range(6):
+        S[_SB_POSE + i, 0] = pose0[i]
+        S[_SB_LEN + i, 0] = len0[i]
+    n_all = P.shape[0]
+    for k0 in range(0, n_all, nb):
+        n = min(nb, n_all - k0)
+        for k in range(n):
+            _screen_block_column(S, k + 1, L, Ld, Ldd, P, T, D, k0 + k, R33)
+        _screen_flags(S, n, b, p, par, bad, yx)
+        failing = False
+        for k in range(n):
+            if bad[k] != 0.0:
+                failing = True
+        if failing:
+            for i in range(3):
+                for j in range(3):
+                    Rl[i, j] = S[_SB_R + 3 * i + j, 0]
+            if k0 == 0:
+                code = _screen_rows(L, Ld, Ldd, P, T, D, 0, n, pose0, len0, b, p, par, out,
+                                    work)
+            else:
+                code = _screen_rows(L, Ld, Ldd, P, T, D, k0, k0 + n, P[k0 - 1], L[k0 - 1], b,
+                                    p, par, out, work)
+            if code != 0:
+                return code
+        for i in range(_SB_ROWS):
+            S[i, 0] = S[i, n]
+    if n_all > 0:
+        # what the row-by-row checks leave after a last row that passed
+        out[0] = 0.0
+        out[1] = 0.0
+        out[2] = -1.0
+        out[3] = 1.0
     out[4] = -1.0
     return 0
 
