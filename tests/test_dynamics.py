@@ -694,9 +694,9 @@ def test_the_inverse_kernel_stops_at_the_first_singular_sample_of_any_block() ->
     args = dy._args(dy.dynamics_parameters(design))
     expected = dy.inverse_dynamics(design, pose, zeros, zeros)
     for bad in ([130, 70], [0], [63], [64], [299]):
-        pos = np.ascontiguousarray(pose[:, :3])
-        pos[bad, 0] = np.nan
+        spoilt = pose.copy()
+        spoilt[bad, 0] = np.nan
         out = np.full((n, 6), 7.0)
-        first = dy._inverse_kernel(pos, dy._rotations(pose), zeros, zeros, zeros, *args, out)
+        first = dy._inverse_kernel(spoilt, zeros, zeros, zeros, *args, out)
         assert first == min(bad)
         np.testing.assert_array_equal(out[:first], expected[:first])

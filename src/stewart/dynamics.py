@@ -51,7 +51,7 @@ from ._types import Array
 from .checks import as_batch, check_six, raise_non_finite
 from .design import PlatformDesign
 from .errors import InputError, SingularityError
-from .kernels import leg_vector_of, rotation_into, solve6, solve6_lanes
+from .kernels import all_finite, leg_vector_of, rotation_into, solve6, solve6_lanes
 
 __all__ = [
     "inverse_dynamics",
@@ -687,16 +687,19 @@ _ID_BLOCK = 64
 
 
 @kernel
-def _inverse_kernel(pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Array,
-                    p: Array, F: Array, masses: Array, coms: Array, inertias: Array,
-                    grav: Array, fric: Array, out: Array) -> int:
+def _inverse_kernel(P: Array, tw: Array, X: Array, wr: Array, b: Array, p: Array,
+                    F: Array, masses: Array, coms: Array, inertias: Array, grav: Array,
+                    fric: Array, out: Array) -> int:
     """The batch inverse dynamics: out = F solving (J⁻¹)ᵀ F = M ẍ + η − W
-    (X = twist_dot) row by row, −1 on success or the first singular sample.
+    (P the poses, X = twist_dot, all (N, 6); ``wr`` (N, 6), or (0, 6) for no
+    wrench: nothing subtracted, which is subtracting +0.0 bit for bit) row by
+    row, −1 on success or the first singular sample.
 
     The operations of :func:`_row_wrench` and of the solve of (J⁻¹)ᵀ in place
     (:func:`~stewart.kernels.solve6_in_place`), in the same order, so the
     same forces bit for bit; but leg by leg over blocks of
-    :data:`_ID_BLOCK` samples: the samples' states are copied into one
+    :data:`_ID_BLOCK` samples: the samples' states (the rotation from
+    ``rotation_into``, as :func:`_rotations`) are copied into one
     column each of a work array, and the loop over a block's samples, with
     :func:`_leg_wrench` inlined, reads and writes only those columns, which
     lets LLVM run it in SIMD lanes, several samples per instruction
@@ -705,8 +708,9 @@ def _inverse_kernel(pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Ar
     (:func:`~stewart.kernels.solve6_lanes`).
     """
     nb = _ID_BLOCK
-    n_all = pos.shape[0]
+    n_all = P.shape[0]
     S = np.empty((24, nb))      # per sample: x (3), R (9), v, ω, v̇, ω̇
+    R33 = np.empty((3, 3))
     acc = np.empty((6, nb))     # Σ φ and moments, then the right-hand side
     JT = np.empty((6, 6, nb))   # (J⁻¹)ᵀ: leg i's row of J⁻¹ is column i
     regular = np.empty(nb)      # 1.0 while every leg so far was regular
@@ -720,11 +724,12 @@ def _inverse_kernel(pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Ar
         n = min(nb, n_all - k0)
         for k in range(n):
             r = k0 + k
+            rotation_into(P[r, 3], P[r, 4], P[r, 5], R33)
             for j in range(3):
-                S[j, k] = pos[r, j]
+                S[j, k] = P[r, j]
             for i in range(3):
                 for j in range(3):
-                    S[3 + 3 * i + j, k] = Rs[r, i, j]
+                    S[3 + 3 * i + j, k] = R33[i, j]
             for j in range(6):
                 S[12 + j, k] = tw[r, j]
                 S[18 + j, k] = X[r, j]
@@ -763,9 +768,10 @@ def _inverse_kernel(pos: Array, Rs: Array, tw: Array, X: Array, wr: Array, b: Ar
             acc[3, k] += M0
             acc[4, k] += M1
             acc[5, k] += M2
-        for j in range(6):
-            for k in range(n):
-                acc[j, k] -= wr[k0 + k, j]
+        if wr.shape[0]:
+            for j in range(6):
+                for k in range(n):
+                    acc[j, k] -= wr[k0 + k, j]
         solve6_lanes(JT, acc, sol, failed, work, n)
         for k in range(n):
             r = k0 + k
@@ -964,6 +970,8 @@ def _raise_singular(design: PlatformDesign, poses: Array, k: int, what: str) -> 
 
 #: Placeholder for the matrix outputs of :func:`_batch_kernel` when unused.
 _NO_MATRICES = np.zeros((1, 6, 6))
+#: The wrench rows of :func:`_inverse_kernel` for no external wrench.
+_NO_WRENCH: Array = np.zeros((0, 6))
 
 _KernelArgs = tuple[Array, Array, Array, Array, Array, Array, Array, Array]
 
@@ -982,13 +990,12 @@ def _solve_states(design: PlatformDesign, mode: int, P: Array, T: Array, X: Arra
     :class:`SingularityError` naming ``what``."""
     params = dynamics_parameters(design)
     out = np.empty_like(P)
-    pos = np.ascontiguousarray(P[:, :3])
     if mode == _INVERSE:
-        bad = _inverse_kernel(pos, _rotations(P), T, X, W, *_args(params), out)
+        bad = _inverse_kernel(P, T, X, W, *_args(params), out)
     else:
-        bad = _batch_kernel(mode, pos, _rotations(P), T, X, W, *_args(params), out,
-                            _NO_MATRICES, _NO_MATRICES)
-    if bad >= 0 or not np.all(np.isfinite(out)):
+        bad = _batch_kernel(mode, np.ascontiguousarray(P[:, :3]), _rotations(P), T, X, W,
+                            *_args(params), out, _NO_MATRICES, _NO_MATRICES)
+    if bad >= 0 or not all_finite(out):
         k = bad if bad >= 0 else int(np.argmax(~np.all(np.isfinite(out), axis=1)))
         _raise_singular(design, P, k, what)
     return out
@@ -1027,9 +1034,14 @@ def inverse_dynamics(design: PlatformDesign, pose: ArrayLike, twist: ArrayLike,
     InputError: wrong shape or non-finite input.
     SingularityError: at a kinematic or universal-joint singularity.
     """
-    (P, T, D, W), batch = _broadcast_states(design, [
+    named: list[tuple[str, ArrayLike | None, str]] = [
         ("pose", pose, "[m, rad]"), ("twist", twist, "[m/s, rad/s]"),
-        ("twist_dot", twist_dot, "[m/s^2, rad/s^2]"), ("wrench", wrench, "[N, N m]")])
+        ("twist_dot", twist_dot, "[m/s^2, rad/s^2]")]
+    if wrench is not None:
+        named.append(("wrench", wrench, "[N, N m]"))
+    flats, batch = _broadcast_states(design, named)
+    # no wrench: the kernel subtracts nothing (the same bits as zeros)
+    P, T, D, W = flats if wrench is not None else (*flats, _NO_WRENCH)
     return _solve_states(design, _INVERSE, P, T, D, W, "the inverse dynamics").reshape(
         batch + (6,))
 
