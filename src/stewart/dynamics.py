@@ -575,12 +575,7 @@ def _row_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: 
     om = (w[0], w[1], w[2])
     acc = (a[0], a[1], a[2])
     omd = (wd[0], wd[1], wd[2])
-    o0 = 0.0
-    o1 = 0.0
-    o2 = 0.0
-    o3 = 0.0
-    o4 = 0.0
-    o5 = 0.0
+    o = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     ok = True
     for i in range(6):
         springs, spring_k, spring_l = _leg_spring(fric, i)
@@ -589,22 +584,16 @@ def _row_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: 
                                                cons, coms, Ileg, springs, spring_k, spring_l)
         if not ok:
             break
-        o0 += q0
-        o1 += q1
-        o2 += q2
-        o3 += q3
-        o4 += q4
-        o5 += q5
+        o = _add6(o, (q0, q1, q2, q3, q4, q5))
     if not ok:
-        return False, (o0, o1, o2, o3, o4, o5)
-    t0, t1, t2, M0, M1, M2 = _platform_wrench(Rm, om, omd, acc, masses[2], grav, coms, inertias)
-    o0 += t0
-    o1 += t1
-    o2 += t2
-    o3 += M0
-    o4 += M1
-    o5 += M2
-    return True, (o0, o1, o2, o3, o4, o5)
+        return False, o
+    return True, _add6(o, _platform_wrench(Rm, om, omd, acc, masses[2], grav, coms, inertias))
+
+
+@inline_kernel
+def _add6(a: _Vec6, b: _Vec6) -> _Vec6:
+    """a + b of two 6-tuples, entry by entry."""
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3], a[4] + b[4], a[5] + b[5])
 
 @kernel
 def _task_wrench(x: Array, R: Array, v: Array, w: Array, a: Array, wd: Array, b: Array,
@@ -680,6 +669,17 @@ def forward_one_kernel(x: Array, R: Array, twist: Array, forces: Array, wrench: 
 _INVERSE, _TASK_SPACE, _FORWARD = 0, 1, 2
 
 
+@inline_kernel
+def _add_to_column(a: Array, k: int, q: _Vec6) -> None:
+    """a[:, k] += q, entry by entry (a (6, n))."""
+    a[0, k] += q[0]
+    a[1, k] += q[1]
+    a[2, k] += q[2]
+    a[3, k] += q[3]
+    a[4, k] += q[4]
+    a[5, k] += q[5]
+
+
 #: Samples per block of :func:`_inverse_kernel` (its work arrays, ≈ 17 KB,
 #: stay in the first-level cache; 16–128 measured alike, 256 slower:
 #: docs/performance.md, "Round 8").
@@ -750,24 +750,13 @@ def _inverse_kernel(P: Array, tw: Array, X: Array, wr: Array, b: Array, p: Array
                     (S[21, k], S[22, k], S[23, k]), cons, coms, Ileg, springs, spring_k,
                     spring_l)
                 # the sums of a sample with a singular leg are never used
-                acc[0, k] += q0
-                acc[1, k] += q1
-                acc[2, k] += q2
-                acc[3, k] += q3
-                acc[4, k] += q4
-                acc[5, k] += q5
+                _add_to_column(acc, k, (q0, q1, q2, q3, q4, q5))
                 regular[k] = regular[k] if ok else 0.0
         for k in range(n):
-            t0, t1, t2, M0, M1, M2 = _platform_wrench(
+            _add_to_column(acc, k, _platform_wrench(
                 (S[3, k], S[4, k], S[5, k], S[6, k], S[7, k], S[8, k], S[9, k], S[10, k],
                  S[11, k]), (S[15, k], S[16, k], S[17, k]), (S[21, k], S[22, k], S[23, k]),
-                (S[18, k], S[19, k], S[20, k]), mp, grav, coms, inertias)
-            acc[0, k] += t0
-            acc[1, k] += t1
-            acc[2, k] += t2
-            acc[3, k] += M0
-            acc[4, k] += M1
-            acc[5, k] += M2
+                (S[18, k], S[19, k], S[20, k]), mp, grav, coms, inertias))
         if wr.shape[0]:
             for j in range(6):
                 for k in range(n):
