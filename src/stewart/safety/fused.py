@@ -98,7 +98,8 @@ def batch_proven(k: int, batch_pose: Array, batch_lengths: Array, ref_pose: Arra
     n = batch_lengths.shape[0]
     if n != batch_pose.shape[0] or not 1 <= k < n:
         return False
-    for i in range(6):
+    # rolled, not unrolled: see stewart.safety.monitors' kernels
+    for i in range(ref_pose.shape[0]):
         if ref_pose[i] != batch_pose[k, i] or ref_lengths[i] != batch_lengths[k, i] \
                 or last_pose[i] != batch_pose[k - 1, i] \
                 or last_lengths[i] != batch_lengths[k - 1, i]:

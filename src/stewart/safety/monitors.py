@@ -100,6 +100,12 @@ SCREEN_WORK = 69
 
 # ====================================================================== kernels
 
+# The per-tick kernels loop over the legs as ``range(arr.shape[0])``, not
+# ``range(6)``: LLVM cannot see that trip count, so it keeps those loops rolled
+# instead of unrolling them six times; the per-tick code runs once per tick,
+# after a MuJoCo step has evicted it from the instruction cache, so its size
+# costs more than its loop counters (docs/performance.md, "Round 8").
+
 
 @inline_kernel
 def _screen_values(lengths: Array, rates: Array, accs: Array, pose: Array, twist: Array,
@@ -109,13 +115,13 @@ def _screen_values(lengths: Array, rates: Array, accs: Array, pose: Array, twist
     out[1] = 0.0
     out[2] = -1.0
     out[3] = 0.0
-    for i in range(6):
+    for i in range(lengths.shape[0]):
         if not (math.isfinite(lengths[i]) and math.isfinite(rates[i])
                 and math.isfinite(accs[i]) and math.isfinite(pose[i])
                 and math.isfinite(twist[i]) and math.isfinite(twist_dot[i])):
             out[2] = i
             return 1
-    for i in range(6):
+    for i in range(lengths.shape[0]):
         if lengths[i] < par[SCREEN_STROKE_MIN]:
             out[0], out[1], out[2] = lengths[i], par[SCREEN_STROKE_MIN], i
             return 2
@@ -130,15 +136,15 @@ def _screen_legs(lengths: Array, rates: Array, accs: Array, last_lengths: Array,
                  out: Array) -> int:
     """The screen's leg checks (codes 5–7: speed, acceleration, leg step)."""
     n = par[SCREEN_STEPS]
-    for i in range(6):
+    for i in range(lengths.shape[0]):
         if abs(rates[i]) > par[SCREEN_SPEED]:
             out[0], out[1], out[2] = rates[i], par[SCREEN_SPEED], i
             return 5
-    for i in range(6):
+    for i in range(lengths.shape[0]):
         if abs(accs[i]) > par[SCREEN_ACCELERATION]:
             out[0], out[1], out[2] = accs[i], par[SCREEN_ACCELERATION], i
             return 6
-    for i in range(6):
+    for i in range(lengths.shape[0]):
         d = abs(lengths[i] - last_lengths[i])
         if d > par[SCREEN_LEG_STEP] * n:
             out[0], out[1], out[2] = d, par[SCREEN_LEG_STEP] * n, i
@@ -150,7 +156,7 @@ def _screen_legs(lengths: Array, rates: Array, accs: Array, last_lengths: Array,
 def _screen_trusted(pose: Array, trusted: Array, out: Array) -> None:
     """``out[3]``: 1 if ``pose`` equals ``trusted`` (the validated row) value for value."""
     same = 1.0
-    for i in range(6):
+    for i in range(pose.shape[0]):
         if pose[i] != trusted[i]:
             same = 0.0
     out[3] = same
@@ -505,7 +511,7 @@ def monitor_kernel(lengths: Array, rates: Array, pose: Array, twist: Array, appl
     ``min(|l̇_d|, sgn(l̇_d)(l̇_d − l̇))`` (the commanded leg speed not delivered),
     ``out[3]`` its leg, ``out[4], out[5]`` that leg's ``l̇_d`` and ``l̇``.
     """
-    for i in range(6):
+    for i in range(lengths.shape[0]):
         if not (math.isfinite(lengths[i]) and math.isfinite(rates[i])
                 and math.isfinite(pose[i]) and math.isfinite(twist[i])
                 and math.isfinite(applied[i])):
@@ -513,7 +519,7 @@ def monitor_kernel(lengths: Array, rates: Array, pose: Array, twist: Array, appl
     worst = -1.0
     leg = 0
     lag_worst = -math.inf
-    for i in range(6):
+    for i in range(lengths.shape[0]):
         e = lengths[i] - lengths_d[i]
         ed = rates[i] - rates_d[i]
         m = max(abs(e), abs(e + tau * ed))
@@ -542,7 +548,7 @@ def force_kernel(forces: Array, limit: float, sent: Array, applied: Array, tol: 
     out[0] = -1.0
     out[1] = -1.0
     out[2] = 0.0
-    for i in range(6):
+    for i in range(forces.shape[0]):
         f = forces[i]
         if not math.isfinite(f):
             flags |= 1
@@ -551,7 +557,7 @@ def force_kernel(forces: Array, limit: float, sent: Array, applied: Array, tol: 
             out[0] = i
     if have_sent:
         worst = 0.0
-        for i in range(6):
+        for i in range(forces.shape[0]):
             d = abs(applied[i] - sent[i])
             if not math.isfinite(d):
                 d = math.inf
