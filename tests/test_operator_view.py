@@ -92,7 +92,12 @@ def test_replay_shows_the_platform_and_the_slider_moves_it(run_dir: Path,
             page.get_by_text("show platform").click()
             wait_for(lambda: view.view.show_robot.value is True, 10, "the checkbox")
             start = settled_canvas(page, differs_from=hidden)
-            assert np.abs(start.astype(int) - shown).max() <= 40
+            # the robot is back where it was: at most a few stray pixels differ
+            # (WebGL's blending of the translucent ghost, antialiasing), far
+            # fewer than the robot's own area (one of its six legs is several per cent of it)
+            back = _robot_mask(start, shown)
+            assert back.mean() < 0.02 * frac, \
+                f"{back.mean():.5f} of the canvas differs after showing the robot again"
             # the page's slider: focus its thumb, End = the last logged tick
             slider = page.get_by_role("slider").first
             slider.focus()
