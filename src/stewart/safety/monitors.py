@@ -31,7 +31,7 @@ from .._types import Array
 from ..control.base import LegReference
 from ..design import PlatformDesign
 from ..errors import InputError
-from ..kernels import all_finite, legs_into, rotation_into
+from ..kernels import all_finite, leg_vector_of, legs_into, rotation_into
 from ..workspace import REASONS, PoseValidator, WorkspaceLimits, check_pose
 from . import tickstate as ts
 from .limits import SafetyLimits
@@ -388,22 +388,21 @@ def _screen_flags(S: Array, n: int, b: Array, p: Array, par: Array, bad: Array,
     # the leg checks leg by leg (one leg's joints per loop: more of them in one
     # loop kept LLVM from vectorising it)
     for i in range(6):
-        p0, p1, p2 = p[i, 0], p[i, 1], p[i, 2]
-        b0, b1, b2 = b[i, 0], b[i, 1], b[i, 2]
+        pi = p[i]
+        bi = b[i]
         for k in range(1, n + 1):
             length = S[_SB_LEN + i, k]
             fail = (length < smin) | (length > smax)
-            # the consistency check's inverse kinematics (legs_into's operations)
+            # the consistency check's inverse kinematics: legs_into's operations
+            _r0, _r1, _r2, la0, la1, la2 = leg_vector_of(
+                (S[_SB_R, k], S[_SB_R + 1, k], S[_SB_R + 2, k], S[_SB_R + 3, k],
+                 S[_SB_R + 4, k], S[_SB_R + 5, k], S[_SB_R + 6, k], S[_SB_R + 7, k],
+                 S[_SB_R + 8, k]), (S[_SB_POSE, k], S[_SB_POSE + 1, k], S[_SB_POSE + 2, k]),
+                pi, bi)
             sq = 0.0
-            ra = S[_SB_R, k] * p0 + S[_SB_R + 1, k] * p1 + S[_SB_R + 2, k] * p2
-            la = S[_SB_POSE, k] + ra - b0
-            sq += la * la
-            ra = S[_SB_R + 3, k] * p0 + S[_SB_R + 4, k] * p1 + S[_SB_R + 5, k] * p2
-            la = S[_SB_POSE + 1, k] + ra - b1
-            sq += la * la
-            ra = S[_SB_R + 6, k] * p0 + S[_SB_R + 7, k] * p1 + S[_SB_R + 8, k] * p2
-            la = S[_SB_POSE + 2, k] + ra - b2
-            sq += la * la
+            sq += la0 * la0
+            sq += la1 * la1
+            sq += la2 * la2
             fail |= not abs(math.sqrt(sq) - length) <= tol
             fail |= abs(S[_SB_RATE + i, k]) > vmax
             fail |= abs(S[_SB_ACC + i, k]) > amax
